@@ -1,0 +1,27 @@
+"""The five tasks of Ghosh et al. (ICLR 2018) as Gymnasium MuJoCo environments.
+
+Importing this package registers ``Picking-v0``, ``Lobbing-v0``, ``Catching-v0``, ``AntPosition-v0`` and
+``Stairs-v0``. On Gymnasium 1.x either import it or use ``gymnasium.make("dnc_envs:Picking-v0")``;
+rl-zoo3 reaches them with ``--gym-packages dnc_envs``.
+"""
+
+from gymnasium.envs.registration import register, registry
+
+# id -> (entry point, max_episode_steps); episode lengths are justified in docs/environments.rst
+TASKS: dict[str, tuple[str, int]] = {
+    "Picking-v0": ("dnc_envs.picking:PickingEnv", 50),
+    "Lobbing-v0": ("dnc_envs.lobbing:LobbingEnv", 100),
+    "Catching-v0": ("dnc_envs.catching:CatchingEnv", 50),
+    "AntPosition-v0": ("dnc_envs.ant_position:AntPositionEnv", 500),
+    "Stairs-v0": ("dnc_envs.stairs:StairsEnv", 1000),
+}
+
+
+def register_envs() -> None:
+    """Register the five task ids with Gymnasium (idempotent)."""
+    for env_id, (entry_point, max_episode_steps) in TASKS.items():
+        if env_id not in registry:
+            register(id=env_id, entry_point=entry_point, max_episode_steps=max_episode_steps)
+
+
+register_envs()
