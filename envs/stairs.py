@@ -1,0 +1,353 @@
+"""Stairs: Gymnasium's planar Walker2d climbs randomised stairs (Ghosh et al., ICLR 2018, App. B).
+
+The model is Gymnasium's installed ``walker2d_v5.xml`` with stair bodies added through ``MjSpec`` once,
+at construction. Each reset draws a new staircase and moves/resizes those bodies in place (no
+recompilation), updating every quantity the collision pipeline precomputed at compile time. See
+``docs/environments_locomotion.rst`` for the observation layout, reward and design choices.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import mujoco
+import numpy as np
+from gymnasium import utils
+from gymnasium.envs.mujoco.walker2d_v5 import Walker2dEnv
+from gymnasium.spaces import Box
+
+from .validation import InstabilityMonitor, validate_action
+
+#: x offsets (metres, relative to the torso) of the 25 terrain-height samples: 0.5 m behind to 1 m ahead
+TERRAIN_OFFSETS = np.linspace(-0.5, 1.0, 25)
+#: x of the first stair's front edge; the walker starts at x = 0 with its toes at about x = 0.26
+FIRST_STAIR_X = 0.3
+#: length of the flat landing after the last stair (long enough that no episode reaches its end)
+LANDING_LENGTH = 50.0
+#: half-width (y) of the stair boxes; the walker is planar, this is only for the picture
+STAIR_HALF_WIDTH = 1.0
+#: the healthy-height reference is the terrain this far behind the torso (the lower of the two stairs a
+#: walker straddles, since the stairs only go up)
+HEALTH_LOOKBACK = 0.3
+
+STAIRS_CAMERA_CONFIG: dict[str, Any] = {
+    "trackbodyid": 1,
+    "distance": 5.0,
+    "lookat": np.array((0.0, 0.0, 1.0)),
+    "elevation": -15.0,
+    "azimuth": 90.0,
+}
+
+_PROPRIO_SIZE = 17  # torso height above terrain, 7 angles, 9 clipped velocities
+_HEIGHTS_START = _PROPRIO_SIZE
+
+
+def _context_indices(
+    height_range: tuple[float, float], length_range: tuple[float, float], margin: float
+) -> tuple[tuple[int, ...], tuple[tuple[int, float], tuple[int, float]]]:
+    """
+    Observation indices carrying the stair layout at reset, and the 2x2 grid on the first two stairs.
+
+    :param height_range: stair rise range (metres)
+    :param length_range: stair length range (metres)
+    :param margin: slack for the reset noise on the walker's x position (metres)
+    :return: (context_features, context_grid)
+    """
+    on_stairs = np.flatnonzero(TERRAIN_OFFSETS > FIRST_STAIR_X + margin)
+    features = tuple(int(_HEIGHTS_START + k) for k in on_stairs)
+    # samples that lie on stair 1, and on stair 2, whatever lengths are drawn
+    first = on_stairs[TERRAIN_OFFSETS[on_stairs] < FIRST_STAIR_X + length_range[0] - margin]
+    lo2, hi2 = FIRST_STAIR_X + length_range[1] + margin, FIRST_STAIR_X + 2 * length_range[0] - margin
+    second = np.flatnonzero((TERRAIN_OFFSETS > lo2) & (TERRAIN_OFFSETS < hi2))
+    k1 = int(first[len(first) // 2]) if len(first) else int(on_stairs[0])
+    k2 = int(second[-1]) if len(second) else len(TERRAIN_OFFSETS) - 1  # fallback: the farthest sample
+    mid = 0.5 * (height_range[0] + height_range[1])
+    # stair 2's sample shows its top h1 + h2, whose median is twice the range centre
+    grid = ((_HEIGHTS_START + k1, mid), (_HEIGHTS_START + k2, 2.0 * mid))
+    return features, grid
+
+
+def _check_range(name: str, value: tuple[float, float], allow_zero: bool) -> tuple[float, float]:
+    low, high = (float(v) for v in value)
+    if not (np.isfinite(low) and np.isfinite(high)):
+        raise ValueError(f"{name} must be two finite numbers (low, high) in metres, got {value}.")
+    if low < 0 or (low == 0 and not allow_zero):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise ValueError(f"{name} must have low {bound} metres, got {value}.")
+    if low > high:
+        raise ValueError(f"{name} must be ordered (low <= high), got {value}.")
+    return low, high
+
+
+_DEFAULT_CONTEXT = _context_indices((0.05, 0.25), (0.5, 0.6), 5e-3 + 1e-3)
+
+
+class StairsEnv(Walker2dEnv):
+    """
+    Stairs task: a planar biped (Walker2d, 6 torque actuators) climbs a staircase drawn anew each episode.
+
+    Stairs only go up: ``n_stairs`` steps, each with a rise uniform in ``height_range`` and a tread
+    length uniform in ``length_range``, starting at x = 0.3 m, followed by a 50 m landing at the top.
+    Reward per step: ``forward_reward_weight * v_x - ctrl_cost_weight * ||a||_2 + alive_bonus`` with
+    ``v_x`` the torso's x velocity and ``a`` the action clipped to [-1, 1]. The episode ends when the
+    walker falls (torso height above the lower nearby stair outside ``healthy_z_range``, or torso angle
+    outside ``healthy_angle_range``) or the physics goes unstable.
+
+    :param n_stairs: number of stairs (>= 1)
+    :param height_range: (low, high) rise of each stair in metres, 0 <= low <= high
+    :param length_range: (low, high) tread length of each stair in metres, 0 < low <= high
+    :param success_stairs: ``info["is_success"]`` is True once both feet are past the front edge of this
+        many stairs (1 <= success_stairs <= n_stairs)
+    :param forward_reward_weight: weight of the forward velocity in the reward
+    :param ctrl_cost_weight: weight of the action norm in the reward
+    :param alive_bonus: constant added to every step's reward
+    :param healthy_z_range: allowed torso height above the terrain 0.3 m behind the torso (metres)
+    :param default_camera_config: MuJoCo camera settings for rendering
+    :param kwargs: further keyword arguments of Gymnasium's ``Walker2dEnv`` (e.g. ``render_mode``,
+        ``reset_noise_scale``, ``healthy_angle_range``, ``width``, ``height``)
+    """
+
+    #: observation indices of the terrain samples that lie on the stairs at reset (defaults; the
+    #: constructor recomputes both attributes for its ranges and reset noise)
+    context_features: tuple[int, ...] = _DEFAULT_CONTEXT[0]
+    #: manual 2x2 partition: top of stair 1 at the centre of the rise range, top of stair 2 at twice it
+    context_grid: tuple[tuple[int, float], tuple[int, float]] = _DEFAULT_CONTEXT[1]
+
+    def __init__(
+        self,
+        n_stairs: int = 20,
+        height_range: tuple[float, float] = (0.05, 0.25),
+        length_range: tuple[float, float] = (0.5, 0.6),
+        success_stairs: int = 10,
+        forward_reward_weight: float = 1.0,
+        ctrl_cost_weight: float = 0.5,
+        alive_bonus: float = 0.01,
+        healthy_z_range: tuple[float, float] = (0.8, 2.0),
+        default_camera_config: dict[str, Any] | None = None,
+        **kwargs: Any,
+    ) -> None:
+        if int(n_stairs) != n_stairs or n_stairs < 1:
+            raise ValueError(f"n_stairs must be an integer >= 1 (at least one stair), got {n_stairs}.")
+        if int(success_stairs) != success_stairs or not 1 <= success_stairs <= n_stairs:
+            raise ValueError(f"success_stairs must be an integer in [1, n_stairs={n_stairs}], got {success_stairs}.")
+        if "exclude_current_positions_from_observation" in kwargs:
+            raise ValueError("exclude_current_positions_from_observation is fixed by StairsEnv and cannot be passed.")
+        self._n_stairs = int(n_stairs)
+        self._height_range = _check_range("height_range", height_range, allow_zero=True)
+        self._length_range = _check_range("length_range", length_range, allow_zero=False)
+        self._success_stairs = int(success_stairs)
+        self._alive_bonus = float(alive_bonus)
+        camera = STAIRS_CAMERA_CONFIG if default_camera_config is None else default_camera_config
+        super().__init__(
+            forward_reward_weight=forward_reward_weight,
+            ctrl_cost_weight=ctrl_cost_weight,
+            healthy_z_range=healthy_z_range,
+            default_camera_config=camera,
+            exclude_current_positions_from_observation=True,
+            **kwargs,
+        )
+        utils.EzPickle.__init__(
+            self,
+            n_stairs=n_stairs,
+            height_range=height_range,
+            length_range=length_range,
+            success_stairs=success_stairs,
+            forward_reward_weight=forward_reward_weight,
+            ctrl_cost_weight=ctrl_cost_weight,
+            alive_bonus=alive_bonus,
+            healthy_z_range=healthy_z_range,
+            default_camera_config=default_camera_config,
+            **kwargs,
+        )
+        obs_size = _PROPRIO_SIZE + len(TERRAIN_OFFSETS)
+        self.observation_space = Box(low=-np.inf, high=np.inf, shape=(obs_size,), dtype=np.float64)
+        self.observation_structure = {"torso_height": 1, "qpos": 7, "qvel": 9, "terrain_heights": len(TERRAIN_OFFSETS)}
+        self.context_features, self.context_grid = _context_indices(
+            self._height_range, self._length_range, self._reset_noise_scale + 1e-3
+        )
+        self._init_stair_handles()
+        self._foot_geoms = np.array([self.model.geom("foot_geom").id, self.model.geom("foot_left_geom").id])
+        self._monitor = InstabilityMonitor(self.data)
+        self._x_start = 0.0
+        # a valid layout before the first reset: mid-range stairs
+        self._apply_layout(
+            np.full(self._n_stairs, np.mean(self._height_range)), np.full(self._n_stairs, np.mean(self._length_range))
+        )
+        mujoco.mj_forward(self.model, self.data)
+        self._last_obs = self._get_obs()
+
+    # ----------------------------------------------------------------------------------------- model
+    def _build_spec(self) -> mujoco.MjSpec:
+        """
+        Gymnasium's walker model plus one static body per stair and one for the landing.
+
+        Each body holds a single box geom at its origin, so moving/resizing a stair only needs the body
+        position, the geom size and the bounding volumes (see :meth:`_apply_layout`). The boxes reach
+        down to the floor. They collide with the walker (conaffinity=1) but not with each other or the
+        floor (contype=0; MuJoCo also skips pairs of world-fixed bodies).
+        """
+        spec = mujoco.MjSpec.from_file(self.fullpath)
+        mid_h, mid_l = np.mean(self._height_range), np.mean(self._length_range)
+        for i in range(self._n_stairs + 1):
+            name = "landing" if i == self._n_stairs else f"stair_{i}"
+            top = mid_h * min(i + 1, self._n_stairs)
+            body = spec.worldbody.add_body(name=name, pos=[FIRST_STAIR_X + (i + 0.5) * mid_l, 0.0, top / 2])
+            shade = 0.55 + 0.15 * (i % 2)
+            body.add_geom(
+                name=f"{name}_geom",
+                type=mujoco.mjtGeom.mjGEOM_BOX,
+                size=[mid_l / 2, STAIR_HALF_WIDTH, top / 2],
+                contype=0,
+                conaffinity=1,
+                condim=3,
+                friction=[0.9, 0.1, 0.1],
+                rgba=[shade, shade, 0.75, 1.0],
+            )
+        return spec
+
+    def _initialize_simulation(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
+        """Compile the walker-plus-stairs model once (called by ``MujocoEnv.__init__``)."""
+        model = self._build_spec().compile()
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
+        model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
+        return model, mujoco.MjData(model)
+
+    def _init_stair_handles(self) -> None:
+        names = [f"stair_{i}" for i in range(self._n_stairs)] + ["landing"]
+        self._stair_bodies = np.array([self.model.body(n).id for n in names])
+        self._stair_geoms = np.array([self.model.geom(f"{n}_geom").id for n in names])
+        self._stair_bvh = self.model.body_bvhadr[self._stair_bodies]
+        assert (self._stair_bvh >= 0).all() and (self.model.body_bvhnum[self._stair_bodies] == 1).all()
+
+    def _apply_layout(self, heights: np.ndarray, lengths: np.ndarray) -> None:
+        """
+        Move and resize the stair boxes in place (no recompilation) and rebuild the height lookup.
+
+        Collision detection uses the bounding sphere (``geom_rbound``), the geom's box (``geom_aabb``)
+        and the body's bounding-volume tree (``bvh_aabb``), all computed at compile time, so all three
+        follow the new sizes; the caller runs ``mj_forward`` afterwards.
+
+        :param heights: rise of each stair (metres)
+        :param lengths: tread length of each stair (metres)
+        """
+        starts = FIRST_STAIR_X + np.concatenate(([0.0], np.cumsum(lengths)[:-1]))
+        tops = np.cumsum(heights)
+        landing_start = starts[-1] + lengths[-1]
+        x0 = np.append(starts, landing_start)
+        length = np.append(lengths, LANDING_LENGTH)
+        top = np.append(tops, tops[-1])
+        half = np.column_stack((length / 2, np.full(len(length), STAIR_HALF_WIDTH), np.maximum(top / 2, 1e-4)))
+        m = self.model
+        m.body_pos[self._stair_bodies] = np.column_stack((x0 + half[:, 0], np.zeros(len(x0)), half[:, 2]))
+        m.geom_size[self._stair_geoms] = half
+        m.geom_rbound[self._stair_geoms] = np.linalg.norm(half, axis=1)
+        m.geom_aabb[self._stair_geoms, :3] = 0.0
+        m.geom_aabb[self._stair_geoms, 3:] = half
+        m.bvh_aabb[self._stair_bvh, :3] = 0.0
+        m.bvh_aabb[self._stair_bvh, 3:] = half
+        self._stair_heights, self._stair_lengths, self._stair_starts = heights.copy(), lengths.copy(), starts
+        # terrain(x) = values[searchsorted(edges, x, side="right")]: floor, each stair top, floor past the landing
+        self._edges = np.append(starts, landing_start + LANDING_LENGTH)
+        self._edge_values = np.concatenate(([0.0], tops, [0.0]))
+
+    # ------------------------------------------------------------------------------------- properties
+    @property
+    def stair_heights(self) -> np.ndarray:
+        """Rise of each stair in the current episode (metres, a copy)."""
+        return self._stair_heights.copy()
+
+    @property
+    def stair_lengths(self) -> np.ndarray:
+        """Tread length of each stair in the current episode (metres, a copy)."""
+        return self._stair_lengths.copy()
+
+    @property
+    def stair_starts(self) -> np.ndarray:
+        """x of each stair's front edge in the current episode (metres, a copy)."""
+        return self._stair_starts.copy()
+
+    def terrain_height(self, x: np.ndarray | float) -> np.ndarray:
+        """
+        Height of the terrain surface (floor, stair top or landing) at world x, from the layout.
+
+        :param x: world x coordinate(s) in metres
+        :return: terrain height(s) in metres
+        """
+        return self._edge_values[np.searchsorted(self._edges, x, side="right")]
+
+    def stairs_climbed(self) -> int:
+        """Number of stairs whose front edge both feet (capsule centres) have passed."""
+        rear_foot_x = self.data.geom_xpos[self._foot_geoms, 0].min()
+        return int(min(np.searchsorted(self._stair_starts, rear_foot_x, side="right"), self._n_stairs))
+
+    # ------------------------------------------------------------------------------------ observation
+    def _get_obs(self) -> np.ndarray:
+        qpos, qvel = self.data.qpos, self.data.qvel
+        x = qpos[0]
+        heights = self.terrain_height(np.concatenate(((x,), x + TERRAIN_OFFSETS)))
+        ground = heights[0]
+        return np.concatenate(((qpos[1] - ground,), qpos[2:9], np.clip(qvel[:9], -10.0, 10.0), heights[1:] - ground))
+
+    @property
+    def is_healthy(self) -> bool:
+        """Torso height above the lower nearby stair and torso angle within their ranges."""
+        x, z, angle = self.data.qpos[0:3]
+        z_rel = z - float(self.terrain_height(x - HEALTH_LOOKBACK))
+        min_z, max_z = self._healthy_z_range
+        min_a, max_a = self._healthy_angle_range
+        return bool(min_z < z_rel < max_z and min_a < angle < max_a)
+
+    # ------------------------------------------------------------------------------------------- step
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """
+        Advance the simulation by one control step (``frame_skip`` physics steps).
+
+        :param action: 6 torques in [-1, 1]; wrong shape or non-finite entries raise ``ValueError``
+        :return: observation, reward, terminated, truncated (always False: ``TimeLimit`` truncates), info
+        """
+        ctrl = validate_action(action, self.action_space)
+        x_before = self.data.qpos[0]
+        self._step_mujoco_simulation(ctrl, self.frame_skip)
+        if self._monitor.check():
+            return self._last_obs.copy(), 0.0, True, False, {"is_success": False, "physics_unstable": True}
+        x_after = self.data.qpos[0]
+        x_velocity = (x_after - x_before) / self.dt
+        terms = {
+            "reward_forward": float(self._forward_reward_weight * x_velocity),
+            "reward_ctrl": -self._ctrl_cost_weight * float(np.linalg.norm(ctrl)),
+            "reward_alive": self._alive_bonus,
+        }
+        obs = self._get_obs()
+        self._last_obs = obs
+        terminated = self._terminate_when_unhealthy and not self.is_healthy
+        info = {**self._state_info(), "x_velocity": float(x_velocity), **terms, "physics_unstable": False}
+        if self.render_mode == "human":
+            self.render()
+        return obs, float(sum(terms.values())), bool(terminated), False, info
+
+    def _state_info(self) -> dict[str, Any]:
+        climbed = self.stairs_climbed()
+        return {
+            "x_position": float(self.data.qpos[0]),
+            "forward_progress": float(self.data.qpos[0] - self._x_start),
+            "stairs_climbed": climbed,
+            "is_success": climbed >= self._success_stairs,
+        }
+
+    # ------------------------------------------------------------------------------------------ reset
+    def _sample_layout(self) -> tuple[np.ndarray, np.ndarray]:
+        heights = self.np_random.uniform(*self._height_range, size=self._n_stairs)
+        lengths = self.np_random.uniform(*self._length_range, size=self._n_stairs)
+        return heights, lengths
+
+    def reset_model(self) -> np.ndarray:
+        """Draw and install a new staircase, then apply Walker2d's reset noise to the robot."""
+        self._apply_layout(*self._sample_layout())
+        super().reset_model()  # noise + set_state, whose mj_forward also places the moved stairs
+        self._x_start = float(self.data.qpos[0])
+        self._monitor.reset()
+        self._last_obs = self._get_obs()
+        return self._last_obs.copy()
+
+    def _get_reset_info(self) -> dict[str, Any]:
+        return {**self._state_info(), "physics_unstable": False}

@@ -1,0 +1,318 @@
+"""Contexts: a partition of the initial-state distribution and the restriction of a VecEnv to it.
+
+Paper, Section 4.2 and Appendix C: initial states are sampled from the task and clustered with k-means;
+context omega_i is the Voronoi cell of centre c_i, ``omega_i = argmin_i ||c_i - s_0||^2``, and rho(omega_i) is
+the probability of that cell. Each VecEnv slot then only starts episodes in its own context (rejection
+sampling on reset), which is the context-restricted MDP M_omega of Section 4.1.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from sklearn.cluster import KMeans
+from sklearn.preprocessing import StandardScaler
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
+
+Observations = np.ndarray | dict[str, np.ndarray]
+# None (whole flattened observation), observation indices, Dict keys, or a callable observations -> features
+FeatureSpec = None | Sequence[int] | Sequence[str] | Callable[[Observations], np.ndarray]
+
+
+def flatten_observations(observations: Observations, observation_space: spaces.Space) -> np.ndarray:
+    """
+    Flatten a batch of observations to shape (n, d), Dict entries concatenated in the space's key order.
+
+    :param observations: batch of observations (an array, or a dict of arrays for a Dict space)
+    :param observation_space: the environment's observation space
+    :return: float64 array of shape (n, d)
+    """
+    if isinstance(observation_space, spaces.Dict):
+        parts = [np.asarray(observations[key]) for key in observation_space.spaces]
+        n = len(parts[0])
+        return np.concatenate([part.reshape(n, -1) for part in parts], axis=1).astype(np.float64)
+    observations = np.asarray(observations)
+    return observations.reshape(len(observations), -1).astype(np.float64)
+
+
+def select_features(observations: Observations, observation_space: spaces.Space, features: FeatureSpec) -> np.ndarray:
+    """
+    The features a partition clusters on, shape (n, d).
+
+    :param observations: batch of observations
+    :param observation_space: the environment's observation space
+    :param features: see :data:`FeatureSpec`
+    :return: float64 array of shape (n, d)
+    """
+    if features is None:
+        return flatten_observations(observations, observation_space)
+    if callable(features):
+        selected = np.asarray(features(observations), dtype=np.float64)
+        return selected.reshape(len(selected), -1)
+    features = list(features)
+    if all(isinstance(key, str) for key in features):
+        if not isinstance(observation_space, spaces.Dict):
+            raise ValueError(f"Feature keys {features} need a Dict observation space, got {observation_space}")
+        unknown = [key for key in features if key not in observation_space.spaces]
+        if unknown:
+            raise ValueError(f"Unknown observation keys {unknown}; expected some of {list(observation_space.spaces)}")
+        sub_space = spaces.Dict({key: observation_space.spaces[key] for key in features})
+        return flatten_observations({key: observations[key] for key in features}, sub_space)
+    flat = flatten_observations(observations, observation_space)
+    indices = np.asarray(features, dtype=int)
+    if indices.size == 0 or indices.min() < -flat.shape[1] or indices.max() >= flat.shape[1]:
+        raise ValueError(f"Feature indices {features} are out of range for observations of size {flat.shape[1]}")
+    return flat[:, indices]
+
+
+class ContextPartition:
+    """
+    A partition of initial states into ``n_contexts`` contexts, with the context weights rho.
+
+    Subclasses implement :meth:`assign_features`. Calling the partition on a batch of observations returns
+    their context ids.
+
+    :param observation_space: the environment's observation space
+    :param n_contexts: number of contexts
+    :param features: what to cluster on or assign from, see :data:`FeatureSpec`
+    """
+
+    def __init__(self, observation_space: spaces.Space, n_contexts: int, features: FeatureSpec = None) -> None:
+        if n_contexts < 1:
+            raise ValueError(f"n_contexts must be >= 1, got {n_contexts}")
+        self.observation_space = observation_space
+        self.n_contexts = n_contexts
+        self.features = features
+        self.weights = np.full(n_contexts, 1.0 / n_contexts)
+
+    def assign_features(self, features: np.ndarray) -> np.ndarray:
+        """Context ids (int array of shape (n,)) of a batch of feature rows."""
+        raise NotImplementedError
+
+    def __call__(self, observations: Observations) -> np.ndarray:
+        """Context ids of a batch of observations."""
+        return self.assign_features(select_features(observations, self.observation_space, self.features))
+
+    def fit(self, initial_observations: Observations) -> ContextPartition:
+        """
+        Estimate rho(omega_i) as the frequency of each context among sampled initial observations.
+
+        :param initial_observations: batch of initial observations
+        :return: self
+        """
+        ids = self(initial_observations)
+        counts = np.bincount(ids, minlength=self.n_contexts)
+        if len(counts) > self.n_contexts or ids.min() < 0:
+            raise ValueError(f"The partition returned context ids outside [0, {self.n_contexts})")
+        empty = np.flatnonzero(counts == 0)
+        if empty.size:
+            raise ValueError(
+                f"Context(s) {empty.tolist()} received none of the {len(ids)} sampled initial states: "
+                "their cells cannot be reached; use fewer contexts or another partition"
+            )
+        self.weights = counts / counts.sum()
+        return self
+
+
+class KMeansPartition(ContextPartition):
+    """
+    k-means partition of standardized features (paper, Appendix C), fitted with scikit-learn.
+
+    :param observation_space: the environment's observation space
+    :param n_contexts: number of clusters k
+    :param features: what to cluster on, see :data:`FeatureSpec`
+    :param seed: random state of k-means, for reproducible partitions
+    """
+
+    def __init__(
+        self, observation_space: spaces.Space, n_contexts: int, features: FeatureSpec = None, seed: int | None = None
+    ) -> None:
+        super().__init__(observation_space, n_contexts, features)
+        self.seed = seed
+        self.scaler = StandardScaler()
+        self.kmeans = KMeans(n_clusters=n_contexts, n_init=10, random_state=seed)
+
+    def fit(self, initial_observations: Observations) -> KMeansPartition:
+        features = select_features(initial_observations, self.observation_space, self.features)
+        n_distinct = len(np.unique(features, axis=0))
+        if self.n_contexts > n_distinct:
+            raise ValueError(
+                f"n_contexts={self.n_contexts} is more than the {n_distinct} distinct initial states sampled; "
+                f"expected at most {n_distinct} contexts (or features that vary more)"
+            )
+        self.kmeans.fit(self.scaler.fit_transform(features))
+        return super().fit(initial_observations)
+
+    @property
+    def centers(self) -> np.ndarray:
+        """Cluster centres c_i in (unstandardized) feature space."""
+        return self.scaler.inverse_transform(self.kmeans.cluster_centers_)
+
+    def assign_features(self, features: np.ndarray) -> np.ndarray:
+        return self.kmeans.predict(self.scaler.transform(features)).astype(int)
+
+
+class GridPartition(ContextPartition):
+    """
+    Manual grid partition (paper, Appendix C): split each chosen axis of stochasticity at a threshold.
+
+    With axes ``((i0, t0), (i1, t1))`` a state's context is ``[obs[i0] > t0] + 2 * [obs[i1] > t1]``, a 2 x 2 grid.
+
+    :param observation_space: the environment's observation space
+    :param axes: (flattened observation index, split value) pairs
+    """
+
+    def __init__(self, observation_space: spaces.Space, axes: Sequence[tuple[int, float]]) -> None:
+        if len(axes) < 1:
+            raise ValueError("GridPartition needs at least one (index, split value) axis")
+        self.axes = [(int(index), float(split)) for index, split in axes]
+        super().__init__(observation_space, 2 ** len(self.axes), [index for index, _ in self.axes])
+
+    def assign_features(self, features: np.ndarray) -> np.ndarray:
+        splits = np.array([split for _, split in self.axes])
+        bits = (features > splits).astype(int)
+        return bits @ (2 ** np.arange(len(self.axes)))
+
+
+class FunctionPartition(ContextPartition):
+    """
+    A user-given partition: a callable from a batch of observations to context ids.
+
+    :param observation_space: the environment's observation space
+    :param n_contexts: number of contexts the callable returns ids for
+    :param assign: callable observations -> int array of context ids in ``[0, n_contexts)``
+    """
+
+    def __init__(
+        self, observation_space: spaces.Space, n_contexts: int, assign: Callable[[Observations], np.ndarray]
+    ) -> None:
+        super().__init__(observation_space, n_contexts)
+        self.assign = assign
+
+    def __call__(self, observations: Observations) -> np.ndarray:
+        return np.asarray(self.assign(observations), dtype=int).reshape(-1)
+
+
+def sample_initial_observations(venv: VecEnv, n_samples: int) -> Observations:
+    """
+    Draw ``n_samples`` initial observations by resetting the VecEnv's sub-environments.
+
+    The resets go through ``env_method`` so they reach the raw environments below any observation
+    normalization, which is where contexts are defined.
+
+    :param venv: the (unrestricted) vectorized environment
+    :param n_samples: number of initial observations
+    :return: batch of raw initial observations
+    """
+    observations: list[Any] = []
+    while len(observations) < n_samples:
+        observations.extend(obs for obs, _ in venv.env_method("reset"))
+    return stack_observations(observations[:n_samples])
+
+
+def stack_observations(observations: list[Any]) -> Observations:
+    """Stack single observations (arrays or dicts of arrays) into a batch."""
+    if isinstance(observations[0], dict):
+        return {key: np.stack([obs[key] for obs in observations]) for key in observations[0]}
+    return np.stack(observations)
+
+
+class ContextRestrictedVecEnv(VecEnvWrapper):
+    """
+    Ties each slot of a VecEnv to a context: a slot starts episodes only in its context.
+
+    After every reset of a slot, whether by :meth:`reset` or by the VecEnv's automatic reset at the end of an
+    episode, the slot's initial observation is classified; while it lies in another context the slot's
+    environment is reset again (rejection sampling), at most ``max_resets`` times.
+
+    :param venv: the vectorized environment whose slots are restricted
+    :param partition: the context partition
+    :param slot_contexts: context id of each slot
+    :param max_resets: bound on the rejection-sampling tries for one initial state
+    """
+
+    def __init__(
+        self, venv: VecEnv, partition: ContextPartition, slot_contexts: Sequence[int], max_resets: int = 1000
+    ) -> None:
+        super().__init__(venv)
+        if len(slot_contexts) != venv.num_envs:
+            raise ValueError(f"Expected one context per slot ({venv.num_envs}), got {len(slot_contexts)}")
+        self.partition = partition
+        self.slot_contexts = np.asarray(slot_contexts, dtype=int)
+        self.max_resets = max_resets
+
+    def reset(self) -> VecEnvObs:
+        observations = self.venv.reset()
+        return self._restrict(observations, np.ones(self.num_envs, dtype=bool))
+
+    def step_wait(self) -> VecEnvStepReturn:
+        observations, rewards, dones, infos = self.venv.step_wait()
+        return self._restrict(observations, dones), rewards, dones, infos
+
+    def _restrict(self, observations: VecEnvObs, started: np.ndarray) -> VecEnvObs:
+        """Redraw the initial observation of every slot in ``started`` until it lies in the slot's context."""
+        slots = np.flatnonzero(started)
+        if slots.size == 0:
+            return observations
+        wrong = slots[self.partition(_take(observations, slots)) != self.slot_contexts[slots]]
+        for slot in wrong:
+            _put(observations, slot, self._draw_in_context(int(slot)))
+        return observations
+
+    def _draw_in_context(self, slot: int) -> Any:
+        context = self.slot_contexts[slot]
+        for _ in range(self.max_resets):
+            ((observation, _),) = self.venv.env_method("reset", indices=[slot])
+            if self.partition(stack_observations([observation]))[0] == context:
+                return observation
+        raise RuntimeError(
+            f"Could not draw an initial state in context {context} after {self.max_resets} resets of slot {slot} "
+            f"(estimated rho={self.partition.weights[context]:.4g}); the cell is (nearly) unreachable: use fewer "
+            "contexts or another partition"
+        )
+
+
+def _take(observations: VecEnvObs, slots: np.ndarray) -> Observations:
+    if isinstance(observations, dict):
+        return {key: value[slots] for key, value in observations.items()}
+    return observations[slots]
+
+
+def _put(observations: VecEnvObs, slot: int, observation: Any) -> None:
+    if isinstance(observations, dict):
+        for key, value in observations.items():
+            value[slot] = observation[key]
+    else:
+        observations[slot] = observation
+
+
+def restrict_to_contexts(venv: VecEnv, partition: ContextPartition, slot_contexts: Sequence[int]) -> VecEnv:
+    """
+    Restrict the innermost VecEnv of a wrapper chain to contexts, keeping the wrappers above it.
+
+    The restriction must see raw observations, so under ``VecNormalize`` (as rl-zoo3 hands it) it is inserted
+    below the normalization. An existing restriction is updated in place instead of being stacked.
+
+    :param venv: vectorized environment, possibly wrapped
+    :param partition: the context partition
+    :param slot_contexts: context id of each slot
+    :return: the environment to use (the same wrapper chain)
+    """
+    if isinstance(venv, ContextRestrictedVecEnv):
+        venv.partition, venv.slot_contexts = partition, np.asarray(slot_contexts, dtype=int)
+        return venv
+    if isinstance(venv, VecEnvWrapper):
+        venv.venv = restrict_to_contexts(venv.venv, partition, slot_contexts)
+        return venv
+    return ContextRestrictedVecEnv(venv, partition, slot_contexts)
+
+
+def unrestricted(venv: VecEnv) -> VecEnv:
+    """The innermost VecEnv below any restriction and wrappers (for sampling initial states)."""
+    while isinstance(venv, VecEnvWrapper):
+        venv = venv.venv
+    return venv

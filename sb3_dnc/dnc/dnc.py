@@ -1,0 +1,528 @@
+"""Divide-and-Conquer Reinforcement Learning (Ghosh et al., ICLR 2018) as an SB3 on-policy algorithm."""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable
+from functools import partial
+from typing import Any, ClassVar, TypeVar
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from sb3_contrib.trpo.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, PyTorchObs, Schedule
+from stable_baselines3.common.utils import obs_as_tensor, safe_mean
+from stable_baselines3.common.vec_env import VecEnv
+from torch import nn
+
+from sb3_dnc.dnc.context_logger import ContextLogger
+from sb3_dnc.dnc.contexts import (
+    ContextPartition,
+    FeatureSpec,
+    FunctionPartition,
+    GridPartition,
+    KMeansPartition,
+    restrict_to_contexts,
+    sample_initial_observations,
+    unrestricted,
+)
+from sb3_dnc.dnc.distillation import Distiller, reset_actor
+from sb3_dnc.dnc.ensemble import LocalEnsemble
+from sb3_dnc.dnc.penalized_trpo import PenalizedTRPO, PenaltyCallback
+from sb3_dnc.dnc.penalty import CentralKLPenalty, PairwiseKLPenalty, pairwise_kl_matrix
+from sb3_dnc.dnc.variants import get_variant
+
+SelfDnC = TypeVar("SelfDnC", bound="DnC")
+
+PAPER_NET_ARCH = [150, 100, 50]  # Appendix A: mean network with hidden layers 150, 100, 50
+PartitionSpec = None | str | ContextPartition | Callable[[Any], np.ndarray]
+
+
+class DnC(OnPolicyAlgorithm):
+    """
+    Divide-and-Conquer Reinforcement Learning (DnC).
+
+    Paper: https://arxiv.org/abs/1711.09874 (Ghosh, Singh, Rajeswaran, Kumar, Levine, ICLR 2018)
+
+    The initial states are partitioned into contexts; one TRPO learner per context collects its own
+    trajectories and optimizes its local policy with a KL penalty towards the other local policies (Eq. 5);
+    every ``distillation_period`` iterations the local policies are distilled into the central policy (Eq. 6)
+    and the local actors are reset to it. ``predict`` acts with the central policy, which needs no context.
+
+    ``DnC("Picking-v0")`` (an env id, or an Env, as the only positional argument) is the same as
+    ``DnC("MlpPolicy", "Picking-v0")``.
+
+    :param policy: the policy model (MlpPolicy, MultiInputPolicy, CnnPolicy), or the env when given alone
+    :param env: the environment: an id or an Env with a spec (DnC makes ``n_contexts * n_envs_per_context``
+        copies), or a VecEnv whose ``n_envs`` is a multiple of ``n_contexts`` (slots are tied to contexts in
+        consecutive blocks), possibly under VecNormalize
+    :param n_contexts: number of contexts (local policies)
+    :param penalty: the penalty coefficient alpha (>= 0)
+    :param distillation_period: R, iterations between distillations (and resets) of the local policies
+    :param variant: "dnc", "centralized", "distral", "unconstrained" or "no_distillation" (paper, Section 5)
+    :param partition: None for k-means on ``context_features``; "grid" for the manual 2 x 2 grid the env declares
+        (``context_grid``); a :class:`ContextPartition`; or a callable from observations to context ids
+    :param context_features: what k-means clusters on: "auto" (the env's declared ``context_features`` if it has
+        them, else the whole observation), None (whole flattened observation), observation indices, Dict keys,
+        or a callable on observations
+    :param n_partition_samples: initial states sampled to fit the partition and estimate rho
+    :param n_envs_per_context: slots per context when DnC makes the VecEnv
+    :param max_context_resets: bound on rejection-sampling resets for one initial state in a context
+    :param learning_rate: learning rate of the local critics (Adam), can be a schedule
+    :param n_steps: steps per slot per iteration (a context's batch is ``n_steps * n_envs_per_context``)
+    :param batch_size: minibatch size of the critic updates
+    :param gamma: discount factor
+    :param gae_lambda: GAE lambda
+    :param target_kl: the TRPO step size D_KL of every local policy, on its own states
+    :param cg_max_steps: conjugate-gradient iterations
+    :param cg_damping: damping of the Fisher-vector products
+    :param line_search_shrinking_factor: backtracking factor of the line search
+    :param line_search_max_iter: line-search iterations
+    :param n_critic_updates: critic epochs per iteration
+    :param normalize_advantage: normalize advantages per context
+    :param sub_sampling_factor: sub-sample each context's batch in the TRPO step
+    :param distillation_lr: Adam learning rate of the distillation
+    :param distillation_batch_size: minibatch size of the distillation
+    :param distillation_epochs: epochs over the recorded states per distillation
+    :param distillation_history: how many recent iterations of states per context the distillation uses
+    :param distillation_loss: "kl" (analytic KL(pi_i || pi_c)) or "nll" (negative log-likelihood of actions)
+    :param stats_window_size: episodes averaged in the rollout statistics
+    :param tensorboard_log: TensorBoard log folder (None: no TensorBoard)
+    :param policy_kwargs: policy arguments; the default net_arch is (150, 100, 50) for actor and critic
+    :param verbose: 0 no output, 1 info, 2 debug
+    :param seed: seed of the random generators (also of k-means and of the made environments)
+    :param device: torch device
+    :param _init_setup_model: build the networks at construction
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
+        "MlpPolicy": MlpPolicy,
+        "CnnPolicy": CnnPolicy,
+        "MultiInputPolicy": MultiInputPolicy,
+    }
+    policy: ActorCriticPolicy
+
+    def __init__(
+        self,
+        policy: str | type[ActorCriticPolicy] | GymEnv = "MlpPolicy",
+        env: GymEnv | str | None = None,
+        n_contexts: int = 4,
+        penalty: float = 0.1,
+        distillation_period: int = 100,
+        variant: str = "dnc",
+        partition: PartitionSpec = None,
+        context_features: FeatureSpec | str = "auto",
+        n_partition_samples: int = 10_000,
+        n_envs_per_context: int = 1,
+        max_context_resets: int = 1000,
+        learning_rate: float | Schedule = 1e-3,
+        n_steps: int = 2048,
+        batch_size: int = 128,
+        gamma: float = 0.99,
+        gae_lambda: float = 0.95,
+        target_kl: float = 0.01,
+        cg_max_steps: int = 15,
+        cg_damping: float = 0.1,
+        line_search_shrinking_factor: float = 0.8,
+        line_search_max_iter: int = 10,
+        n_critic_updates: int = 10,
+        normalize_advantage: bool = True,
+        sub_sampling_factor: int = 1,
+        distillation_lr: float = 1e-3,
+        distillation_batch_size: int = 1000,
+        distillation_epochs: int = 30,
+        distillation_history: int = 5,
+        distillation_loss: str = "kl",
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ) -> None:
+        _check_hyperparameters(n_contexts, penalty, distillation_period, n_envs_per_context, n_partition_samples)
+        get_variant(variant)
+        if env is None and not _is_policy(policy, self.policy_aliases):
+            policy, env = None, policy  # DnC(env): the policy follows the observation space
+        env = _make_context_env(env, n_contexts * n_envs_per_context, seed) if env is not None else None
+        if policy is None:
+            policy = "MultiInputPolicy" if isinstance(env.observation_space, spaces.Dict) else "MlpPolicy"
+        policy_kwargs = dict(policy_kwargs or {})
+        policy_kwargs.setdefault("net_arch", dict(pi=list(PAPER_NET_ARCH), vf=list(PAPER_NET_ARCH)))
+        super().__init__(
+            policy,
+            env,
+            learning_rate=learning_rate,
+            n_steps=n_steps,
+            gamma=gamma,
+            gae_lambda=gae_lambda,
+            ent_coef=0.0,
+            vf_coef=0.0,
+            max_grad_norm=0.0,
+            use_sde=False,
+            sde_sample_freq=-1,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            policy_kwargs=policy_kwargs,
+            verbose=verbose,
+            device=device,
+            seed=seed,
+            _init_setup_model=False,
+        )
+        self.n_contexts = n_contexts
+        self.penalty = penalty
+        self.distillation_period = distillation_period
+        self.variant = variant
+        self.partition_spec = partition
+        self.context_features = context_features
+        self.n_partition_samples = n_partition_samples
+        self.n_envs_per_context = n_envs_per_context
+        self.max_context_resets = max_context_resets
+        self.batch_size = batch_size
+        self.target_kl = target_kl
+        self.cg_max_steps = cg_max_steps
+        self.cg_damping = cg_damping
+        self.line_search_shrinking_factor = line_search_shrinking_factor
+        self.line_search_max_iter = line_search_max_iter
+        self.n_critic_updates = n_critic_updates
+        self.normalize_advantage = normalize_advantage
+        self.sub_sampling_factor = sub_sampling_factor
+        self.distillation_lr = distillation_lr
+        self.distillation_batch_size = distillation_batch_size
+        self.distillation_epochs = distillation_epochs
+        self.distillation_history = distillation_history
+        self.distillation_loss = distillation_loss
+        self.partition: ContextPartition | None = None
+        self.n_distillations = 0
+        if _init_setup_model:
+            self._setup_model()
+
+    # ------------------------------------------------------------------ set-up
+
+    def _setup_model(self) -> None:
+        self._setup_lr_schedule()
+        self.set_random_seed(self.seed)
+        if self.env is not None:
+            self._check_env(self.env)
+            if self.partition is None:
+                self.partition = self._fit_partition(self.env)
+            self.env = restrict_to_contexts(self.env, self.partition, self._slot_contexts(self.env.num_envs))
+        elif self.partition is None:
+            raise ValueError("DnC needs an environment to partition its initial states (got env=None)")
+        self.policy = self.policy_class(
+            self.observation_space, self.action_space, self.lr_schedule, **self.policy_kwargs
+        ).to(self.device)
+        self.policy.set_training_mode(False)
+        self.learners = [self._make_learner() for _ in range(self.n_contexts)]
+        self.local_policies = nn.ModuleList([learner.policy for learner in self.learners])
+        for local in self.local_policies:
+            reset_actor(local, self.policy)  # Algorithm 1: pi_i = pi_c
+        self.distiller = Distiller(
+            self.policy,
+            learning_rate=self.distillation_lr,
+            batch_size=self.distillation_batch_size,
+            n_epochs=self.distillation_epochs,
+            history=self.distillation_history,
+            loss=self.distillation_loss,
+        )
+        self.rollout_buffer = None  # type: ignore[assignment]  # each learner holds its context's buffer
+
+    def _check_env(self, env: VecEnv) -> None:
+        if not isinstance(self.observation_space, spaces.Box | spaces.Dict):
+            raise ValueError(f"DnC supports Box and Dict observation spaces, got {self.observation_space}")
+        if not isinstance(self.action_space, spaces.Box | spaces.Discrete):
+            raise ValueError(f"DnC supports Box and Discrete action spaces, got {self.action_space}")
+        if env.num_envs % self.n_contexts != 0:
+            raise ValueError(
+                f"The VecEnv has n_envs={env.num_envs}, which is not a multiple of n_contexts={self.n_contexts}: "
+                "DnC ties an equal number of slots to every context"
+            )
+        self.n_envs_per_context = env.num_envs // self.n_contexts
+
+    def _slot_contexts(self, num_envs: int) -> np.ndarray:
+        return np.arange(num_envs) // (num_envs // self.n_contexts)
+
+    def _fit_partition(self, env: VecEnv) -> ContextPartition:
+        """Build the partition from ``partition_spec`` and fit it (and rho) on sampled initial states."""
+        raw_env = unrestricted(env)
+        spec = self.partition_spec
+        if spec is None:
+            partition = KMeansPartition(self.observation_space, self.n_contexts, self._features(raw_env), self.seed)
+        elif isinstance(spec, str):
+            if spec != "grid":
+                raise ValueError(f"Unknown partition {spec!r}; expected None, 'grid', a ContextPartition or a callable")
+            partition = GridPartition(self.observation_space, self._declared(raw_env, "context_grid"))
+        elif isinstance(spec, ContextPartition):
+            partition = spec
+        elif callable(spec):
+            partition = FunctionPartition(self.observation_space, self.n_contexts, spec)
+        else:
+            raise ValueError(f"partition must be None, 'grid', a ContextPartition or a callable, got {spec!r}")
+        if partition.n_contexts != self.n_contexts:
+            raise ValueError(f"The partition has {partition.n_contexts} contexts but n_contexts={self.n_contexts}")
+        return partition.fit(sample_initial_observations(raw_env, self.n_partition_samples))
+
+    def _features(self, raw_env: VecEnv) -> FeatureSpec:
+        if isinstance(self.context_features, str) and self.context_features == "auto":
+            return self._declared(raw_env, "context_features", required=False)
+        return self.context_features
+
+    @staticmethod
+    def _declared(raw_env: VecEnv, name: str, required: bool = True) -> Any:
+        """An attribute the task declares on its unwrapped env (``context_features``, ``context_grid``)."""
+        try:
+            return raw_env.get_attr(name, indices=[0])[0]
+        except AttributeError:
+            if required:
+                raise ValueError(f"partition='grid' needs the env to declare `{name}`, which it does not") from None
+            return None
+
+    def _make_learner(self) -> PenalizedTRPO:
+        learner = PenalizedTRPO(
+            self.policy_class,
+            env=None,
+            learning_rate=self.learning_rate,
+            n_steps=self.n_steps,
+            batch_size=self.batch_size,
+            gamma=self.gamma,
+            gae_lambda=self.gae_lambda,
+            cg_max_steps=self.cg_max_steps,
+            cg_damping=self.cg_damping,
+            line_search_shrinking_factor=self.line_search_shrinking_factor,
+            line_search_max_iter=self.line_search_max_iter,
+            n_critic_updates=self.n_critic_updates,
+            normalize_advantage=self.normalize_advantage,
+            target_kl=self.target_kl,
+            sub_sampling_factor=self.sub_sampling_factor,
+            stats_window_size=self._stats_window_size,
+            policy_kwargs=self.policy_kwargs,
+            device=self.device,
+            _init_setup_model=False,
+        )
+        learner.observation_space, learner.action_space = self.observation_space, self.action_space
+        learner.n_envs = self.n_envs_per_context
+        learner._setup_model()
+        learner.ep_info_buffer = deque(maxlen=self._stats_window_size)
+        learner.ep_success_buffer = deque(maxlen=self._stats_window_size)
+        return learner
+
+    def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
+        super().set_env(env, force_reset)
+        self._check_env(self.env)
+        self.env = restrict_to_contexts(self.env, self.partition, self._slot_contexts(self.env.num_envs))
+
+    def _setup_learn(self, total_timesteps: int, callback: MaybeCallback = None, reset_num_timesteps: bool = True,
+                     tb_log_name: str = "run", progress_bar: bool = False) -> tuple[int, BaseCallback]:
+        result = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+        for i, learner in enumerate(self.learners):
+            learner.set_logger(ContextLogger(self.logger, f"context_{i}"))
+            if reset_num_timesteps:
+                learner.ep_info_buffer.clear()
+                learner.ep_success_buffer.clear()
+        return result
+
+    # ---------------------------------------------------------------- rollouts
+
+    def _context_slices(self) -> list[slice]:
+        k = self.n_envs_per_context
+        return [slice(i * k, (i + 1) * k) for i in range(self.n_contexts)]
+
+    def collect_rollouts(self, env: VecEnv, callback: BaseCallback, rollout_buffer: Any, n_rollout_steps: int) -> bool:
+        """
+        One pass over the VecEnv per step fills every context's buffer: each block of slots acts with its
+        context's local policy (one batched forward per context).
+
+        ``rollout_buffer`` is unused: each learner holds the buffer of its context.
+        """
+        assert self._last_obs is not None, "No previous observation was provided"
+        slices = self._context_slices()
+        for learner in self.learners:
+            learner.policy.set_training_mode(False)
+            learner.rollout_buffer.reset()
+        callback.on_rollout_start()
+        for _ in range(n_rollout_steps):
+            with th.no_grad():
+                outputs = [learner.policy(self._obs_tensor(self._last_obs, s)) for learner, s in zip(self.learners, slices)]
+            actions = np.concatenate([actions.cpu().numpy() for actions, _, _ in outputs])
+            new_obs, rewards, dones, infos = env.step(self._env_actions(actions))
+            self.num_timesteps += env.num_envs
+            callback.update_locals(locals())
+            if not callback.on_step():
+                return False
+            self._update_info_buffer(infos, dones)
+            for (_, values, log_probs), learner, s in zip(outputs, self.learners, slices):
+                learner._update_info_buffer(infos[s], dones[s])
+                context_rewards = self._bootstrap_truncated(learner, rewards[s], dones[s], infos[s])
+                learner.rollout_buffer.add(
+                    _slice(self._last_obs, s), actions[s], context_rewards, self._last_episode_starts[s], values, log_probs
+                )
+            self._last_obs, self._last_episode_starts = new_obs, dones
+        with th.no_grad():
+            for learner, s in zip(self.learners, slices):
+                last_values = learner.policy.predict_values(self._obs_tensor(new_obs, s))
+                learner.rollout_buffer.compute_returns_and_advantage(last_values=last_values, dones=dones[s])
+        callback.update_locals(locals())
+        callback.on_rollout_end()
+        return True
+
+    def _obs_tensor(self, observations: Any, s: slice) -> PyTorchObs:
+        return obs_as_tensor(_slice(observations, s), self.device)
+
+    def _env_actions(self, actions: np.ndarray) -> np.ndarray:
+        if not isinstance(self.action_space, spaces.Box):
+            return actions
+        if self.policy.squash_output:
+            return self.policy.unscale_action(actions)
+        return np.clip(actions, self.action_space.low, self.action_space.high)
+
+    def _bootstrap_truncated(self, learner: PenalizedTRPO, rewards: np.ndarray, dones: np.ndarray, infos) -> np.ndarray:
+        """Add gamma * V(terminal state) to the reward of episodes cut by a time limit (as SB3 does)."""
+        rewards = rewards.copy()
+        for idx in np.flatnonzero(dones):
+            terminal = infos[idx].get("terminal_observation")
+            if terminal is not None and infos[idx].get("TimeLimit.truncated", False):
+                with th.no_grad():
+                    value = learner.policy.predict_values(learner.policy.obs_to_tensor(terminal)[0])[0]
+                rewards[idx] += self.gamma * value.item()
+        return rewards
+
+    # ------------------------------------------------------------------ update
+
+    def train(self) -> None:
+        """Update the local policies one after another, then distil (and reset) when due."""
+        batches = [next(learner.rollout_buffer.get(batch_size=None)) for learner in self.learners]
+        states = [batch.observations for batch in batches]
+        for i, learner in enumerate(self.learners):
+            learner._current_progress_remaining = self._current_progress_remaining
+            learner.penalty_fn = self._penalty_callback(i, states)
+            learner.train()
+            learner.penalty_fn = None
+        self._n_updates += 1
+        self._record_divergences(states)
+        schedule = get_variant(self.variant).distillation
+        if schedule != "never":
+            for i, batch in enumerate(batches):
+                self.distiller.add(i, batch.observations, batch.actions)
+        if schedule == "every_iteration" or (schedule == "periodic" and self._n_updates % self.distillation_period == 0):
+            self.distill()
+
+    def _penalty_callback(self, context: int, states: list[PyTorchObs]) -> PenaltyCallback | None:
+        kind = get_variant(self.variant).penalty
+        if kind == "none" or self.penalty == 0:
+            return None
+        if kind == "pairwise":
+            return PairwiseKLPenalty(context, self.local_policies, states, self.partition.weights, self.penalty)
+        return CentralKLPenalty(context, self.policy, states[context], self.partition.weights[context], self.penalty)
+
+    def distill(self) -> dict[str, float]:
+        """
+        Distil the local policies into the central one on the recorded states; reset the local actors to
+        it if the variant does so.
+
+        :return: the distillation statistics (also logged)
+        """
+        stats = self.distiller.distill(list(self.local_policies), self.partition.weights)
+        self.n_distillations += 1
+        if get_variant(self.variant).reset_locals:
+            for local in self.local_policies:
+                reset_actor(local, self.policy)
+        kl_to_central = [stats[f"kl_to_central_{i}"] for i in range(self.n_contexts)]
+        self.logger.record("distillation/loss_before", stats["loss_before"])
+        self.logger.record("distillation/loss_after", stats["loss_after"])
+        self.logger.record("distillation/kl_to_central_mean", float(np.mean(kl_to_central)))
+        self.logger.record("distillation/count", self.n_distillations)
+        for i, kl in enumerate(kl_to_central):
+            self.logger.record(f"context_{i}/kl_to_central", kl)
+        return stats
+
+    def _record_divergences(self, states: list[PyTorchObs]) -> None:
+        if self.n_contexts < 2:
+            return
+        matrix = pairwise_kl_matrix(list(self.local_policies), states)
+        off_diagonal = matrix[~np.eye(self.n_contexts, dtype=bool)]
+        self.logger.record("dnc/pairwise_kl_mean", float(off_diagonal.mean()))
+        self.logger.record("dnc/pairwise_kl_max", float(off_diagonal.max()))
+
+    def dump_logs(self, iteration: int = 0) -> None:
+        for i, learner in enumerate(self.learners):
+            if learner.ep_info_buffer:
+                self.logger.record(f"context_{i}/ep_rew_mean", safe_mean([info["r"] for info in learner.ep_info_buffer]))
+                self.logger.record(f"context_{i}/ep_len_mean", safe_mean([info["l"] for info in learner.ep_info_buffer]))
+            if learner.ep_success_buffer:
+                self.logger.record(f"context_{i}/success_rate", safe_mean(learner.ep_success_buffer))
+            self.logger.record(f"context_{i}/rho", float(self.partition.weights[i]))
+        super().dump_logs(iteration)
+
+    def learn(
+        self: SelfDnC,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 1,
+        tb_log_name: str = "DnC",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfDnC:
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
+
+    # -------------------------------------------------------------- inference
+
+    def local_ensemble(self) -> LocalEnsemble:
+        """The oracle ensemble of the local policies (paper, Appendix D), with SB3's ``predict``."""
+        return LocalEnsemble(list(self.local_policies), self.partition, self.get_vec_normalize_env())
+
+    # ---------------------------------------------------------- save and load
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "learners", "local_policies", "distiller"]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        local_optimizers = [f"local_policies.{i}.optimizer" for i in range(self.n_contexts)]
+        return ["policy", "local_policies", "distiller.optimizer", *local_optimizers], []
+
+
+def _check_hyperparameters(
+    n_contexts: int, penalty: float, distillation_period: int, n_envs_per_context: int, n_partition_samples: int
+) -> None:
+    if not isinstance(n_contexts, int | np.integer) or n_contexts < 1:
+        raise ValueError(f"n_contexts must be an integer >= 1, got {n_contexts!r}")
+    if not np.isfinite(penalty) or penalty < 0:
+        raise ValueError(f"penalty (alpha) must be a finite number >= 0, got {penalty!r}")
+    if distillation_period < 1:
+        raise ValueError(f"distillation_period must be >= 1 iteration, got {distillation_period!r}")
+    if n_envs_per_context < 1:
+        raise ValueError(f"n_envs_per_context must be >= 1, got {n_envs_per_context!r}")
+    if n_partition_samples < n_contexts:
+        raise ValueError(f"n_partition_samples must be >= n_contexts ({n_contexts}), got {n_partition_samples!r}")
+
+
+def _is_policy(policy: Any, aliases: dict[str, type[BasePolicy]]) -> bool:
+    return (isinstance(policy, str) and policy in aliases) or (isinstance(policy, type) and issubclass(policy, BasePolicy))
+
+
+def _make_context_env(env: GymEnv | str, n_envs: int, seed: int | None) -> GymEnv:
+    """Make the VecEnv from an env id or an Env with a spec; other envs are used as given."""
+    if isinstance(env, str):
+        return make_vec_env(env, n_envs=n_envs, seed=seed)
+    if isinstance(env, gym.Env) and env.spec is not None:
+        return make_vec_env(partial(gym.make, env.spec), n_envs=n_envs, seed=seed)
+    return env
+
+
+def _slice(observations: Any, s: slice) -> Any:
+    if isinstance(observations, dict):
+        return {key: value[s] for key, value in observations.items()}
+    return observations[s]
