@@ -127,4 +127,4 @@ class PickingEnv(JacoEnv):
         return {"is_success": False, "box_lifted": lifted, "distance_to_hand": distance}
 
     def _unstable_info(self) -> dict[str, Any]:
-        return {"box_lifted": False, "distance_to_hand": float("nan")}
+        return {"box_lifted": False, "distance_to_hand": float("inf")}
