@@ -9,9 +9,9 @@ from gymnasium.envs.registration import register, registry
 
 # id -> (entry point, max_episode_steps); episode lengths are justified in docs/environments.rst
 TASKS: dict[str, tuple[str, int]] = {
-    "Picking-v0": ("dnc_envs.picking:PickingEnv", 50),
+    "Picking-v0": ("dnc_envs.picking:PickingEnv", 100),
     "Lobbing-v0": ("dnc_envs.lobbing:LobbingEnv", 100),
-    "Catching-v0": ("dnc_envs.catching:CatchingEnv", 50),
+    "Catching-v0": ("dnc_envs.catching:CatchingEnv", 100),
     "AntPosition-v0": ("dnc_envs.ant_position:AntPositionEnv", 500),
     "Stairs-v0": ("dnc_envs.stairs:StairsEnv", 1000),
 }
