@@ -15,7 +15,7 @@ from gymnasium import utils
 from gymnasium.envs.mujoco.ant_v5 import AntEnv
 from gymnasium.spaces import Box
 
-from .validation import InstabilityMonitor, validate_action
+from .validation import ActionChecker, InstabilityMonitor
 
 # A fixed top-down-ish view of the whole goal circle; pass default_camera_config to change it.
 ANT_POSITION_CAMERA_CONFIG: dict[str, Any] = {
@@ -103,6 +103,7 @@ class AntPositionEnv(AntEnv):
         self.observation_structure = {**self.observation_structure, "goal": 2, "goal_relative": 2, "normalized_distance": 1}
         self._goal_site = self.model.site("goal").id
         self._monitor = InstabilityMonitor(self.data)
+        self._check_action = ActionChecker(self.action_space)
         self._last_obs = np.zeros(self.observation_space.shape)
 
     # ----------------------------------------------------------------------------------------- model
@@ -161,7 +162,7 @@ class AntPositionEnv(AntEnv):
         :param action: 8 torques in [-1, 1]; wrong shape or non-finite entries raise ``ValueError``
         :return: observation, reward, terminated, truncated (always False: ``TimeLimit`` truncates), info
         """
-        ctrl = validate_action(action, self.action_space)
+        ctrl = self._check_action(action)
         self._step_mujoco_simulation(ctrl, self.frame_skip)
         if self._monitor.check():
             return self._last_obs.copy(), 0.0, True, False, self._unstable_info()

@@ -8,6 +8,7 @@ recompilation), updating every quantity the collision pipeline precomputed at co
 
 from __future__ import annotations
 
+import bisect
 from typing import Any
 
 import mujoco
@@ -16,7 +17,7 @@ from gymnasium import utils
 from gymnasium.envs.mujoco.walker2d_v5 import Walker2dEnv
 from gymnasium.spaces import Box
 
-from .validation import InstabilityMonitor, validate_action
+from .validation import ActionChecker, InstabilityMonitor
 
 #: x offsets (metres, relative to the torso) of the 25 terrain-height samples: 0.5 m behind to 1 m ahead
 TERRAIN_OFFSETS = np.linspace(-0.5, 1.0, 25)
@@ -38,6 +39,7 @@ STAIRS_CAMERA_CONFIG: dict[str, Any] = {
     "azimuth": 90.0,
 }
 
+_LOOKUP_OFFSETS = np.concatenate(([0.0], TERRAIN_OFFSETS))  # the torso's own x, then the samples
 _PROPRIO_SIZE = 17  # torso height above terrain, 7 angles, 9 clipped velocities
 _HEIGHTS_START = _PROPRIO_SIZE
 
@@ -53,12 +55,12 @@ def _context_indices(
     :param margin: slack for the reset noise on the walker's x position (metres)
     :return: (context_features, context_grid)
     """
-    on_stairs = np.flatnonzero(TERRAIN_OFFSETS > FIRST_STAIR_X + margin)
+    on_stairs = np.flatnonzero(FIRST_STAIR_X + margin < TERRAIN_OFFSETS)
     features = tuple(int(_HEIGHTS_START + k) for k in on_stairs)
     # samples that lie on stair 1, and on stair 2, whatever lengths are drawn
     first = on_stairs[TERRAIN_OFFSETS[on_stairs] < FIRST_STAIR_X + length_range[0] - margin]
     lo2, hi2 = FIRST_STAIR_X + length_range[1] + margin, FIRST_STAIR_X + 2 * length_range[0] - margin
-    second = np.flatnonzero((TERRAIN_OFFSETS > lo2) & (TERRAIN_OFFSETS < hi2))
+    second = np.flatnonzero((lo2 < TERRAIN_OFFSETS) & (hi2 > TERRAIN_OFFSETS))
     k1 = int(first[len(first) // 2]) if len(first) else int(on_stairs[0])
     k2 = int(second[-1]) if len(second) else len(TERRAIN_OFFSETS) - 1  # fallback: the farthest sample
     mid = 0.5 * (height_range[0] + height_range[1])
@@ -168,6 +170,7 @@ class StairsEnv(Walker2dEnv):
         self._init_stair_handles()
         self._foot_geoms = np.array([self.model.geom("foot_geom").id, self.model.geom("foot_left_geom").id])
         self._monitor = InstabilityMonitor(self.data)
+        self._check_action = ActionChecker(self.action_space)
         self._x_start = 0.0
         # a valid layout before the first reset: mid-range stairs
         self._apply_layout(
@@ -179,23 +182,31 @@ class StairsEnv(Walker2dEnv):
     # ----------------------------------------------------------------------------------------- model
     def _build_spec(self) -> mujoco.MjSpec:
         """
-        Gymnasium's walker model plus one static body per stair and one for the landing.
+        Gymnasium's walker model plus one static body holding a box geom per stair and one for the landing.
 
-        Each body holds a single box geom at its origin, so moving/resizing a stair only needs the body
-        position, the geom size and the bounding volumes (see :meth:`_apply_layout`). The boxes reach
-        down to the floor. They collide with the walker (conaffinity=1) but not with each other or the
-        floor (contype=0; MuJoCo also skips pairs of world-fixed bodies).
+        One body rather than one per stair: MuJoCo's per-body work in every RK4 stage made 21 extra bodies
+        cost about 50 us per env step. The body gets an explicit identity inertial frame so that its
+        bounding-volume tree is expressed in world coordinates (see :meth:`_apply_layout`). The boxes reach
+        down to the floor; they collide with the walker (conaffinity=1) but not with each other or the
+        floor (contype=0, and MuJoCo skips pairs within one body or between world-fixed bodies).
         """
         spec = mujoco.MjSpec.from_file(self.fullpath)
+        # walker2d_v5.xml says inertiafromgeom="true", which would override the stair body's explicit
+        # inertial frame; "auto" still derives the walker's inertia from its geoms (it declares none)
+        spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_AUTO
+        body = spec.worldbody.add_body(
+            name="stairs", pos=[0, 0, 0], mass=1.0, ipos=[0, 0, 0], iquat=[1, 0, 0, 0], inertia=[1, 1, 1],
+            explicitinertial=True,
+        )
         mid_h, mid_l = np.mean(self._height_range), np.mean(self._length_range)
         for i in range(self._n_stairs + 1):
             name = "landing" if i == self._n_stairs else f"stair_{i}"
-            top = mid_h * min(i + 1, self._n_stairs)
-            body = spec.worldbody.add_body(name=name, pos=[FIRST_STAIR_X + (i + 0.5) * mid_l, 0.0, top / 2])
+            top = max(mid_h * min(i + 1, self._n_stairs), 1e-3)
             shade = 0.55 + 0.15 * (i % 2)
             body.add_geom(
                 name=f"{name}_geom",
                 type=mujoco.mjtGeom.mjGEOM_BOX,
+                pos=[FIRST_STAIR_X + (i + 0.5) * mid_l, 0.0, top / 2],
                 size=[mid_l / 2, STAIR_HALF_WIDTH, top / 2],
                 contype=0,
                 conaffinity=1,
@@ -213,19 +224,51 @@ class StairsEnv(Walker2dEnv):
         return model, mujoco.MjData(model)
 
     def _init_stair_handles(self) -> None:
+        m = self.model
         names = [f"stair_{i}" for i in range(self._n_stairs)] + ["landing"]
-        self._stair_bodies = np.array([self.model.body(n).id for n in names])
-        self._stair_geoms = np.array([self.model.geom(f"{n}_geom").id for n in names])
-        self._stair_bvh = self.model.body_bvhadr[self._stair_bodies]
-        assert (self._stair_bvh >= 0).all() and (self.model.body_bvhnum[self._stair_bodies] == 1).all()
+        self._stair_geoms = np.array([m.geom(f"{n}_geom").id for n in names])
+        body = m.body("stairs").id
+        # _refit_bvh writes world-frame boxes, valid only if the body's inertial frame is the world frame
+        assert np.allclose(m.body_ipos[body], 0) and np.allclose(m.body_iquat[body], [1, 0, 0, 0])
+        adr, num = m.body_bvhadr[body], m.body_bvhnum[body]
+        self._bvh_nodes = np.arange(adr, adr + num)
+        child = m.bvh_child[adr : adr + num]
+        leaf = child[:, 0] < 0
+        # leaves map to geoms; inner nodes are refitted bottom-up, one tree level at a time
+        self._bvh_leaves = self._bvh_nodes[leaf]
+        self._bvh_leaf_geoms = m.bvh_nodeid[self._bvh_leaves]  # absolute geom ids
+        depth = m.bvh_depth[adr : adr + num]
+        self._bvh_levels = [
+            (self._bvh_nodes[inner], adr + child[inner])
+            for d in range(int(depth.max()), -1, -1)
+            if (inner := (~leaf) & (depth == d)).any()
+        ]
+
+    def _refit_bvh(self, centers: np.ndarray, halves: np.ndarray) -> None:
+        """
+        Recompute the stair body's bounding-volume tree for moved/resized geoms (same tree topology).
+
+        :param centers: geom centres, indexed like the model's geoms of the stair body
+        :param halves: geom half-sizes, same indexing
+        """
+        lo = np.zeros((self.model.nbvh, 3))
+        hi = np.zeros((self.model.nbvh, 3))
+        lo[self._bvh_leaves] = centers[self._bvh_leaf_geoms] - halves[self._bvh_leaf_geoms]
+        hi[self._bvh_leaves] = centers[self._bvh_leaf_geoms] + halves[self._bvh_leaf_geoms]
+        for nodes, children in self._bvh_levels:
+            lo[nodes] = np.minimum(lo[children[:, 0]], lo[children[:, 1]])
+            hi[nodes] = np.maximum(hi[children[:, 0]], hi[children[:, 1]])
+        nodes = self._bvh_nodes
+        self.model.bvh_aabb[nodes, :3] = (lo[nodes] + hi[nodes]) / 2
+        self.model.bvh_aabb[nodes, 3:] = (hi[nodes] - lo[nodes]) / 2
 
     def _apply_layout(self, heights: np.ndarray, lengths: np.ndarray) -> None:
         """
         Move and resize the stair boxes in place (no recompilation) and rebuild the height lookup.
 
-        Collision detection uses the bounding sphere (``geom_rbound``), the geom's box (``geom_aabb``)
-        and the body's bounding-volume tree (``bvh_aabb``), all computed at compile time, so all three
-        follow the new sizes; the caller runs ``mj_forward`` afterwards.
+        Collision detection uses each geom's bounding sphere (``geom_rbound``) and box (``geom_aabb``) and
+        the body's bounding-volume tree (``bvh_aabb``), all computed at compile time, so all of them are
+        updated to the new geometry; the caller runs ``mj_forward`` afterwards.
 
         :param heights: rise of each stair (metres)
         :param lengths: tread length of each stair (metres)
@@ -236,19 +279,24 @@ class StairsEnv(Walker2dEnv):
         x0 = np.append(starts, landing_start)
         length = np.append(lengths, LANDING_LENGTH)
         top = np.append(tops, tops[-1])
-        half = np.column_stack((length / 2, np.full(len(length), STAIR_HALF_WIDTH), np.maximum(top / 2, 1e-4)))
-        m = self.model
-        m.body_pos[self._stair_bodies] = np.column_stack((x0 + half[:, 0], np.zeros(len(x0)), half[:, 2]))
-        m.geom_size[self._stair_geoms] = half
-        m.geom_rbound[self._stair_geoms] = np.linalg.norm(half, axis=1)
-        m.geom_aabb[self._stair_geoms, :3] = 0.0
-        m.geom_aabb[self._stair_geoms, 3:] = half
-        m.bvh_aabb[self._stair_bvh, :3] = 0.0
-        m.bvh_aabb[self._stair_bvh, 3:] = half
+        # zero-height boxes are invalid; a 0.1 mm sliver stands in for a flat stair
+        half = np.column_stack((length / 2, np.full(len(length), STAIR_HALF_WIDTH), np.maximum(top / 2, 5e-5)))
+        center = np.column_stack((x0 + half[:, 0], np.zeros(len(x0)), half[:, 2]))
+        m, geoms = self.model, self._stair_geoms
+        m.geom_pos[geoms] = center
+        m.geom_size[geoms] = half
+        m.geom_rbound[geoms] = np.linalg.norm(half, axis=1)
+        m.geom_aabb[geoms, :3] = 0.0
+        m.geom_aabb[geoms, 3:] = half
+        centers, halves = np.zeros((m.ngeom, 3)), np.zeros((m.ngeom, 3))
+        centers[geoms], halves[geoms] = center, half
+        self._refit_bvh(centers, halves)
         self._stair_heights, self._stair_lengths, self._stair_starts = heights.copy(), lengths.copy(), starts
         # terrain(x) = values[searchsorted(edges, x, side="right")]: floor, each stair top, floor past the landing
         self._edges = np.append(starts, landing_start + LANDING_LENGTH)
         self._edge_values = np.concatenate(([0.0], tops, [0.0]))
+        self._edges_list, self._edge_values_list = self._edges.tolist(), self._edge_values.tolist()
+        self._starts_list = starts.tolist()
 
     # ------------------------------------------------------------------------------------- properties
     @property
@@ -275,24 +323,35 @@ class StairsEnv(Walker2dEnv):
         """
         return self._edge_values[np.searchsorted(self._edges, x, side="right")]
 
+    def _terrain_at(self, x: float) -> float:
+        # scalar lookup via bisect on Python lists: ~10x cheaper than numpy for one point
+        return self._edge_values_list[bisect.bisect_right(self._edges_list, x)]
+
     def stairs_climbed(self) -> int:
         """Number of stairs whose front edge both feet (capsule centres) have passed."""
-        rear_foot_x = self.data.geom_xpos[self._foot_geoms, 0].min()
-        return int(min(np.searchsorted(self._stair_starts, rear_foot_x, side="right"), self._n_stairs))
+        xpos = self.data.geom_xpos
+        rear_foot_x = min(xpos[self._foot_geoms[0], 0], xpos[self._foot_geoms[1], 0])
+        return min(bisect.bisect_right(self._starts_list, rear_foot_x), self._n_stairs)
 
     # ------------------------------------------------------------------------------------ observation
     def _get_obs(self) -> np.ndarray:
         qpos, qvel = self.data.qpos, self.data.qvel
-        x = qpos[0]
-        heights = self.terrain_height(np.concatenate(((x,), x + TERRAIN_OFFSETS)))
+        # one lookup for the ground under the torso (entry 0) and the 25 samples
+        heights = self._edge_values[np.searchsorted(self._edges, qpos[0] + _LOOKUP_OFFSETS, side="right")]
         ground = heights[0]
-        return np.concatenate(((qpos[1] - ground,), qpos[2:9], np.clip(qvel[:9], -10.0, 10.0), heights[1:] - ground))
+        obs = np.empty(_PROPRIO_SIZE + len(TERRAIN_OFFSETS))
+        obs[0] = qpos[1] - ground
+        obs[1:8] = qpos[2:9]
+        np.maximum(qvel[:9], -10.0, out=obs[8:17])  # Walker2d's velocity clip, without np.clip's overhead
+        np.minimum(obs[8:17], 10.0, out=obs[8:17])
+        np.subtract(heights[1:], ground, out=obs[_HEIGHTS_START:])
+        return obs
 
     @property
     def is_healthy(self) -> bool:
         """Torso height above the lower nearby stair and torso angle within their ranges."""
         x, z, angle = self.data.qpos[0:3]
-        z_rel = z - float(self.terrain_height(x - HEALTH_LOOKBACK))
+        z_rel = z - self._terrain_at(x - HEALTH_LOOKBACK)
         min_z, max_z = self._healthy_z_range
         min_a, max_a = self._healthy_angle_range
         return bool(min_z < z_rel < max_z and min_a < angle < max_a)
@@ -305,7 +364,7 @@ class StairsEnv(Walker2dEnv):
         :param action: 6 torques in [-1, 1]; wrong shape or non-finite entries raise ``ValueError``
         :return: observation, reward, terminated, truncated (always False: ``TimeLimit`` truncates), info
         """
-        ctrl = validate_action(action, self.action_space)
+        ctrl = self._check_action(action)
         x_before = self.data.qpos[0]
         self._step_mujoco_simulation(ctrl, self.frame_skip)
         if self._monitor.check():
