@@ -104,7 +104,8 @@ class StairsEnv(Walker2dEnv):
     :param ctrl_cost_weight: weight of the action norm in the reward
     :param alive_bonus: constant added to every step's reward
     :param healthy_z_range: allowed torso height above the terrain 0.3 m behind the torso (metres)
-    :param default_camera_config: MuJoCo camera settings for rendering
+    :param default_camera_config: settings of the free camera, used when ``camera_id=-1`` is passed
+        (by default frames come from the model's ``track`` camera, which follows the walker)
     :param kwargs: further keyword arguments of Gymnasium's ``Walker2dEnv`` (e.g. ``render_mode``,
         ``reset_noise_scale``, ``healthy_angle_range``, ``width``, ``height``)
     """
@@ -140,6 +141,9 @@ class StairsEnv(Walker2dEnv):
         self._success_stairs = int(success_stairs)
         self._alive_bonus = float(alive_bonus)
         camera = STAIRS_CAMERA_CONFIG if default_camera_config is None else default_camera_config
+        if "camera_id" not in kwargs and "camera_name" not in kwargs:
+            # Walker2d's side camera follows the walker's centre of mass, also up the stairs
+            kwargs["camera_name"] = "track"
         super().__init__(
             forward_reward_weight=forward_reward_weight,
             ctrl_cost_weight=ctrl_cost_weight,
