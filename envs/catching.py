@@ -100,7 +100,7 @@ class CatchingEnv(JacoEnv):
             obs_dim=34, timestep=0.005, frame_skip=4, home_qpos=CATCH_HOME_QPOS, arm_noise=arm_noise,
             finger_torque=finger_torque, gravity_compensation=gravity_compensation,
             model_key=(self.ball_radius, self.ball_mass), render_mode=render_mode, width=width, height=height,
-            default_camera_config={"distance": 3.0, "azimuth": 120.0, "elevation": -15.0, "lookat": np.array([1.2, 0.0, 0.3])},
+            default_camera_config={"distance": 2.6, "azimuth": 100.0, "elevation": -12.0, "lookat": np.array([1.3, 0.0, 0.3])},
             ezpickle_kwargs=kwargs,
         )
         m = self.model
