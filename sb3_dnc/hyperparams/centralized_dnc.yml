@@ -1,0 +1,121 @@
+# Centralized DnC: KL penalty to the central policy, periodic distillation and reset.
+# Values from the paper's Appendix A table: steps per local iteration B (per context), iterations,
+# distillation period R, TRPO step size D_KL (target_kl), policy (150, 100, 50), 4 contexts.
+# n_envs = n_contexts * k slots with k = 2, so n_steps * k = B; n_timesteps = contexts * B * iterations.
+# Not in the paper (chosen here, see docs/training.rst): penalty alpha (small sweep), critic minibatch and
+# epochs, gamma, gae_lambda, observation and reward normalization (VecNormalize, `normalize: true`).
+# vec_env_wrapper: sb3_dnc.zoo.ContextSlotVecEnv lets rl-zoo3's evaluation callback sync VecNormalize.
+
+# B = 30000 per context, 1000 iterations, R = 100, D_KL = 0.01
+Picking-v0:
+  policy: MlpPolicy
+  n_envs: 8
+  n_timesteps: 120000000
+  normalize: true
+  vec_env_wrapper: sb3_dnc.zoo.ContextSlotVecEnv
+  n_contexts: 4
+  penalty: 0.01
+  distillation_period: 100
+  n_partition_samples: 10000
+  n_steps: 15000
+  target_kl: 0.01
+  batch_size: 1024
+  n_critic_updates: 10
+  gamma: 0.99
+  gae_lambda: 0.97
+  policy_kwargs: "dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]), log_std_init=0.0)"
+
+# B = 30000 per context, 1000 iterations, R = 100, D_KL = 0.02
+Lobbing-v0:
+  policy: MlpPolicy
+  n_envs: 8
+  n_timesteps: 120000000
+  normalize: true
+  vec_env_wrapper: sb3_dnc.zoo.ContextSlotVecEnv
+  n_contexts: 4
+  penalty: 0.01
+  distillation_period: 100
+  n_partition_samples: 10000
+  n_steps: 15000
+  target_kl: 0.02
+  batch_size: 1024
+  n_critic_updates: 10
+  gamma: 0.99
+  gae_lambda: 0.97
+  policy_kwargs: "dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]), log_std_init=0.0)"
+
+# B = 30000 per context, 750 iterations, R = 100, D_KL = 0.02
+Catching-v0:
+  policy: MlpPolicy
+  n_envs: 8
+  n_timesteps: 90000000
+  normalize: true
+  vec_env_wrapper: sb3_dnc.zoo.ContextSlotVecEnv
+  n_contexts: 4
+  penalty: 0.01
+  distillation_period: 100
+  n_partition_samples: 10000
+  n_steps: 15000
+  target_kl: 0.02
+  batch_size: 1024
+  n_critic_updates: 10
+  gamma: 0.99
+  gae_lambda: 0.97
+  policy_kwargs: "dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]), log_std_init=0.0)"
+
+# B = 50000 per context, 750 iterations, R = 50, D_KL = 0.01
+AntPosition-v0:
+  policy: MlpPolicy
+  n_envs: 8
+  n_timesteps: 150000000
+  normalize: true
+  vec_env_wrapper: sb3_dnc.zoo.ContextSlotVecEnv
+  n_contexts: 4
+  penalty: 0.01
+  distillation_period: 50
+  n_partition_samples: 10000
+  n_steps: 25000
+  target_kl: 0.01
+  batch_size: 1024
+  n_critic_updates: 10
+  gamma: 0.99
+  gae_lambda: 0.97
+  policy_kwargs: "dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]), log_std_init=0.0)"
+
+# B = 50000 per context, 1000 iterations, R = 100, D_KL = 0.02
+Stairs-v0:
+  policy: MlpPolicy
+  n_envs: 8
+  n_timesteps: 200000000
+  normalize: true
+  vec_env_wrapper: sb3_dnc.zoo.ContextSlotVecEnv
+  n_contexts: 4
+  penalty: 0.01
+  distillation_period: 100
+  n_partition_samples: 10000
+  n_steps: 25000
+  target_kl: 0.02
+  batch_size: 1024
+  n_critic_updates: 10
+  gamma: 0.99
+  gae_lambda: 0.97
+  policy_kwargs: "dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]), log_std_init=0.0)"
+
+# Any other Gymnasium env (Box or Dict observations: AutoPolicy picks MlpPolicy or MultiInputPolicy); 2048 steps per iteration, distillation every 10 iterations
+default:
+  policy: sb3_dnc.zoo.AutoPolicy
+  n_envs: 8
+  n_timesteps: 1000000
+  normalize: true
+  vec_env_wrapper: sb3_dnc.zoo.ContextSlotVecEnv
+  n_contexts: 4
+  penalty: 0.01
+  distillation_period: 10
+  n_partition_samples: 2000
+  n_steps: 256
+  target_kl: 0.01
+  batch_size: 256
+  n_critic_updates: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  policy_kwargs: "dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]), log_std_init=0.0)"

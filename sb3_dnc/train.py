@@ -1,0 +1,171 @@
+"""Zoo-style training: rl-zoo3's ``train`` with the project's methods, tasks and hyperparameter files.
+
+Usage (every rl-zoo3 flag works)::
+
+    python train.py --algo dnc --env Picking-v0
+    python -m sb3_dnc.train --algo trpo --env AntPosition-v0 -n 200000 --tensorboard-log runs
+    sb3-dnc-train --algo dnc --env Pendulum-v1 -optimize --n-trials 20 --storage dnc.log --study-name pendulum
+
+Without ``--conf-file`` the project's ``sb3_dnc/hyperparams/<algo>.yml`` is used for the project's methods
+(rl-zoo3 itself would look in its own folder, which has no ``dnc.yml``). Hyperparameter names are checked
+against the algorithm's constructor before rl-zoo3 builds the model, so a typo is reported as a usage error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import difflib
+import inspect
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import yaml
+from rl_zoo3.train import train as zoo_train
+from rl_zoo3.utils import StoreDict
+
+from sb3_dnc.methods import METHODS
+from sb3_dnc.zoo import hyperparams_path, register
+
+# keys rl-zoo3 consumes itself (ExperimentManager._preprocess_hyperparams); the rest go to the constructor
+ZOO_KEYS = frozenset(
+    {
+        "n_envs",
+        "n_timesteps",
+        "normalize",
+        "monitor_kwargs",
+        "env_kwargs",
+        "frame_stack",
+        "env_wrapper",
+        "vec_env_wrapper",
+        "callback",
+        "noise_type",
+        "noise_std",
+    }
+)
+
+
+def _pre_parser() -> argparse.ArgumentParser:
+    """The few rl-zoo3 options this wrapper needs to read before handing the command line over."""
+    parser = argparse.ArgumentParser(prog="train.py", add_help=False)
+    parser.add_argument("--algo", default="ppo")
+    parser.add_argument("--env", default="CartPole-v1")
+    parser.add_argument("-conf", "--conf-file", default=None)
+    parser.add_argument("-params", "--hyperparams", nargs="+", action=StoreDict, default=None)
+    return parser
+
+
+def constructor_parameters(algorithm: type) -> set[str]:
+    """
+    The keyword arguments an algorithm class accepts, following ``**kwargs`` up the class hierarchy.
+
+    :param algorithm: the algorithm class (e.g. a DnC variant whose ``__init__`` forwards ``**kwargs``)
+    :return: parameter names
+    """
+    names: set[str] = set()
+    for klass in algorithm.__mro__:
+        if "__init__" not in klass.__dict__:
+            continue
+        parameters = inspect.signature(klass.__dict__["__init__"]).parameters.values()
+        names |= {p.name for p in parameters if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)}
+        if not any(p.kind is p.VAR_KEYWORD for p in parameters):
+            break
+    return names - {"self", "env"}
+
+
+def read_entry(config: str, env_id: str) -> dict[str, Any] | None:
+    """
+    The hyperparameters rl-zoo3 will read for an env: its own entry, else ``default``.
+
+    :param config: path of a YAML hyperparameter file
+    :param env_id: the environment id
+    :return: the entry, or None if the file has neither (rl-zoo3 then reports it)
+    """
+    with open(config) as file:
+        entries = yaml.safe_load(file) or {}
+    entry = entries.get(env_id, entries.get("default"))
+    return dict(entry) if entry is not None else None
+
+
+def unknown_hyperparameters(algo: str, hyperparams: dict[str, Any]) -> list[str]:
+    """
+    Hyperparameter names that neither rl-zoo3 nor the algorithm's constructor accepts.
+
+    :param algo: a key of METHODS
+    :param hyperparams: a hyperparameter entry (with command-line overrides)
+    :return: the unknown names, sorted
+    """
+    accepted = constructor_parameters(METHODS[algo]) | ZOO_KEYS
+    return sorted(set(hyperparams) - accepted)
+
+
+def _check_hyperparameters(parser: argparse.ArgumentParser, args: argparse.Namespace, config: str) -> None:
+    """Exit with a usage error (argparse's exit status 2) on an unknown hyperparameter name."""
+    if not config.endswith((".yml", ".yaml")) or args.env not in gym.registry:
+        return  # python configs and unknown env ids are rl-zoo3's to report
+    entry = read_entry(config, args.env)
+    if entry is None:
+        return
+    entry.update(args.hyperparams or {})
+    unknown = unknown_hyperparameters(args.algo, entry)
+    if unknown:
+        accepted = sorted(constructor_parameters(METHODS[args.algo]) | ZOO_KEYS)
+        hints = [f"{name!r} (did you mean {match[0]!r}?)" if (match := difflib.get_close_matches(name, accepted, n=1))
+                 else repr(name) for name in unknown]
+        parser.error(
+            f"unknown hyperparameter(s) for --algo {args.algo}: {', '.join(hints)} (from {config} or -params); "
+            f"accepted: {', '.join(accepted)}"
+        )
+
+
+def with_project_defaults(argv: Sequence[str]) -> list[str]:
+    """
+    The command line with the project's hyperparameter file added when the user gave none.
+
+    Also checks the hyperparameter names of the project's methods (exits with a usage error if one is unknown).
+
+    :param argv: command-line arguments, without the program name
+    :return: the arguments to hand to rl-zoo3
+    """
+    argv = list(argv)
+    if any(arg in ("-h", "--help") for arg in argv):
+        return argv
+    parser = _pre_parser()
+    try:
+        args, _ = parser.parse_known_args(argv)
+    except (SyntaxError, NameError, argparse.ArgumentError):
+        return argv  # a malformed -params value: rl-zoo3's parser reports it
+    if args.algo not in METHODS:
+        return argv  # rl-zoo3's own algorithms and invalid names (argparse lists the choices)
+    config = args.conf_file
+    if config is None:
+        config = str(hyperparams_path(args.algo))
+        argv += ["--conf-file", config]
+    _check_hyperparameters(parser, args, config)
+    return argv
+
+
+def train(argv: Sequence[str] | None = None) -> None:
+    """
+    Run rl-zoo3's ``train`` with the project's methods registered and its hyperparameter files as defaults.
+
+    :param argv: command-line arguments without the program name (default: ``sys.argv[1:]``)
+    """
+    register()  # before rl-zoo3 builds its parser: the --algo choices are the keys of ALGOS
+    argv = with_project_defaults(sys.argv[1:] if argv is None else argv)
+    saved_argv = sys.argv
+    sys.argv = [saved_argv[0] if saved_argv else "train.py", *argv]
+    try:
+        zoo_train()
+    finally:
+        sys.argv = saved_argv
+
+
+def main() -> None:
+    """Console-script entry point (``sb3-dnc-train``)."""
+    train()
+
+
+if __name__ == "__main__":
+    main()

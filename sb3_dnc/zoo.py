@@ -1,0 +1,92 @@
+"""rl-zoo3 integration: the project's methods, tasks, hyperparameter files and Optuna samplers.
+
+rl-zoo3 looks algorithms up in the plain dict ``rl_zoo3.ALGOS`` and samplers in
+``rl_zoo3.hyperparams_opt.HYPERPARAMS_SAMPLER``; :func:`register` fills both, so that rl-zoo3's own
+``train()`` and ``enjoy()`` accept ``--algo dnc`` (and the other methods of :data:`sb3_dnc.methods.METHODS`).
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from rl_zoo3 import ALGOS
+from rl_zoo3.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
+from sb3_contrib.trpo.policies import MlpPolicy, MultiInputPolicy
+from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs
+
+import dnc_envs  # noqa: F401  (registers Picking-v0, ... with Gymnasium)
+from sb3_dnc.dnc.contexts import ContextRestrictedVecEnv
+from sb3_dnc.hyperparams_opt import DNC_SAMPLERS, convert_dnc_params
+from sb3_dnc.methods import METHODS
+
+#: Module that registers the project's tasks (passed to rl-zoo3 as ``--gym-packages``).
+ENV_PACKAGE = "dnc_envs"
+
+
+class AutoPolicy(ActorCriticPolicy):
+    """
+    An actor-critic policy that becomes ``MultiInputPolicy`` for Dict observations and ``MlpPolicy`` otherwise.
+
+    rl-zoo3 always passes ``policy`` to the algorithm, so the ``default`` entries of the hyperparameter files
+    name this class (``policy: sb3_dnc.zoo.AutoPolicy``) to train on any Gymnasium env, goal envs included,
+    without a YAML entry. The object built is a plain sb3-contrib TRPO policy, never an ``AutoPolicy``.
+
+    :param observation_space: observation space
+    :param args: the remaining positional arguments of ``ActorCriticPolicy``
+    :param kwargs: the keyword arguments of ``ActorCriticPolicy``
+    """
+
+    def __new__(cls, observation_space: spaces.Space, *args: Any, **kwargs: Any) -> ActorCriticPolicy:  # type: ignore[misc]
+        policy_class = MultiInputPolicy if isinstance(observation_space, spaces.Dict) else MlpPolicy
+        # an instance of another class: Python does not call AutoPolicy.__init__ on it again
+        return policy_class(observation_space, *args, **kwargs)
+
+
+class ContextSlotVecEnv(ContextRestrictedVecEnv):
+    """
+    A context restriction that restricts nothing until DnC gives it a partition.
+
+    rl-zoo3 builds the training and the evaluation env the same way and its EvalCallback synchronizes their
+    VecNormalize statistics by walking both wrapper chains in step (``sync_envs_normalization``), which
+    fails when DnC inserts its context restriction below VecNormalize in the training env only. Built by
+    rl-zoo3 in both envs (``vec_env_wrapper: sb3_dnc.zoo.ContextSlotVecEnv``), this wrapper gives the chains
+    the same depth: DnC finds it in the training env and sets its partition in place, while the evaluation env
+    keeps it unrestricted, so the central policy is evaluated on the whole initial-state distribution.
+
+    :param venv: the vectorized environment
+    """
+
+    def __init__(self, venv: VecEnv) -> None:
+        super().__init__(venv, partition=None, slot_contexts=[0] * venv.num_envs)  # type: ignore[arg-type]
+
+    def _restrict(self, observations: VecEnvObs, started: np.ndarray) -> VecEnvObs:
+        if self.partition is None:
+            return observations
+        return super()._restrict(observations, started)
+
+
+def hyperparams_path(algo: str) -> Path:
+    """
+    The project's hyperparameter file for a method.
+
+    :param algo: a key of :data:`sb3_dnc.methods.METHODS`
+    :return: path of ``sb3_dnc/hyperparams/<algo>.yml`` (package data)
+    """
+    if algo not in METHODS:
+        raise ValueError(f"No project hyperparameters for {algo!r}; expected one of {sorted(METHODS)}")
+    return Path(str(resources.files("sb3_dnc") / "hyperparams" / f"{algo}.yml"))
+
+
+def register() -> None:
+    """Register every method of METHODS in rl-zoo3, and the DnC samplers for ``-optimize`` (idempotent)."""
+    ALGOS.update(METHODS)
+    for name, sampler in DNC_SAMPLERS.items():
+        HYPERPARAMS_SAMPLER[name] = sampler
+        HYPERPARAMS_CONVERTER[name] = convert_dnc_params
+    # "trpo" keeps rl-zoo3's own TRPO sampler and converter
