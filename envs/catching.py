@@ -19,6 +19,10 @@ from dnc_envs.jaco import (
 # Open hand at (0.4, 0, 0.45) with the fingers pointing at the thrower (+x), elbow raised.
 CATCH_HOME_QPOS = (0.328, 3.109, 5.585, 0.108, 1.109, 0.316)
 GRAVITY = 9.81
+# A soft, non-bouncy ball (think foam or beanbag): overdamped contact (time constant 0.02 s, damping ratio 5)
+# that takes priority over the hand's hard dm-control contacts. A hard ball bounced off the palm at a third
+# of its speed, faster than any hand can close.
+BALL_CONTACT = {"priority": 1, "solref": [0.02, 5.0]}
 
 
 class CatchingEnv(JacoEnv):
@@ -112,7 +116,7 @@ class CatchingEnv(JacoEnv):
         body = spec.worldbody.add_body(name="ball", pos=[self.start_x, 0.0, 0.5])
         body.add_freejoint(name="ball")
         body.add_geom(name="ball", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[self.ball_radius, 0, 0],
-                      mass=self.ball_mass, rgba=[0.95, 0.8, 0.1, 1.0], condim=4)
+                      mass=self.ball_mass, rgba=[0.95, 0.8, 0.1, 1.0], condim=4, **BALL_CONTACT)
 
     @property
     def ball_position(self) -> np.ndarray:
