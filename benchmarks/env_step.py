@@ -123,8 +123,8 @@ def report(timers: dict[str, StepTimer]) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=5000, help="timed steps per environment and round")
-    parser.add_argument("--rounds", type=int, default=3, help="interleaved measuring rounds")
+    parser.add_argument("--steps", type=int, default=3000, help="timed steps per environment and round")
+    parser.add_argument("--rounds", type=int, default=5, help="interleaved measuring rounds")
     parser.add_argument("--warmup", type=int, default=500, help="untimed steps per environment first")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
