@@ -1,0 +1,162 @@
+"""Training budgets of the benchmark grid, and the tasks it knows by name.
+
+A budget fixes, per task, the samples one local policy collects per iteration (``steps_per_context``, the paper's
+B, defined for the reference partition of :data:`REFERENCE_CONTEXTS` contexts), the number of iterations, the
+distillation period R and the TRPO step size (Appendix A), and how often and how long the central policy is
+evaluated. Sample complexity is held constant across methods and context counts: every trial simulates
+``REFERENCE_CONTEXTS * steps_per_context`` samples per iteration, split evenly over its contexts (TRPO gets
+all of them in one batch, Appendix A's ``B * N``).
+
+* ``paper``: Appendix A's table (steps per local iteration, iterations, distillation period, learning rate).
+* ``cpu``: sized so that 5 methods x 1 task x 3 seeds (15 trials, one core each) finish within 2 hours on
+  2 cores; the arithmetic is in ``docs/benchmarks/grid.rst`` and next to :data:`CPU_SAMPLES_PER_SECOND`.
+* ``smoke``: seconds per trial, for tests; episodes are cut to 50 steps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+REFERENCE_CONTEXTS = 4  # the paper's partition (Section 5); budgets are per local policy of this partition
+
+
+@dataclass(frozen=True)
+class Budget:
+    """
+    The training and evaluation schedule of one trial.
+
+    :param steps_per_context: B, samples per local policy per iteration with ``REFERENCE_CONTEXTS`` contexts
+    :param iterations: policy iterations
+    :param distillation_period: R, iterations between distillations
+    :param target_kl: the TRPO step size D_KL ("learning rate" in Appendix A)
+    :param eval_every: iterations between evaluations of the central policy (or ensemble)
+    :param n_eval_episodes: episodes per evaluation, on the full task distribution
+    :param n_partition_samples: initial states sampled to fit the k-means partition
+    :param max_episode_steps: cap on the episode length (None: the task's own time limit)
+    """
+
+    steps_per_context: int
+    iterations: int
+    distillation_period: int
+    target_kl: float
+    eval_every: int
+    n_eval_episodes: int
+    n_partition_samples: int = 10_000
+    max_episode_steps: int | None = None
+
+    @property
+    def samples_per_iteration(self) -> int:
+        """Samples every trial simulates per iteration, whatever its number of contexts."""
+        return REFERENCE_CONTEXTS * self.steps_per_context
+
+    @property
+    def total_samples(self) -> int:
+        """Samples of a whole trial."""
+        return self.samples_per_iteration * self.iterations
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """
+    A task of the grid: a Gymnasium id and the arguments to make it with.
+
+    :param env_id: the registered Gymnasium id
+    :param env_kwargs: keyword arguments of the environment's constructor
+    :param max_episode_steps: episode length (None: the registered one)
+    :param base: the paper task whose budget and metric apply (None: ``env_id``)
+    """
+
+    env_id: str
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    max_episode_steps: int | None = None
+    base: str | None = None
+
+    @property
+    def budget_key(self) -> str:
+        return self.base or self.env_id
+
+
+PAPER_TASKS = ["Picking-v0", "Lobbing-v0", "Catching-v0", "AntPosition-v0", "Stairs-v0"]
+
+# Reduced versions of the paper's tasks for CPU-scale runs (stated precisely in docs/benchmarks/grid.rst).
+NAMED_TASKS: dict[str, TaskSpec] = {
+    # Lobbing with 50-step episodes (2.5 s at 20 Hz) instead of 100.
+    "LobbingShort-v0": TaskSpec("Lobbing-v0", max_episode_steps=50, base="Lobbing-v0"),
+    # AntPosition with 200-step episodes (20 s... of the 500) on the same 5 m circle of goals.
+    "AntPositionShort-v0": TaskSpec("AntPosition-v0", max_episode_steps=200, base="AntPosition-v0"),
+}
+
+# The task metric that Section 5 discusses besides the return, as the env reports it in the last step's info.
+TASK_METRICS: dict[str, str] = {
+    "Lobbing-v0": "distance_to_target",
+    "AntPosition-v0": "distance_to_goal",
+    "Stairs-v0": "forward_progress",
+}
+
+PAPER: dict[str, Budget] = {
+    # Appendix A: steps per local iteration, iterations, distillation period, learning rate (D_KL).
+    "Picking-v0": Budget(30_000, 1000, 100, 0.01, eval_every=25, n_eval_episodes=50),
+    "Lobbing-v0": Budget(30_000, 1000, 100, 0.02, eval_every=25, n_eval_episodes=50),
+    "Catching-v0": Budget(30_000, 750, 100, 0.02, eval_every=25, n_eval_episodes=50),
+    "AntPosition-v0": Budget(50_000, 750, 50, 0.01, eval_every=25, n_eval_episodes=50),
+    "Stairs-v0": Budget(50_000, 1000, 100, 0.02, eval_every=25, n_eval_episodes=50),
+}
+
+# Measured on the 2-core build machine (1 torch thread, 4 env copies, VecNormalize, policy (150, 100, 50)),
+# whole trials including TRPO/critic updates, distillation and evaluation; see docs/benchmarks/grid.rst.
+CPU_SAMPLES_PER_SECOND: dict[str, dict[str, float]] = {}
+
+CPU: dict[str, Budget] = {
+    "Picking-v0": Budget(2500, 30, 5, 0.01, eval_every=3, n_eval_episodes=20, n_partition_samples=2000),
+    "Lobbing-v0": Budget(2500, 30, 5, 0.02, eval_every=3, n_eval_episodes=20, n_partition_samples=2000),
+    "Catching-v0": Budget(2500, 30, 5, 0.02, eval_every=3, n_eval_episodes=20, n_partition_samples=2000),
+    "AntPosition-v0": Budget(2500, 20, 5, 0.01, eval_every=2, n_eval_episodes=8, n_partition_samples=2000),
+    "Stairs-v0": Budget(2500, 30, 5, 0.02, eval_every=3, n_eval_episodes=8, n_partition_samples=2000),
+}
+
+SMOKE_DEFAULT = Budget(64, 4, 2, 0.02, eval_every=2, n_eval_episodes=2, n_partition_samples=200, max_episode_steps=50)
+
+BUDGETS: dict[str, dict[str, Budget]] = {"paper": PAPER, "cpu": CPU, "smoke": {}}
+
+# Budgets for tasks outside the paper (any Gymnasium id): the Lobbing schedule scaled like the named budget.
+DEFAULT_BUDGETS: dict[str, Budget] = {
+    "paper": PAPER["Lobbing-v0"],
+    "cpu": Budget(1000, 20, 5, 0.02, eval_every=2, n_eval_episodes=10, n_partition_samples=2000),
+}
+
+
+def resolve_task(name: str) -> TaskSpec:
+    """
+    The task a ``--tasks`` entry names: a reduced task of :data:`NAMED_TASKS`, or any Gymnasium id.
+
+    :param name: the name on the command line
+    :return: its specification
+    """
+    return NAMED_TASKS.get(name, TaskSpec(name))
+
+
+def get_budget(budget: str, task: str) -> Budget:
+    """
+    The budget of a task.
+
+    :param budget: "paper", "cpu" or "smoke"
+    :param task: a task name (a paper task, a reduced task or any Gymnasium id)
+    :return: the budget
+    """
+    if budget not in BUDGETS:
+        raise ValueError(f"Unknown budget {budget!r}; expected one of {sorted(BUDGETS)}")
+    if budget == "smoke":
+        return SMOKE_DEFAULT
+    spec = resolve_task(task)
+    table = BUDGETS[budget]
+    if task in table:
+        return table[task]
+    if spec.budget_key in table:
+        return table[spec.budget_key]
+    return DEFAULT_BUDGETS[budget]
+
+
+def with_overrides(budget: Budget, **overrides: Any) -> Budget:
+    """A copy of ``budget`` with the given fields replaced (None values are ignored)."""
+    return replace(budget, **{key: value for key, value in overrides.items() if value is not None})

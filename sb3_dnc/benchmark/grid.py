@@ -1,0 +1,199 @@
+"""The experiment grid (method x task x penalty x seed, plus partitions and oracle ablations) on Ray Tune."""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from sb3_dnc.benchmark.budgets import BUDGETS, PAPER_TASKS
+from sb3_dnc.benchmark.trial import is_dnc, run_trial, uses_penalty
+
+EXPERIMENT_NAME = "grid"  # Tune's experiment folder under --out; fixed so that a rerun finds and resumes it
+SPEC_FILE = "grid_spec.json"
+TABLE1_METHODS = ["trpo", "distral", "unconstrained_dnc", "centralized_dnc", "dnc"]
+# Appendix C: k-means with 2, 4, 8 contexts and the manual 2 x 2 grid ("grid4").
+PARTITIONS: dict[str, tuple[int, str | None]] = {
+    "kmeans2": (2, None),
+    "kmeans4": (4, None),
+    "kmeans8": (8, None),
+    "grid4": (4, "grid"),
+}
+DEFAULT_PARTITION = "kmeans4"
+# Appendix D: (method trained, what is evaluated) of each oracle ablation.
+ABLATIONS: dict[str, tuple[str, str]] = {
+    "final_local": ("dnc", "local_ensemble"),
+    "no_distillation": ("dnc_no_distillation", "local_ensemble"),
+}
+
+
+@dataclass
+class GridSpec:
+    """
+    What a grid runs; saved next to Tune's experiment so that a resume can check it is the same grid.
+
+    :param tasks: task names (paper tasks, reduced tasks of ``NAMED_TASKS`` or any Gymnasium id)
+    :param methods: keys of :data:`sb3_dnc.methods.METHODS`
+    :param penalties: the penalty sweep of the methods with a penalty
+    :param seeds: random seeds
+    :param budget: "paper", "cpu" or "smoke"
+    :param partitions: keys of :data:`PARTITIONS` run for DnC (the default one for the other DnC variants)
+    :param ablations: keys of :data:`ABLATIONS`
+    :param normalize: VecNormalize on the training envs
+    :param overrides: budget fields replaced for every task
+    """
+
+    tasks: list[str]
+    methods: list[str] = field(default_factory=lambda: list(TABLE1_METHODS))
+    penalties: list[float] = field(default_factory=lambda: [0.01, 0.1, 1.0])
+    seeds: list[int] = field(default_factory=lambda: [0, 1, 2, 3, 4])
+    budget: str = "cpu"
+    partitions: list[str] = field(default_factory=lambda: [DEFAULT_PARTITION])
+    ablations: list[str] = field(default_factory=list)
+    normalize: bool = True
+    overrides: dict[str, Any] = field(default_factory=dict)
+
+    def validate(self) -> None:
+        """Raise a ValueError on unknown methods, partitions, ablations or budgets."""
+        for method in self.methods:
+            is_dnc(method)
+        unknown = [p for p in self.partitions if p not in PARTITIONS] + [a for a in self.ablations if a not in ABLATIONS]
+        if unknown:
+            raise ValueError(f"Unknown partitions/ablations {unknown}; expected {sorted(PARTITIONS)} / {sorted(ABLATIONS)}")
+        if self.budget not in BUDGETS:
+            raise ValueError(f"Unknown budget {self.budget!r}; expected one of {sorted(BUDGETS)}")
+        if not (self.tasks and self.methods and self.seeds):
+            raise ValueError("A grid needs at least one task, method and seed")
+
+
+def cell(method: str, penalty: float, partition: str, evaluate: str = "central") -> dict[str, Any]:
+    """One (method, penalty, partition, evaluation) combination, with the row label of the report."""
+    n_contexts, kind = PARTITIONS[partition] if is_dnc(method) else (1, None)
+    return {"method": method, "penalty": float(penalty), "partition_name": partition if is_dnc(method) else "none",
+            "n_contexts": n_contexts, "partition": kind, "evaluate": evaluate}
+
+
+def cells(spec: GridSpec) -> list[dict[str, Any]]:
+    """
+    The method dimension of the grid: penalties only for methods that have one, partitions only for DnC.
+
+    :param spec: the grid
+    :return: the cells, without duplicates
+    """
+    out: list[dict[str, Any]] = []
+
+    def add(method: str, partition: str, evaluate: str = "central") -> None:
+        for penalty in spec.penalties if uses_penalty(method) else [0.0]:
+            candidate = cell(method, penalty, partition, evaluate)
+            if candidate not in out:
+                out.append(candidate)
+
+    for method in spec.methods:
+        for partition in spec.partitions if method == "dnc" else [DEFAULT_PARTITION]:
+            add(method, partition)
+    for ablation in spec.ablations:
+        method, evaluate = ABLATIONS[ablation]
+        add(method, DEFAULT_PARTITION, evaluate)
+    return out
+
+
+def param_space(spec: GridSpec) -> dict[str, Any]:
+    """Tune's param_space: a grid search over cells x tasks x seeds; budget and switches are constants."""
+    from ray import tune
+
+    return {
+        "cell": tune.grid_search(cells(spec)),
+        "task": tune.grid_search(list(spec.tasks)),
+        "seed": tune.grid_search(list(spec.seeds)),
+        "budget": spec.budget,
+        "normalize": spec.normalize,
+        "overrides": dict(spec.overrides),
+    }
+
+
+def experiment_dir(out: str) -> str:
+    """Tune's experiment folder of a grid written to ``out``."""
+    return os.path.join(os.path.abspath(out), EXPERIMENT_NAME)
+
+
+def init_ray(address: str | None = None, num_cpus: int | None = None, temp_dir: str | None = None) -> None:
+    """
+    Attach to a Ray cluster (``address``) or start a local Ray on this machine's cores, without dashboard.
+
+    :param address: address of a running cluster ("auto" finds a local one); None starts a local Ray
+    :param num_cpus: CPUs of the local Ray (None: all of this machine's)
+    :param temp_dir: Ray's temporary folder for a local Ray (its socket paths must stay short)
+    """
+    import ray
+
+    if ray.is_initialized():
+        return
+    if address:
+        ray.init(address=address)
+    else:
+        ray.init(num_cpus=num_cpus, include_dashboard=False, _temp_dir=temp_dir, log_to_driver=False)
+
+
+def run_grid(spec: GridSpec, out: str, restart_errored: bool = False, verbose: int = 1):
+    """
+    Run the grid with Tune, or resume it if ``out`` already holds it (finished trials are not redone).
+
+    :param spec: the grid
+    :param out: folder of the experiment (Tune's storage_path)
+    :param restart_errored: on resume, rerun failed trials from scratch (default: keep them recorded as failed)
+    :param verbose: Tune's verbosity
+    :return: Tune's ResultGrid
+    """
+    from ray import tune
+
+    spec.validate()
+    path = experiment_dir(out)
+    trainable = tune.with_resources(run_trial, {"cpu": 1})
+    if tune.Tuner.can_restore(path):
+        _check_same_grid(spec, out)
+        # Unfinished trials restart (from their last checkpoint if any); errored ones stay failed unless asked.
+        tuner = tune.Tuner.restore(path, trainable, resume_unfinished=True, resume_errored=False,
+                                   restart_errored=restart_errored)
+    else:
+        os.makedirs(out, exist_ok=True)
+        with open(os.path.join(out, SPEC_FILE), "w") as handle:
+            json.dump(asdict(spec), handle, indent=2)
+        run_config = tune.RunConfig(
+            name=EXPERIMENT_NAME,
+            storage_path=os.path.abspath(out),
+            # A crashing trial is recorded as failed (no retries) and the others go on.
+            failure_config=tune.FailureConfig(max_failures=0, fail_fast=False),
+            verbose=verbose,
+        )
+        tune_config = tune.TuneConfig(trial_name_creator=trial_name, trial_dirname_creator=trial_name)
+        tuner = tune.Tuner(trainable, param_space=param_space(spec), run_config=run_config, tune_config=tune_config)
+    return tuner.fit()
+
+
+def trial_name(trial) -> str:
+    """A short, readable trial name (Tune's default spells the whole config): method_task_penalty_seed_id."""
+    config = trial.config
+    cell = config["cell"]
+    parts = [cell["method"], cell["partition_name"], cell["evaluate"], config["task"], f"p{cell['penalty']:g}",
+             f"s{config['seed']}", trial.trial_id]
+    return "_".join(str(part) for part in parts)
+
+
+
+def _check_same_grid(spec: GridSpec, out: str) -> None:
+    """Tune resumes the stored grid as it was: refuse silently different arguments."""
+    stored_path = os.path.join(out, SPEC_FILE)
+    if not os.path.exists(stored_path):
+        return
+    with open(stored_path) as handle:
+        stored = json.load(handle)
+    if stored != json.loads(json.dumps(asdict(spec))):
+        raise ValueError(
+            f"{out} holds another grid ({stored}); resume it with the same arguments or write to a new --out"
+        )
+
+
+def default_tasks() -> list[str]:
+    """The paper's five tasks."""
+    return list(PAPER_TASKS)

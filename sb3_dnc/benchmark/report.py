@@ -1,0 +1,304 @@
+"""Reports of a grid: the paper's tables (Table 1, Appendix C and D) in Markdown, learning curves and CSV.
+
+Everything is read back from Tune's experiment folder (``ExperimentAnalysis`` / ``ResultGrid`` and the trials'
+progress dataframes), so a report can be written at any time, also of an interrupted grid.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable
+
+import numpy as np
+import pandas as pd
+
+from sb3_dnc.benchmark.grid import DEFAULT_PARTITION, TABLE1_METHODS, experiment_dir
+
+METHOD_NAMES = {
+    "trpo": "TRPO",
+    "distral": "Distral",
+    "unconstrained_dnc": "Unconstrained",
+    "centralized_dnc": "Centralized DnC",
+    "dnc": "DnC",
+    "dnc_no_distillation": "DnC without distillation",
+}
+PARTITION_NAMES = {"kmeans2": "2 Contexts", "kmeans4": "4 Contexts", "grid4": "4 Contexts (Manual)", "kmeans8": "8 Contexts"}
+CONFIG_COLUMNS = ["task", "method", "label", "penalty", "partition_name", "n_contexts", "evaluate", "seed"]
+CURVE_COLUMNS = ["iteration", "timesteps", "eval_return", "eval_return_std", "eval_success_rate", "eval_metric",
+                 "wall_time_s"]
+FINAL_COLUMNS = {"eval_return": "final_return", "eval_success_rate": "final_success_rate",
+                 "eval_metric": "final_metric"}
+FINISHED = "TERMINATED"
+
+
+def row_label(method: str, partition_name: str, evaluate: str) -> str:
+    """
+    The report's row name of a cell: the method, its partition if not the default, and the evaluated policy.
+
+    :param method: METHODS key
+    :param partition_name: key of ``grid.PARTITIONS`` ("none" for TRPO)
+    :param evaluate: "central" or "local_ensemble"
+    :return: e.g. "DnC", "DnC (8 Contexts)", "DnC [local ensemble]"
+    """
+    label = METHOD_NAMES.get(method, method)
+    if partition_name not in ("none", DEFAULT_PARTITION):
+        label += f" ({PARTITION_NAMES.get(partition_name, partition_name)})"
+    if evaluate == "local_ensemble":
+        label += " [local ensemble]"
+    return label
+
+
+def load_grid(out: str) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """
+    Every trial of the grid in ``out`` and every point of its learning curve.
+
+    :param out: the grid's folder (the run's --out)
+    :return: ``trials`` (one row per trial: config, status, error, final metrics) and ``curves`` (one row per
+        evaluation: config and the reported metrics)
+    """
+    from ray.tune import ExperimentAnalysis, ResultGrid
+
+    analysis = ExperimentAnalysis(experiment_dir(out))
+    trial_rows, curve_frames = [], []
+    for trial, result in zip(analysis.trials, ResultGrid(analysis)):
+        row = _config_row(trial.config)
+        row.update(trial_id=trial.trial_id, status=trial.status, path=result.path,
+                   error=_first_line(result.error) if result.error else "")
+        frame = result.metrics_dataframe
+        if frame is not None and len(frame):
+            frame = frame.reindex(columns=CURVE_COLUMNS).assign(trial_id=trial.trial_id, **row_without_id(row))
+            curve_frames.append(frame)
+            last = frame.iloc[-1]
+            row.update({final: float(last[key]) for key, final in FINAL_COLUMNS.items()})
+            row.update(final_iteration=int(last["iteration"]), final_timesteps=int(last["timesteps"]))
+        trial_rows.append(row)
+    trials = pd.DataFrame(trial_rows)
+    curves = pd.concat(curve_frames, ignore_index=True) if curve_frames else pd.DataFrame(columns=CURVE_COLUMNS)
+    return trials, curves
+
+
+def row_without_id(row: dict) -> dict:
+    return {key: row[key] for key in CONFIG_COLUMNS + ["status"]}
+
+
+def _config_row(config: dict) -> dict:
+    cell = config["cell"]
+    return {"task": config["task"], "method": cell["method"],
+            "label": row_label(cell["method"], cell["partition_name"], cell["evaluate"]),
+            "penalty": float(cell["penalty"]), "partition_name": cell["partition_name"],
+            "n_contexts": int(cell["n_contexts"]), "evaluate": cell["evaluate"], "seed": int(config["seed"])}
+
+
+def _first_line(error: BaseException) -> str:
+    text = str(error).strip().splitlines()
+    return next((line for line in reversed(text) if line.strip()), type(error).__name__)[:200]
+
+
+def summarize(trials: pd.DataFrame) -> pd.DataFrame:
+    """
+    Mean, sd (over seeds, ddof=1; 0 for one seed) and count of the final metrics of the finished trials per
+    (task, row, penalty), with ``best`` marking the penalty of the highest mean final return per (task, row).
+
+    :param trials: from :func:`load_grid`
+    :return: one row per (task, label, penalty)
+    """
+    done = trials[trials["status"] == FINISHED] if len(trials) else trials
+    if not len(done) or "final_return" not in done:
+        return pd.DataFrame(columns=["task", "label", "penalty", "n", "best"])
+    keys = ["task", "label", "method", "partition_name", "evaluate", "penalty"]
+    rows = []
+    for key, group in done.groupby(keys, sort=False):
+        row = dict(zip(keys, key), n=len(group))
+        for column in FINAL_COLUMNS.values():
+            values = group[column].astype(float)
+            row[f"{column}_mean"] = values.mean()
+            row[f"{column}_sd"] = values.std(ddof=1) if len(values) > 1 else 0.0
+        rows.append(row)
+    summary = pd.DataFrame(rows)
+    best = summary.groupby(["task", "label"])["final_return_mean"].idxmax()
+    summary["best"] = False
+    summary.loc[best.values, "best"] = True
+    return summary
+
+
+def fmt(value: float) -> str:
+    """A number with 1 decimal from 10 up, 2 below (as the paper's tables, a little finer for small values)."""
+    if value is None or not np.isfinite(value):
+        return "n/a"
+    return f"{value:.1f}" if abs(value) >= 10 else f"{value:.2f}"
+
+
+def table(summary: pd.DataFrame, rows: list[tuple[str, str]], tasks: list[str], column: str = "final_return",
+          header: str = "Method") -> str:
+    """
+    A Markdown table in the paper's layout: rows methods, columns tasks, ``mean ± sd`` at the best penalty.
+
+    :param summary: from :func:`summarize`
+    :param rows: (row name shown, label in the summary)
+    :param tasks: the columns
+    :param column: "final_return", "final_success_rate", "final_metric" or "penalty" (the best penalty)
+    :param header: the first column's header
+    :return: the Markdown table
+    """
+    best = summary[summary["best"]] if len(summary) else summary
+    n_max = int(best["n"].max()) if len(best) else 0
+    lines = [f"| {header} | " + " | ".join(tasks) + " |", "|---|" + "---:|" * len(tasks)]
+    for shown, label in rows:
+        cells = []
+        for task in tasks:
+            match = best[(best["task"] == task) & (best["label"] == label)]
+            cells.append(_cell(match.iloc[0], column, n_max) if len(match) else "–")
+        lines.append(f"| {shown} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _cell(row: pd.Series, column: str, n_max: int) -> str:
+    if column == "penalty":
+        return f"{row['penalty']:g}" if METHOD_PENALTY.get(row["method"], True) else "–"
+    if not np.isfinite(row[f"{column}_mean"]):
+        return "n/a"
+    text = f"{fmt(row[f'{column}_mean'])} ± {fmt(row[f'{column}_sd'])}"
+    return text if row["n"] >= n_max else f"{text} (n={int(row['n'])})"
+
+
+METHOD_PENALTY = {"trpo": False, "unconstrained_dnc": False}
+
+
+def main_rows(summary: pd.DataFrame) -> list[tuple[str, str]]:
+    """Table 1's rows: the methods at the default partition, central policy, in the paper's order."""
+    order = [m for m in TABLE1_METHODS] + [m for m in METHOD_NAMES if m not in TABLE1_METHODS]
+    present = set(summary["label"]) if len(summary) else set()
+    labels = [row_label(m, "none" if m == "trpo" else DEFAULT_PARTITION, "central") for m in order]
+    return [(label, label) for label in labels if label in present]
+
+
+def partition_rows(summary: pd.DataFrame) -> list[tuple[str, str]]:
+    """Appendix C's rows (DnC with 2, 4, 8 k-means contexts and the manual grid), if more than one was run."""
+    present = set(summary["label"]) if len(summary) else set()
+    rows = [(name, row_label("dnc", key, "central")) for key, name in PARTITION_NAMES.items()]
+    rows = [row for row in rows if row[1] in present]
+    return rows if len(rows) > 1 else []
+
+
+def oracle_tables(summary: pd.DataFrame, tasks: list[str]) -> list[str]:
+    """Appendix D's tables (final local policies; no distillation), for the ablations that were run."""
+    present = set(summary["label"]) if len(summary) else set()
+    dnc = row_label("dnc", DEFAULT_PARTITION, "central")
+    out = []
+    pairs = [("Final local policies", "Final Global Policy (DnC)", "Final Local Policies",
+              row_label("dnc", DEFAULT_PARTITION, "local_ensemble")),
+             ("No distillation", "Distillation (DnC)", "No Distillation",
+              row_label("dnc_no_distillation", DEFAULT_PARTITION, "local_ensemble"))]
+    for title, dnc_name, name, label in pairs:
+        if label in present:
+            rows = [(dnc_name, dnc), (name, label)]
+            out.append(f"### {title} (Appendix D)\n\nFinal average return\n\n{table(summary, rows, tasks)}\n\n"
+                       f"Best penalty\n\n{table(summary, rows, tasks, 'penalty')}")
+    return out
+
+
+def markdown(trials: pd.DataFrame, summary: pd.DataFrame, title: str | None = None) -> str:
+    """The whole Markdown report: status, Table 1 (return, penalty, success, metric), Appendix C and D, failures."""
+    tasks = list(dict.fromkeys(trials["task"])) if len(trials) else []
+    rows = main_rows(summary)
+    status = trials["status"].value_counts().to_dict() if len(trials) else {}
+    parts = [f"# {title or 'DnC benchmark grid'}",
+             "Trials: " + ", ".join(f"{count} {state.lower()}" for state, count in sorted(status.items())),
+             "Final average return of the last evaluation (deterministic, full task distribution), mean ± sd over "
+             "seeds at the best penalty per method and task (best = highest mean final return).",
+             f"## Overall performance (Table 1)\n\nFinal average return\n\n{table(summary, rows, tasks)}",
+             f"Best penalty\n\n{table(summary, rows, tasks, 'penalty')}",
+             f"Success rate (`info['is_success']` at episode end)\n\n{table(summary, rows, tasks, 'final_success_rate')}",
+             f"Task metric (Lobbing: distance_to_target, AntPosition: distance_to_goal, Stairs: forward_progress)\n\n"
+             f"{table(summary, rows, tasks, 'final_metric')}"]
+    if partition_rows(summary):
+        prow = partition_rows(summary)
+        parts.append(f"## Partitions (Appendix C)\n\nFinal average return\n\n{table(summary, prow, tasks, header='DnC')}"
+                     f"\n\nBest penalty\n\n{table(summary, prow, tasks, 'penalty', header='DnC')}")
+    oracle = oracle_tables(summary, tasks)
+    if oracle:
+        parts.append("## Oracle-based ablations (Appendix D)\n\n" + "\n\n".join(oracle))
+    failed = trials[trials["status"] == "ERROR"] if len(trials) else trials
+    if len(failed):
+        lines = ["| Task | Method | Penalty | Seed | Error |", "|---|---|---:|---:|---|"]
+        lines += [f"| {r.task} | {r.label} | {r.penalty:g} | {r.seed} | {r.error.replace('|', '/')} |"
+                  for r in failed.itertuples()]
+        parts.append("## Failed trials\n\n" + "\n".join(lines))
+    return "\n\n".join(parts) + "\n"
+
+
+def plot_task(curves: pd.DataFrame, summary: pd.DataFrame, task: str, path: str) -> str:
+    """
+    Learning curves of one task: one line per row at its best penalty, mean and a ±sd band over seeds.
+
+    :param curves: from :func:`load_grid`
+    :param summary: from :func:`summarize`
+    :param task: the task
+    :param path: the PNG to write
+    :return: ``path``
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    best = summary[(summary["task"] == task) & summary["best"]]
+    panels = [("eval_return", "average return"), ("eval_success_rate", "success rate"), ("eval_metric", "task metric")]
+    task_curves = curves[curves["task"] == task]
+    panels = [p for p in panels if task_curves[p[0]].notna().any()] or panels[:1]
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.5 * len(panels), 3.4), squeeze=False)
+    for row in best.itertuples():
+        mine = task_curves[(task_curves["label"] == row.label) & (task_curves["penalty"] == row.penalty)
+                           & (task_curves["status"] == FINISHED)]
+        for ax, (column, _) in zip(axes[0], panels):
+            stats = mine.groupby("timesteps")[column].agg(["mean", "std"]).fillna(0.0)
+            (line,) = ax.plot(stats.index, stats["mean"], label=row.label)
+            ax.fill_between(stats.index, stats["mean"] - stats["std"], stats["mean"] + stats["std"],
+                            color=line.get_color(), alpha=0.2)
+    for ax, (_, name) in zip(axes[0], panels):
+        ax.set_xlabel("samples")
+        ax.set_ylabel(name)
+        ax.grid(alpha=0.3)
+    axes[0][0].set_title(task)
+    axes[0][-1].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def write_report(out: str, to: str | None = None, title: str | None = None) -> list[str]:
+    """
+    Write ``report.md``, ``curves_<task>.png``, ``curves.csv`` (every evaluation of every trial),
+    ``summary.csv`` (every task x row x penalty) and ``trials.csv``.
+
+    :param out: the grid's folder
+    :param to: the report's folder (default: ``out/report``)
+    :param title: heading of the Markdown report
+    :return: the written paths
+    """
+    to = to or os.path.join(out, "report")
+    os.makedirs(to, exist_ok=True)
+    trials, curves = load_grid(out)
+    summary = summarize(trials)
+    written = [_write(os.path.join(to, "report.md"), markdown(trials, summary, title))]
+    for name, frame in (("curves.csv", curves), ("summary.csv", summary), ("trials.csv", trials)):
+        frame.to_csv(os.path.join(to, name), index=False)
+        written.append(os.path.join(to, name))
+    written += [plot_task(curves, summary, task, os.path.join(to, f"curves_{_safe(task)}.png"))
+                for task in _tasks(trials) if len(curves)]
+    return written
+
+
+def _tasks(trials: pd.DataFrame) -> Iterable[str]:
+    return list(dict.fromkeys(trials["task"])) if len(trials) else []
+
+
+def _safe(name: str) -> str:
+    return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name)
+
+
+def _write(path: str, text: str) -> str:
+    with open(path, "w") as handle:
+        handle.write(text)
+    return path

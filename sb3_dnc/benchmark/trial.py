@@ -1,0 +1,246 @@
+"""The Ray Tune trainable: train one method on one task with one penalty and seed, evaluating as it goes."""
+
+from __future__ import annotations
+
+import copy
+import inspect
+import os
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize
+
+from sb3_dnc.benchmark.budgets import REFERENCE_CONTEXTS, TASK_METRICS, Budget, TaskSpec, get_budget, resolve_task
+from sb3_dnc.dnc import DnC
+from sb3_dnc.dnc.variants import get_variant
+from sb3_dnc.methods import METHODS
+
+# Keys of the last step's info recorded at the end of every evaluation episode (whichever the task reports).
+INFO_KEYS = ("is_success", "distance_to_target", "distance_to_goal", "forward_progress")
+N_EVAL_ENVS = 4  # parallel evaluation envs; evaluate_policy balances the episodes over them
+MARKER_FILE = "invocations.txt"  # one line per start of the trainable in a trial dir (for resume checks)
+
+
+@dataclass(frozen=True)
+class TrialSettings:
+    """
+    One cell of the grid, read from a Tune config.
+
+    :param task: the task name (see :func:`resolve_task`)
+    :param method: a key of :data:`sb3_dnc.methods.METHODS`
+    :param penalty: the penalty coefficient alpha (ignored by methods without a penalty)
+    :param n_contexts: number of contexts (DnC variants)
+    :param partition: None (k-means) or "grid" (the env's manual 2 x 2 grid)
+    :param evaluate: "central" (the central policy) or "local_ensemble" (the oracle ensemble, Appendix D)
+    :param seed: random seed
+    :param budget: the budget's name
+    :param normalize: train under VecNormalize (observations and rewards)
+    :param overrides: budget fields replaced for this grid
+    """
+
+    task: str
+    method: str
+    penalty: float
+    n_contexts: int
+    partition: str | None
+    evaluate: str
+    seed: int
+    budget: str
+    normalize: bool = True
+    overrides: tuple[tuple[str, Any], ...] = ()
+
+    @classmethod
+    def from_config(cls, config: dict[str, Any]) -> TrialSettings:
+        """The settings of a Tune config (the cell's keys merged with task, seed and the grid constants)."""
+        cell = config["cell"]
+        return cls(
+            task=config["task"],
+            method=cell["method"],
+            penalty=float(cell["penalty"]),
+            n_contexts=int(cell["n_contexts"]),
+            partition=cell["partition"],
+            evaluate=cell["evaluate"],
+            seed=int(config["seed"]),
+            budget=config["budget"],
+            normalize=bool(config.get("normalize", True)),
+            overrides=tuple(sorted(config.get("overrides", {}).items())),
+        )
+
+    @property
+    def spec(self) -> TaskSpec:
+        return resolve_task(self.task)
+
+    @property
+    def schedule(self) -> Budget:
+        from sb3_dnc.benchmark.budgets import with_overrides
+
+        return with_overrides(get_budget(self.budget, self.task), **dict(self.overrides))
+
+
+def uses_penalty(method: str) -> bool:
+    """Whether a method has a KL penalty to sweep (DnC variants other than the unconstrained one)."""
+    return is_dnc(method) and get_variant(_default_variant(METHODS[method])).penalty != "none"
+
+
+def is_dnc(method: str) -> bool:
+    """Whether a method is a DnC variant (has contexts and local policies)."""
+    if method not in METHODS:
+        raise ValueError(f"Unknown method {method!r}; expected one of {sorted(METHODS)}")
+    return issubclass(METHODS[method], DnC)
+
+
+def _default_variant(cls: type[DnC]) -> str:
+    return inspect.signature(cls.__init__).parameters["variant"].default
+
+
+def make_env(spec: TaskSpec, n_envs: int, seed: int, schedule: Budget) -> VecEnv:
+    """
+    A DummyVecEnv of ``n_envs`` monitored copies of the task.
+
+    :param spec: the task
+    :param n_envs: number of copies
+    :param seed: seed of the first copy (the others get seed + i)
+    :param schedule: the budget (its ``max_episode_steps`` caps the episode length)
+    :return: the VecEnv
+    """
+    import dnc_envs  # noqa: F401  (registers the paper's tasks in this worker process)
+
+    kwargs = dict(spec.env_kwargs)
+    caps = [steps for steps in (spec.max_episode_steps, schedule.max_episode_steps) if steps is not None]
+    if caps:
+        steps = min(caps)
+        kwargs["max_episode_steps"] = steps
+    return make_vec_env(spec.env_id, n_envs=n_envs, seed=seed, env_kwargs=kwargs)
+
+
+def build_model(settings: TrialSettings, tensorboard_log: str | None) -> BaseAlgorithm:
+    """
+    The algorithm of a trial at its budget; every method simulates ``schedule.samples_per_iteration`` per iteration.
+
+    DnC variants split them evenly over their contexts (with 2 contexts each local gets twice the samples of
+    the 4-context reference); TRPO gets all of them in one batch from ``REFERENCE_CONTEXTS`` env copies.
+
+    :param settings: the trial
+    :param tensorboard_log: TensorBoard folder (None: none)
+    :return: the model, with its training env
+    """
+    schedule = settings.schedule
+    total = schedule.samples_per_iteration
+    common = dict(target_kl=schedule.target_kl, seed=settings.seed, tensorboard_log=tensorboard_log, device="cpu")
+    if is_dnc(settings.method):
+        if total % settings.n_contexts:
+            raise ValueError(f"{total} samples per iteration do not split over {settings.n_contexts} contexts")
+        env = _maybe_normalize(make_env(settings.spec, settings.n_contexts, settings.seed, schedule), settings.normalize)
+        return METHODS[settings.method](
+            "MlpPolicy", env, n_contexts=settings.n_contexts, penalty=settings.penalty, partition=settings.partition,
+            distillation_period=schedule.distillation_period, n_steps=total // settings.n_contexts,
+            n_partition_samples=schedule.n_partition_samples, **common,
+        )
+    env = _maybe_normalize(make_env(settings.spec, REFERENCE_CONTEXTS, settings.seed, schedule), settings.normalize)
+    policy_kwargs = dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]))  # Appendix A, as DnC's default
+    return METHODS[settings.method]("MlpPolicy", env, n_steps=schedule.steps_per_context, policy_kwargs=policy_kwargs,
+                                    **common)
+
+
+def _maybe_normalize(env: VecEnv, normalize: bool) -> VecEnv:
+    return VecNormalize(env, norm_obs=True, norm_reward=True) if normalize else env
+
+
+def make_eval_env(settings: TrialSettings) -> VecEnv:
+    """The unrestricted evaluation env (the full task distribution), normalized like training but frozen."""
+    env = make_env(settings.spec, N_EVAL_ENVS, settings.seed + 10_000, settings.schedule)
+    if settings.normalize:
+        env = VecNormalize(env, training=False, norm_obs=True, norm_reward=False)
+    return env
+
+
+def evaluate(model: BaseAlgorithm, eval_env: VecEnv, settings: TrialSettings) -> dict[str, float]:
+    """
+    Evaluate the central policy (or the oracle ensemble) deterministically on the full task distribution.
+
+    :param model: the trained model
+    :param eval_env: the evaluation env from :func:`make_eval_env`
+    :param settings: the trial
+    :return: ``eval_return`` (mean and sd), ``eval_success_rate``, ``eval_metric`` and each info key seen
+    """
+    if isinstance(eval_env, VecNormalize):
+        # Sync the training statistics: the policies act on normalized observations.
+        eval_env.obs_rms = copy.deepcopy(model.get_vec_normalize_env().obs_rms)
+    agent = model.local_ensemble() if settings.evaluate == "local_ensemble" else model
+    finals: dict[str, list[float]] = {key: [] for key in INFO_KEYS}
+
+    def record(local_vars: dict[str, Any], _globals: dict[str, Any]) -> None:
+        if local_vars["done"]:
+            for key in INFO_KEYS:
+                if key in local_vars["info"]:
+                    finals[key].append(float(local_vars["info"][key]))
+
+    returns, _ = evaluate_policy(agent, eval_env, n_eval_episodes=settings.schedule.n_eval_episodes,
+                                 deterministic=True, return_episode_rewards=True, callback=record)
+    metrics = {"eval_return": float(np.mean(returns)), "eval_return_std": float(np.std(returns))}
+    for key, values in finals.items():
+        if values:
+            metrics[f"eval_{key}"] = float(np.mean(values))
+    metrics["eval_success_rate"] = metrics.pop("eval_is_success", float("nan"))
+    metric_key = TASK_METRICS.get(settings.spec.budget_key)
+    metrics["eval_metric"] = metrics.get(f"eval_{metric_key}", float("nan")) if metric_key else float("nan")
+    return metrics
+
+
+def run_trial(config: dict[str, Any]) -> None:
+    """
+    The Tune trainable: train with evaluations every ``eval_every`` iterations, reported with ``tune.report``.
+
+    :param config: ``task``, ``seed``, ``budget``, ``normalize``, ``overrides`` and ``cell`` (method, penalty,
+        n_contexts, partition, evaluate)
+    """
+    from ray import tune
+
+    th.set_num_threads(1)  # one core per trial; Tune runs as many trials as there are CPUs
+    settings = TrialSettings.from_config(config)
+    trial_dir = tune.get_context().get_trial_dir()
+    _mark_invocation(trial_dir)
+    schedule = settings.schedule
+    started = time.time()
+    model = build_model(settings, os.path.join(trial_dir, "tensorboard"))
+    eval_env = make_eval_env(settings)
+    report = _reporter(model, eval_env, settings, started)
+    report(0)
+    for iteration in range(schedule.eval_every, schedule.iterations + schedule.eval_every, schedule.eval_every):
+        iteration = min(iteration, schedule.iterations)
+        steps = (iteration - model_iterations(model, schedule)) * schedule.samples_per_iteration
+        model.learn(steps, reset_num_timesteps=False, tb_log_name=settings.method)
+        report(iteration)
+        if iteration >= schedule.iterations:
+            break
+    eval_env.close()
+    model.get_env().close()
+
+
+def model_iterations(model: BaseAlgorithm, schedule: Budget) -> int:
+    """Iterations done so far, from the timestep counter (every method simulates the same samples per iteration)."""
+    return model.num_timesteps // schedule.samples_per_iteration
+
+
+def _reporter(model: BaseAlgorithm, eval_env: VecEnv, settings: TrialSettings, started: float):
+    from ray import tune
+
+    def report(iteration: int) -> None:
+        metrics = evaluate(model, eval_env, settings)
+        tune.report({**metrics, "iteration": iteration, "timesteps": int(model.num_timesteps),
+                     "wall_time_s": time.time() - started})
+
+    return report
+
+
+def _mark_invocation(trial_dir: str) -> None:
+    """Append a line per start of the trainable, so a resumed grid can be checked for redone trials."""
+    os.makedirs(trial_dir, exist_ok=True)
+    with open(os.path.join(trial_dir, MARKER_FILE), "a") as handle:
+        handle.write(f"{time.time()}\n")
