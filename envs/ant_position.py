@@ -105,6 +105,7 @@ class AntPositionEnv(AntEnv):
         self._monitor = InstabilityMonitor(self.data)
         self._check_action = ActionChecker(self.action_space)
         self._last_obs = np.zeros(self.observation_space.shape)
+        self._last_info: dict[str, Any] = {}
 
     # ----------------------------------------------------------------------------------------- model
     def _initialize_simulation(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
@@ -172,6 +173,7 @@ class AntPositionEnv(AntEnv):
         self._last_obs = obs
         terminated = self._terminate_when_unhealthy and not self.is_healthy
         info = {**self._state_info(distance), **terms, "physics_unstable": False}
+        self._last_info = info
         if self.render_mode == "human":
             self.render()
         return obs, float(sum(terms.values())), bool(terminated), False, info
@@ -187,8 +189,8 @@ class AntPositionEnv(AntEnv):
         }
 
     def _unstable_info(self) -> dict[str, Any]:
-        # The state is meaningless after a blow-up; report the goal and flag the failure.
-        return {"goal": self._goal.copy(), "distance_to_goal": float("nan"), "is_success": False, "physics_unstable": True}
+        # The state is meaningless after a blow-up: repeat the last finite figures and flag the failure.
+        return {**self._last_info, "is_success": False, "physics_unstable": True}
 
     # ------------------------------------------------------------------------------------------ reset
     def reset_model(self) -> np.ndarray:
@@ -204,4 +206,5 @@ class AntPositionEnv(AntEnv):
         return self._last_obs.copy()
 
     def _get_reset_info(self) -> dict[str, Any]:
-        return {**self._state_info(self._initial_distance), "physics_unstable": False}
+        self._last_info = {**self._state_info(self._initial_distance), "physics_unstable": False}
+        return dict(self._last_info)

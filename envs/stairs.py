@@ -182,6 +182,7 @@ class StairsEnv(Walker2dEnv):
         )
         mujoco.mj_forward(self.model, self.data)
         self._last_obs = self._get_obs()
+        self._last_info: dict[str, Any] = {}
 
     # ----------------------------------------------------------------------------------------- model
     def _build_spec(self) -> mujoco.MjSpec:
@@ -372,7 +373,8 @@ class StairsEnv(Walker2dEnv):
         x_before = self.data.qpos[0]
         self._step_mujoco_simulation(ctrl, self.frame_skip)
         if self._monitor.check():
-            return self._last_obs.copy(), 0.0, True, False, {"is_success": False, "physics_unstable": True}
+            # the state is meaningless after a blow-up: repeat the last finite figures, flag the failure
+            return self._last_obs.copy(), 0.0, True, False, {**self._last_info, "is_success": False, "physics_unstable": True}
         x_after = self.data.qpos[0]
         x_velocity = (x_after - x_before) / self.dt
         terms = {
@@ -384,6 +386,7 @@ class StairsEnv(Walker2dEnv):
         self._last_obs = obs
         terminated = self._terminate_when_unhealthy and not self.is_healthy
         info = {**self._state_info(), "x_velocity": float(x_velocity), **terms, "physics_unstable": False}
+        self._last_info = info
         if self.render_mode == "human":
             self.render()
         return obs, float(sum(terms.values())), bool(terminated), False, info
@@ -413,4 +416,5 @@ class StairsEnv(Walker2dEnv):
         return self._last_obs.copy()
 
     def _get_reset_info(self) -> dict[str, Any]:
-        return {**self._state_info(), "physics_unstable": False}
+        self._last_info = {**self._state_info(), "physics_unstable": False}
+        return dict(self._last_info)

@@ -369,6 +369,8 @@ def test_physics_blowup_ends_episode(env_id, corruption):
     obs, reward, terminated, _, info = env.step(np.zeros(env.action_space.shape))
     assert terminated and info["physics_unstable"]
     assert np.isfinite(obs).all() and np.isfinite(reward)
+    key = "distance_to_goal" if env_id == "AntPosition-v0" else "forward_progress"
+    assert np.isfinite(info[key]) and not info["is_success"]
     # a normal step afterwards reports stable physics again
     env.reset(seed=1)
     _, _, _, _, info = env.step(np.zeros(env.action_space.shape))
