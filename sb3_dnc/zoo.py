@@ -11,6 +11,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import dnc_envs  # noqa: F401  (registers Picking-v0, ... with Gymnasium)
 import numpy as np
 from gymnasium import spaces
 from rl_zoo3 import ALGOS
@@ -20,13 +21,9 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs
 
-import dnc_envs  # noqa: F401  (registers Picking-v0, ... with Gymnasium)
 from sb3_dnc.dnc.contexts import ContextRestrictedVecEnv
 from sb3_dnc.hyperparams_opt import DNC_SAMPLERS, convert_dnc_params
 from sb3_dnc.methods import METHODS
-
-#: Module that registers the project's tasks (passed to rl-zoo3 as ``--gym-packages``).
-ENV_PACKAGE = "dnc_envs"
 
 
 class AutoPolicy(ActorCriticPolicy):

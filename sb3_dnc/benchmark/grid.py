@@ -164,6 +164,8 @@ def run_grid(spec: GridSpec, out: str, restart_errored: bool = False, verbose: i
             storage_path=os.path.abspath(out),
             # A crashing trial is recorded as failed (no retries) and the others go on.
             failure_config=tune.FailureConfig(max_failures=0, fail_fast=False),
+            # Only the latest checkpoint is needed: it is where an interrupted trial continues from.
+            checkpoint_config=tune.CheckpointConfig(num_to_keep=1),
             verbose=verbose,
         )
         tune_config = tune.TuneConfig(trial_name_creator=trial_name, trial_dirname_creator=trial_name)

@@ -25,7 +25,7 @@ METHOD_NAMES = {
 PARTITION_NAMES = {"kmeans2": "2 Contexts", "kmeans4": "4 Contexts", "grid4": "4 Contexts (Manual)", "kmeans8": "8 Contexts"}
 CONFIG_COLUMNS = ["task", "method", "label", "penalty", "partition_name", "n_contexts", "evaluate", "seed"]
 CURVE_COLUMNS = ["iteration", "timesteps", "eval_return", "eval_return_std", "eval_success_rate", "eval_metric",
-                 "wall_time_s"]
+                 "wall_time_s", "cpu_time_s"]
 FINAL_COLUMNS = {"eval_return": "final_return", "eval_success_rate": "final_success_rate",
                  "eval_metric": "final_metric"}
 FINISHED = "TERMINATED"

@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import inspect
 import os
+import tempfile
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -25,6 +26,8 @@ from sb3_dnc.methods import METHODS
 INFO_KEYS = ("is_success", "distance_to_target", "distance_to_goal", "forward_progress")
 N_EVAL_ENVS = 4  # parallel evaluation envs; evaluate_policy balances the episodes over them
 MARKER_FILE = "invocations.txt"  # one line per start of the trainable in a trial dir (for resume checks)
+CHECKPOINT_MODEL = "model.zip"
+CHECKPOINT_VECNORMALIZE = "vecnormalize.pkl"
 
 
 @dataclass(frozen=True)
@@ -119,6 +122,17 @@ def make_env(spec: TaskSpec, n_envs: int, seed: int, schedule: Budget) -> VecEnv
     return make_vec_env(spec.env_id, n_envs=n_envs, seed=seed, env_kwargs=kwargs)
 
 
+def n_train_envs(settings: TrialSettings) -> int:
+    """Env copies of a trial: one per context for DnC variants, ``REFERENCE_CONTEXTS`` for TRPO."""
+    return settings.n_contexts if is_dnc(settings.method) else REFERENCE_CONTEXTS
+
+
+def make_train_env(settings: TrialSettings) -> VecEnv:
+    """The training VecEnv of a trial (DnC restricts its slots to contexts itself), under VecNormalize if asked."""
+    return _maybe_normalize(make_env(settings.spec, n_train_envs(settings), settings.seed, settings.schedule),
+                            settings.normalize)
+
+
 def build_model(settings: TrialSettings, tensorboard_log: str | None) -> BaseAlgorithm:
     """
     The algorithm of a trial at its budget; every method simulates ``schedule.samples_per_iteration`` per iteration.
@@ -133,19 +147,43 @@ def build_model(settings: TrialSettings, tensorboard_log: str | None) -> BaseAlg
     schedule = settings.schedule
     total = schedule.samples_per_iteration
     common = dict(target_kl=schedule.target_kl, seed=settings.seed, tensorboard_log=tensorboard_log, device="cpu")
+    env = make_train_env(settings)
     if is_dnc(settings.method):
         if total % settings.n_contexts:
             raise ValueError(f"{total} samples per iteration do not split over {settings.n_contexts} contexts")
-        env = _maybe_normalize(make_env(settings.spec, settings.n_contexts, settings.seed, schedule), settings.normalize)
         return METHODS[settings.method](
             "MlpPolicy", env, n_contexts=settings.n_contexts, penalty=settings.penalty, partition=settings.partition,
             distillation_period=schedule.distillation_period, n_steps=total // settings.n_contexts,
             n_partition_samples=schedule.n_partition_samples, **common,
         )
-    env = _maybe_normalize(make_env(settings.spec, REFERENCE_CONTEXTS, settings.seed, schedule), settings.normalize)
     policy_kwargs = dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]))  # Appendix A, as DnC's default
-    return METHODS[settings.method]("MlpPolicy", env, n_steps=schedule.steps_per_context, policy_kwargs=policy_kwargs,
-                                    **common)
+    return METHODS[settings.method]("MlpPolicy", env, n_steps=total // REFERENCE_CONTEXTS,
+                                    policy_kwargs=policy_kwargs, **common)
+
+
+def save_checkpoint(model: BaseAlgorithm, folder: str) -> None:
+    """Save the model and its VecNormalize statistics (if any) into ``folder``."""
+    model.save(os.path.join(folder, CHECKPOINT_MODEL))
+    if model.get_vec_normalize_env() is not None:
+        model.get_vec_normalize_env().save(os.path.join(folder, CHECKPOINT_VECNORMALIZE))
+
+
+def load_checkpoint(settings: TrialSettings, folder: str, tensorboard_log: str | None) -> BaseAlgorithm:
+    """
+    The model of a checkpoint from :func:`save_checkpoint`, with a fresh training env under the saved statistics.
+
+    :param settings: the trial
+    :param folder: the checkpoint's folder
+    :param tensorboard_log: TensorBoard folder of the continued run
+    :return: the model, ready to continue learning
+    """
+    env = make_env(settings.spec, n_train_envs(settings), settings.seed + 1, settings.schedule)
+    stats = os.path.join(folder, CHECKPOINT_VECNORMALIZE)
+    if os.path.exists(stats):
+        env = VecNormalize.load(stats, env)
+    model = METHODS[settings.method].load(os.path.join(folder, CHECKPOINT_MODEL), env=env, device="cpu")
+    model.tensorboard_log = tensorboard_log
+    return model
 
 
 def _maybe_normalize(env: VecEnv, normalize: bool) -> VecEnv:
@@ -195,7 +233,8 @@ def evaluate(model: BaseAlgorithm, eval_env: VecEnv, settings: TrialSettings) ->
 
 def run_trial(config: dict[str, Any]) -> None:
     """
-    The Tune trainable: train with evaluations every ``eval_every`` iterations, reported with ``tune.report``.
+    The Tune trainable: train with evaluations every ``eval_every`` iterations, reported with ``tune.report``
+    together with a checkpoint, from which an interrupted trial continues when the grid is resumed.
 
     :param config: ``task``, ``seed``, ``budget``, ``normalize``, ``overrides`` and ``cell`` (method, penalty,
         n_contexts, partition, evaluate)
@@ -207,20 +246,31 @@ def run_trial(config: dict[str, Any]) -> None:
     trial_dir = tune.get_context().get_trial_dir()
     _mark_invocation(trial_dir)
     schedule = settings.schedule
-    started = time.time()
-    model = build_model(settings, os.path.join(trial_dir, "tensorboard"))
+    tensorboard_log = os.path.join(trial_dir, "tensorboard")
+    checkpoint = tune.get_checkpoint()
+    if checkpoint is None:
+        model = build_model(settings, tensorboard_log)
+    else:
+        with checkpoint.as_directory() as folder:
+            model = load_checkpoint(settings, folder, tensorboard_log)
     eval_env = make_eval_env(settings)
-    report = _reporter(model, eval_env, settings, started)
-    report(0)
-    for iteration in range(schedule.eval_every, schedule.iterations + schedule.eval_every, schedule.eval_every):
-        iteration = min(iteration, schedule.iterations)
-        steps = (iteration - model_iterations(model, schedule)) * schedule.samples_per_iteration
-        model.learn(steps, reset_num_timesteps=False, tb_log_name=settings.method)
-        report(iteration)
-        if iteration >= schedule.iterations:
-            break
+    report = _reporter(model, eval_env, settings, time.time())
+    if checkpoint is None:
+        report(0)
+    for iteration in evaluation_points(schedule):
+        done = model_iterations(model, schedule)
+        if iteration > done:
+            model.learn((iteration - done) * schedule.samples_per_iteration, reset_num_timesteps=False,
+                        tb_log_name=settings.method)
+            report(iteration)
     eval_env.close()
     model.get_env().close()
+
+
+def evaluation_points(schedule: Budget) -> list[int]:
+    """Iterations after which the policy is evaluated: every ``eval_every`` and the last one."""
+    points = list(range(schedule.eval_every, schedule.iterations, schedule.eval_every))
+    return [*points, schedule.iterations]
 
 
 def model_iterations(model: BaseAlgorithm, schedule: Budget) -> int:
@@ -233,8 +283,12 @@ def _reporter(model: BaseAlgorithm, eval_env: VecEnv, settings: TrialSettings, s
 
     def report(iteration: int) -> None:
         metrics = evaluate(model, eval_env, settings)
-        tune.report({**metrics, "iteration": iteration, "timesteps": int(model.num_timesteps),
-                     "wall_time_s": time.time() - started})
+        # CPU time of this process measures the cost per sample even on a machine shared with other jobs.
+        metrics.update(iteration=iteration, timesteps=int(model.num_timesteps), wall_time_s=time.time() - started,
+                       cpu_time_s=time.process_time())
+        with tempfile.TemporaryDirectory() as folder:
+            save_checkpoint(model, folder)
+            tune.report(metrics, checkpoint=tune.Checkpoint.from_directory(folder))
 
     return report
 

@@ -153,7 +153,11 @@ class KMeansPartition(ContextPartition):
         return self.scaler.inverse_transform(self.kmeans.cluster_centers_)
 
     def assign_features(self, features: np.ndarray) -> np.ndarray:
-        return self.kmeans.predict(self.scaler.transform(features)).astype(int)
+        # omega = argmin_i ||c_i - s_0||^2 in standardized space; computed directly because
+        # KMeans.predict's per-call overhead (milliseconds) would sit on every reset of the rollout loop
+        scaled = (features - self.scaler.mean_) / self.scaler.scale_
+        centres = self.kmeans.cluster_centers_
+        return np.argmin(((scaled[:, None, :] - centres[None, :, :]) ** 2).sum(axis=-1), axis=1)
 
 
 class GridPartition(ContextPartition):

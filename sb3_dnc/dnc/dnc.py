@@ -36,6 +36,7 @@ from sb3_dnc.dnc.distillation import Distiller, reset_actor
 from sb3_dnc.dnc.ensemble import LocalEnsemble
 from sb3_dnc.dnc.penalized_trpo import PenalizedTRPO, PenaltyCallback
 from sb3_dnc.dnc.penalty import CentralKLPenalty, PairwiseKLPenalty, pairwise_kl_matrix
+from sb3_dnc.dnc.stacked import RolloutOutputs, StackedPolicies, forward_each
 from sb3_dnc.dnc.variants import get_variant
 
 SelfDnC = TypeVar("SelfDnC", bound="DnC")
@@ -337,7 +338,7 @@ class DnC(OnPolicyAlgorithm):
     def collect_rollouts(self, env: VecEnv, callback: BaseCallback, rollout_buffer: Any, n_rollout_steps: int) -> bool:
         """
         One pass over the VecEnv per step fills every context's buffer: each block of slots acts with its
-        context's local policy (one batched forward per context).
+        context's local policy, all contexts in one batched forward.
 
         ``rollout_buffer`` is unused: each learner holds the buffer of its context.
         """
@@ -346,34 +347,46 @@ class DnC(OnPolicyAlgorithm):
         for learner in self.learners:
             learner.policy.set_training_mode(False)
             learner.rollout_buffer.reset()
+        act = self._rollout_policy()
         callback.on_rollout_start()
         for _ in range(n_rollout_steps):
             with th.no_grad():
-                outputs = [learner.policy(self._obs_tensor(self._last_obs, s)) for learner, s in zip(self.learners, slices)]
-            actions = np.concatenate([actions.cpu().numpy() for actions, _, _ in outputs])
+                actions, values, log_probs = act(obs_as_tensor(self._last_obs, self.device))
+            actions = actions.cpu().numpy()
             new_obs, rewards, dones, infos = env.step(self._env_actions(actions))
             self.num_timesteps += env.num_envs
             callback.update_locals(locals())
             if not callback.on_step():
                 return False
             self._update_info_buffer(infos, dones)
-            for (_, values, log_probs), learner, s in zip(outputs, self.learners, slices):
+            for context, (learner, s) in enumerate(zip(self.learners, slices)):
                 learner._update_info_buffer(infos[s], dones[s])
                 context_rewards = self._bootstrap_truncated(learner, rewards[s], dones[s], infos[s])
                 learner.rollout_buffer.add(
-                    _slice(self._last_obs, s), actions[s], context_rewards, self._last_episode_starts[s], values, log_probs
+                    _slice(self._last_obs, s),
+                    actions[s],
+                    context_rewards,
+                    self._last_episode_starts[s],
+                    values[context],
+                    log_probs[context],
                 )
             self._last_obs, self._last_episode_starts = new_obs, dones
         with th.no_grad():
             for learner, s in zip(self.learners, slices):
-                last_values = learner.policy.predict_values(self._obs_tensor(new_obs, s))
+                last_values = learner.policy.predict_values(obs_as_tensor(_slice(new_obs, s), self.device))
                 learner.rollout_buffer.compute_returns_and_advantage(last_values=last_values, dones=dones[s])
         callback.update_locals(locals())
         callback.on_rollout_end()
         return True
 
-    def _obs_tensor(self, observations: Any, s: slice) -> PyTorchObs:
-        return obs_as_tensor(_slice(observations, s), self.device)
+    def _rollout_policy(self) -> Callable[[PyTorchObs], RolloutOutputs]:
+        """All local policies in one batched forward, or one forward per context where they cannot be stacked."""
+        policies = list(self.local_policies)
+        stacked = StackedPolicies.build(policies)
+        if stacked is not None:
+            return stacked
+        slices = self._context_slices()
+        return lambda obs: forward_each(policies, [_slice(obs, s) for s in slices])
 
     def _env_actions(self, actions: np.ndarray) -> np.ndarray:
         if not isinstance(self.action_space, spaces.Box):

@@ -1,0 +1,287 @@
+"""The DnC algorithm as an SB3 algorithm: construction, variants, environments, save/load, callbacks, logs."""
+
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+from sb3_contrib.trpo.policies import MlpPolicy, MultiInputPolicy
+from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+from sb3_dnc import DnC
+from sb3_dnc.dnc.distillation import actor_parameters
+from sb3_dnc.methods import METHODS
+from tests.point_env import ConstantStartEnv, PointGoalEnv
+
+FAST = dict(n_steps=32, n_partition_samples=400, n_critic_updates=1, distillation_epochs=2, distillation_batch_size=64)
+
+
+def point_env(n_envs=4, seed=0, vec_env_cls=DummyVecEnv, **env_kwargs):
+    kwargs = dict(start_method="fork") if vec_env_cls is SubprocVecEnv else None
+    return make_vec_env(
+        PointGoalEnv, n_envs=n_envs, seed=seed, vec_env_cls=vec_env_cls, vec_env_kwargs=kwargs, env_kwargs=env_kwargs
+    )
+
+
+def goal_quadrant(observations):
+    angle = np.arctan2(observations[:, 3], observations[:, 2])
+    return ((angle + np.pi) // (np.pi / 2)).astype(int).clip(0, 3)
+
+
+def actors_equal(a, b) -> bool:
+    return all(th.equal(x, y) for x, y in zip(actor_parameters(a), actor_parameters(b), strict=True))
+
+
+def critic_state(policy):
+    return {name: p.detach().clone() for name, p in policy.named_parameters() if "value" in name}
+
+
+def test_env_id_as_only_argument_builds_one_slot_per_context():
+    model = DnC("Pendulum-v1", **FAST, seed=0)
+    assert model.env.num_envs == 4 and model.n_contexts == 4
+    assert len(model.local_policies) == 4 and model.policy_class is MlpPolicy
+    assert model.partition.weights.sum() == pytest.approx(1.0)
+    # Appendix A network for actor and critic, learned state-independent log-std initialised to 0
+    linear = [m.out_features for m in model.policy.mlp_extractor.policy_net if isinstance(m, th.nn.Linear)]
+    assert linear == [150, 100, 50]
+    assert th.equal(model.policy.log_std, th.zeros_like(model.policy.log_std))
+
+
+def test_sb3_style_construction_with_n_envs_per_context():
+    model = DnC("MlpPolicy", "Pendulum-v1", n_contexts=2, n_envs_per_context=3, **FAST)
+    assert model.env.num_envs == 6 and model.n_envs_per_context == 3
+    model.learn(2 * 6 * FAST["n_steps"])
+    assert model.num_timesteps == 2 * 6 * FAST["n_steps"]  # every env step of every context
+
+
+def test_locals_start_equal_to_the_central_policy():
+    model = DnC("MlpPolicy", point_env(), **FAST, seed=0)
+    for local in model.local_policies:
+        assert actors_equal(local, model.policy)
+
+
+@pytest.mark.parametrize(
+    "variant, period, distillations, reset",
+    [
+        ("dnc", 2, 2, True),
+        ("centralized", 2, 2, True),
+        ("unconstrained", 2, 2, True),
+        ("distral", 2, 4, False),
+        ("no_distillation", 2, 0, False),
+    ],
+)
+def test_every_variant_through_two_distillation_cycles(variant, period, distillations, reset):
+    model = DnC("MlpPolicy", point_env(), variant=variant, penalty=0.5, distillation_period=period, **FAST, seed=1)
+    central_before = [p.detach().clone() for p in actor_parameters(model.policy)]
+    model.learn(4 * 4 * FAST["n_steps"])
+    assert model._n_updates == 4
+    assert model.n_distillations == distillations
+    locals_at_central = all(actors_equal(local, model.policy) for local in model.local_policies)
+    assert locals_at_central == reset
+    central_moved = any(not th.equal(a, b) for a, b in zip(central_before, actor_parameters(model.policy)))
+    assert central_moved == (distillations > 0)
+
+
+def test_unknown_variant_lists_the_valid_ones():
+    with pytest.raises(ValueError, match="expected one of .*'distral'.*'dnc'"):
+        DnC("MlpPolicy", point_env(), variant="dcn")
+
+
+def test_variant_classes_of_the_method_table():
+    for name in ("centralized_dnc", "distral", "unconstrained_dnc", "dnc_no_distillation"):
+        model = METHODS[name]("MlpPolicy", point_env(), **FAST)
+        assert model.variant == {"centralized_dnc": "centralized", "unconstrained_dnc": "unconstrained",
+                                 "dnc_no_distillation": "no_distillation"}.get(name, name)
+
+
+def test_distillation_lowers_kl_and_reset_keeps_critics():
+    model = DnC("MlpPolicy", point_env(), distillation_period=1000, **{**FAST, "distillation_epochs": 30}, seed=2)
+    model.learn(3 * 4 * FAST["n_steps"])
+    states = th.as_tensor(np.stack([PointGoalEnv().reset(seed=s)[0] for s in range(200)]))
+
+    contexts = model.partition(states.numpy())
+
+    def kl_to_central(context, local):  # E_{s in context} KL(pi_i || pi_c) from the Gaussians' parameters, by hand
+        own = states[contexts == context]
+        with th.no_grad():
+            mu_i, mu_c = local.get_distribution(own).distribution.mean, model.policy.get_distribution(own).distribution.mean
+            s_i, s_c = local.log_std.exp(), model.policy.log_std.exp()
+            return (th.log(s_c / s_i) + (s_i**2 + (mu_i - mu_c) ** 2) / (2 * s_c**2) - 0.5).sum(-1).mean().item()
+
+    before = [kl_to_central(i, local) for i, local in enumerate(model.local_policies)]
+    critics = [critic_state(local) for local in model.local_policies]
+    assert min(before) > 0
+    stats = model.distiller.distill(list(model.local_policies), model.partition.weights)
+    after = [kl_to_central(i, local) for i, local in enumerate(model.local_policies)]
+    assert np.mean(after) < 0.5 * np.mean(before)
+    assert stats["loss_after"] < stats["loss_before"]
+    model.distill()
+    for local, critic in zip(model.local_policies, critics):
+        assert actors_equal(local, model.policy)
+        assert all(th.equal(critic[name], p) for name, p in local.named_parameters() if "value" in name)
+
+
+def test_every_episode_in_the_buffers_starts_in_its_context():
+    model = DnC("MlpPolicy", point_env(n_envs=8, horizon=5), partition=goal_quadrant, **FAST, seed=0)
+    model.learn(8 * FAST["n_steps"])
+    for context, learner in enumerate(model.learners):
+        starts = learner.rollout_buffer.episode_starts.astype(bool)
+        observations = learner.rollout_buffer.observations.reshape(-1, 4)[starts.reshape(-1)]
+        assert len(observations) >= 2 * FAST["n_steps"] // 5
+        np.testing.assert_array_equal(goal_quadrant(observations), context)
+
+
+@pytest.mark.parametrize("vec_env_cls", [DummyVecEnv, SubprocVecEnv])
+@pytest.mark.parametrize("normalize", [False, True])
+def test_vec_env_kinds(vec_env_cls, normalize):
+    env = point_env(vec_env_cls=vec_env_cls, horizon=5)
+    if normalize:
+        env = VecNormalize(env)
+    model = DnC("MlpPolicy", env, **FAST, partition=goal_quadrant, seed=0)
+    model.learn(2 * 4 * FAST["n_steps"])
+    raw = model.get_vec_normalize_env().get_original_obs() if normalize else model._last_obs
+    assert model.num_timesteps == 2 * 4 * FAST["n_steps"]
+    assert raw.shape == (4, 4)
+    # the k-th slot's current episode started in context k: its goal (constant in an episode) shows it
+    np.testing.assert_array_equal(goal_quadrant(raw), np.arange(4))
+    env.close()
+
+
+def test_discrete_actions():
+    model = DnC("MlpPolicy", point_env(discrete=True), **FAST, seed=0)
+    model.learn(2 * 4 * FAST["n_steps"])
+    action, _ = model.predict(np.zeros(4, dtype=np.float32))
+    assert model.action_space.contains(np.int64(action))
+
+
+def test_dict_observations_with_chosen_keys():
+    env = point_env(dict_observations=True)
+    model = DnC("MultiInputPolicy", env, context_features=["desired_goal"], **FAST, seed=0)
+    model.learn(2 * 4 * FAST["n_steps"])
+    assert evaluate_policy(model, env, n_eval_episodes=2)[0] < 0
+    auto = DnC(env, **FAST)  # env alone: the policy follows the observation space
+    assert auto.policy_class is MultiInputPolicy
+
+
+def test_declared_context_features_are_used():
+    model = DnC("MlpPolicy", point_env(), **FAST, seed=0)  # PointGoalEnv declares context_features = (2, 3)
+    assert model.partition.features == (2, 3)
+
+
+def test_save_load_restores_everything_and_learning_continues(tmp_path):
+    env = point_env()
+    model = DnC("MlpPolicy", env, distillation_period=2, **FAST, seed=0)
+    model.learn(3 * 4 * FAST["n_steps"])
+    model.save(tmp_path / "dnc")
+    loaded = DnC.load(tmp_path / "dnc", env=point_env(seed=5))
+    obs = np.stack([PointGoalEnv().reset(seed=s)[0] for s in range(16)])
+    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
+    ensemble, loaded_ensemble = model.local_ensemble(), loaded.local_ensemble()
+    np.testing.assert_array_equal(ensemble.predict(obs, deterministic=True)[0],
+                                  loaded_ensemble.predict(obs, deterministic=True)[0])
+    for a, b in zip(model.local_policies, loaded.local_policies):
+        for (name, x), (_, y) in zip(a.state_dict().items(), b.state_dict().items()):
+            assert th.equal(x, y), name
+        assert a.optimizer.state_dict()["state"].keys() == b.optimizer.state_dict()["state"].keys()
+        assert len(b.optimizer.state_dict()["state"]) > 0
+    np.testing.assert_array_equal(model.partition(obs), loaded.partition(obs))
+    assert loaded._n_updates == 3 and loaded.num_timesteps == model.num_timesteps
+    loaded.learn(4 * FAST["n_steps"], reset_num_timesteps=False)
+    assert loaded._n_updates == 4 and loaded.n_distillations == 2
+    assert loaded.num_timesteps == model.num_timesteps + 4 * FAST["n_steps"]
+
+
+def test_load_with_mismatched_spaces_is_rejected(tmp_path):
+    model = DnC("MlpPolicy", point_env(), **FAST)
+    model.save(tmp_path / "dnc")
+    with pytest.raises(ValueError, match="spaces do not match"):
+        DnC.load(tmp_path / "dnc", env=point_env(discrete=True))
+
+
+def test_evaluate_policy_and_callbacks_work_unchanged(tmp_path):
+    model = DnC("MlpPolicy", point_env(), **FAST, seed=0)
+    eval_env = make_vec_env(PointGoalEnv, n_envs=1, seed=9)
+    callbacks = [
+        EvalCallback(eval_env, eval_freq=FAST["n_steps"], n_eval_episodes=2, log_path=str(tmp_path), verbose=0),
+        CheckpointCallback(save_freq=FAST["n_steps"], save_path=str(tmp_path), name_prefix="dnc"),
+    ]
+    model.learn(2 * 4 * FAST["n_steps"], callback=callbacks)
+    evaluations = np.load(tmp_path / "evaluations.npz")
+    assert len(evaluations["timesteps"]) == 2
+    checkpoints = sorted(tmp_path.glob("dnc_*_steps.zip"))
+    assert len(checkpoints) == 2
+    DnC.load(checkpoints[-1])
+    mean, _ = evaluate_policy(model.local_ensemble(), eval_env, n_eval_episodes=3)
+    assert np.isfinite(mean)
+
+
+def test_local_ensemble_acts_with_the_policy_of_the_first_observation():
+    model = DnC("MlpPolicy", point_env(), partition=goal_quadrant, **FAST, seed=0)
+    with th.no_grad():  # make the local policies distinguishable: mean action = context id
+        for context, local in enumerate(model.local_policies):
+            local.action_net.weight.zero_()
+            local.action_net.bias.fill_(context / 4)
+    ensemble = model.local_ensemble()
+    obs = np.stack([PointGoalEnv().reset(seed=s)[0] for s in range(12)])
+    actions, state = ensemble.predict(obs, episode_start=np.ones(12, bool), deterministic=True)
+    np.testing.assert_array_equal(state, goal_quadrant(obs))
+    np.testing.assert_allclose(actions[:, 0], goal_quadrant(obs) / 4, atol=1e-6)
+    # later in the episode the context is kept even when the observation would classify elsewhere
+    shuffled = obs[::-1].copy()
+    actions, _ = ensemble.predict(shuffled, state=state, episode_start=np.zeros(12, bool), deterministic=True)
+    np.testing.assert_allclose(actions[:, 0], goal_quadrant(obs) / 4, atol=1e-6)
+    single, _ = ensemble.predict(obs[0], deterministic=True)
+    assert single.shape == (2,)
+
+
+def test_tensorboard_keys(tmp_path):
+    model = DnC("MlpPolicy", point_env(), tensorboard_log=str(tmp_path), distillation_period=1, **FAST, seed=0)
+    model.learn(3 * 4 * FAST["n_steps"])
+    (event_file,) = tmp_path.glob("DnC_1/events.out.tfevents.*")
+    keys = set(EventAccumulator(str(event_file)).Reload().Tags()["scalars"])
+    expected = {"rollout/ep_rew_mean", "dnc/pairwise_kl_mean", "dnc/pairwise_kl_max", "distillation/loss_before",
+                "distillation/loss_after", "distillation/kl_to_central_mean"}
+    for i in range(4):
+        expected |= {f"context_{i}/{key}" for key in ("ep_rew_mean", "success_rate", "kl_divergence_loss", "penalty",
+                                                       "is_line_search_success", "policy_objective", "rho",
+                                                       "kl_to_central")}
+    assert expected <= keys, expected - keys
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(n_contexts=0), "n_contexts must be an integer >= 1"),
+        (dict(penalty=-1.0), "penalty"),
+        (dict(distillation_period=0), "distillation_period must be >= 1"),
+        (dict(n_contexts=3), "not a multiple of n_contexts=3"),
+    ],
+)
+def test_bad_hyperparameters(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        DnC("MlpPolicy", point_env(), **{**FAST, **kwargs})
+
+
+def test_more_contexts_than_distinct_initial_states():
+    with pytest.raises(ValueError, match="distinct initial states"):
+        DnC("MlpPolicy", make_vec_env(ConstantStartEnv, n_envs=2), n_contexts=2, **FAST)
+
+
+def test_unsupported_spaces():
+    class MultiBinaryActions(PointGoalEnv):
+        def __init__(self):
+            super().__init__()
+            self.action_space = spaces.MultiBinary(2)
+
+    class DiscreteObservations(PointGoalEnv):
+        def __init__(self):
+            super().__init__()
+            self.observation_space = spaces.Discrete(3)
+
+    with pytest.raises(ValueError, match="Box and Discrete action spaces"):
+        DnC("MlpPolicy", make_vec_env(MultiBinaryActions, n_envs=1), n_contexts=1, **FAST)
+    with pytest.raises(ValueError, match="Box and Dict observation spaces"):
+        DnC("MlpPolicy", make_vec_env(DiscreteObservations, n_envs=1), n_contexts=1, **FAST)
