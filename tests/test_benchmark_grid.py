@@ -1,0 +1,131 @@
+"""The benchmark grid on Ray Tune at the smoke budget: report, resume and failing trials.
+
+One grid (TRPO and DnC on Pendulum-v1, 2 seeds, DnC also with an invalid penalty that makes its trials raise)
+is run once per module and shared by the tests, since starting Ray takes a while.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+
+import pandas as pd
+import pytest
+
+pytest.importorskip("ray.tune")
+pytest.importorskip("matplotlib")
+
+from sb3_dnc.benchmark.__main__ import main  # noqa: E402
+from sb3_dnc.benchmark.grid import GridSpec, cells, run_grid  # noqa: E402
+from sb3_dnc.benchmark.trial import MARKER_FILE  # noqa: E402
+
+TASK = "Pendulum-v1"
+ARGS = ["--tasks", TASK, "--methods", "trpo", "dnc", "--penalties", "0.1", "-1", "--seeds", "0", "1",
+        "--budget", "smoke", "--num-cpus", "2"]
+
+
+def _invocations(out: str) -> dict[str, int]:
+    """Starts of the trainable per trial folder (one marker line each)."""
+    counts = {}
+    for root, _, files in os.walk(os.path.join(out, "grid")):
+        if MARKER_FILE in files:
+            with open(os.path.join(root, MARKER_FILE)) as handle:
+                counts[os.path.basename(root)] = len(handle.readlines())
+    return counts
+
+
+@pytest.fixture(scope="module")
+def grid(tmp_path_factory):
+    """Run the grid once; hand out its folder and the invocation counts after the first run."""
+    import ray
+
+    out = str(tmp_path_factory.mktemp("grid"))
+    temp_dir = str(tmp_path_factory.mktemp("ray"))
+    ray.init(num_cpus=2, include_dashboard=False, _temp_dir=temp_dir, log_to_driver=False)
+    try:
+        assert main([*ARGS, "--out", out]) == 0
+        first = _invocations(out)
+        trials_first = pd.read_csv(os.path.join(out, "report", "trials.csv"))
+        assert main([*ARGS, "--out", out]) == 0  # the same command again resumes the finished grid
+        yield {"out": out, "first": first, "trials_first": trials_first, "resumed": _invocations(out)}
+    finally:
+        ray.shutdown()
+
+
+def _parse_table(markdown: str, heading: str) -> pd.DataFrame:
+    """The Markdown table after ``heading`` as a frame of strings (rows by their first column)."""
+    block = markdown.split(heading, 1)[1].strip().split("\n\n", 1)[0]
+    lines = [line for line in block.splitlines() if line.startswith("|")]
+    header = [cell.strip() for cell in lines[0].strip("|").split("|")]
+    rows = [[cell.strip() for cell in line.strip("|").split("|")] for line in lines[2:]]
+    return pd.DataFrame(rows, columns=header).set_index(header[0])
+
+
+def test_report_tables_and_plots(grid):
+    report = os.path.join(grid["out"], "report")
+    for name in ("report.md", "curves.csv", "summary.csv", "trials.csv", f"curves_{TASK}.png"):
+        assert os.path.getsize(os.path.join(report, name)) > 0, name
+    with open(os.path.join(report, "report.md")) as handle:
+        markdown = handle.read()
+    returns = _parse_table(markdown.split("## Overall performance (Table 1)", 1)[1], "Final average return")
+    assert list(returns.index) == ["TRPO", "DnC"]
+    assert list(returns.columns) == [TASK]
+    penalties = _parse_table(markdown.split("## Overall performance (Table 1)", 1)[1], "Best penalty")
+    assert penalties.loc["DnC", TASK] == "0.1" and penalties.loc["TRPO", TASK] == "–"
+
+    # Recompute every cell from the raw curves: the last evaluation of each finished trial, mean and sd over seeds.
+    curves = pd.read_csv(os.path.join(report, "curves.csv"))
+    curves = curves[curves["status"] == "TERMINATED"]
+    assert set(curves["seed"]) == {0, 1} and curves["iteration"].max() == 4
+    finals = curves.sort_values("iteration").groupby(["label", "seed"]).tail(1)
+    for label in ("TRPO", "DnC"):
+        values = finals[finals["label"] == label]["eval_return"]
+        assert len(values) == 2
+        mean, sd = (float(x) for x in re.findall(r"-?\d+\.\d+", returns.loc[label, TASK]))
+        assert mean == pytest.approx(values.mean(), abs=0.06)
+        assert sd == pytest.approx(values.std(ddof=1), abs=0.06)
+
+
+def test_failing_trials_are_recorded_and_the_others_finish(grid):
+    trials = pd.read_csv(os.path.join(grid["out"], "report", "trials.csv"))
+    failed = trials[trials["status"] == "ERROR"]
+    assert len(trials) == 6
+    assert sorted(failed["penalty"]) == [-1.0, -1.0] and (failed["method"] == "dnc").all()
+    assert failed["error"].str.contains("penalty").all()
+    assert (trials[trials["penalty"] >= 0]["status"] == "TERMINATED").all()
+    with open(os.path.join(grid["out"], "report", "report.md")) as handle:
+        assert "## Failed trials" in handle.read()
+
+
+def test_resume_skips_finished_and_failed_trials(grid):
+    assert len(grid["first"]) == 6 and set(grid["first"].values()) == {1}
+    assert grid["resumed"] == grid["first"]  # nothing was started again
+    trials = pd.read_csv(os.path.join(grid["out"], "report", "trials.csv"))
+    assert sorted(trials["trial_id"]) == sorted(grid["trials_first"]["trial_id"])
+
+
+def test_restart_errored_reruns_only_the_failed_trials(grid):
+    assert main([*ARGS, "--out", grid["out"], "--restart-errored", "--no-report"]) == 0
+    counts = _invocations(grid["out"])
+    # Tune restarts an errored trial under a new trial id, hence in a new folder; the finished ones stay as they were.
+    new = {name for name in counts if name not in grid["first"]}
+    assert len(new) == 2 and all("p-1" in name for name in new)
+    assert {name: counts[name] for name in grid["first"]} == grid["first"]
+
+
+def test_a_different_grid_in_the_same_folder_is_refused(grid):
+    spec = GridSpec(tasks=[TASK], methods=["trpo"], penalties=[0.1], seeds=[0], budget="smoke")
+    with pytest.raises(ValueError, match="another grid"):
+        run_grid(spec, grid["out"])
+
+
+def test_cells_sweep_penalties_only_where_there_is_one():
+    spec = GridSpec(tasks=[TASK], methods=["trpo", "unconstrained_dnc", "dnc"], penalties=[0.1, 1.0],
+                    partitions=["kmeans2", "kmeans4", "grid4"], ablations=["final_local", "no_distillation"])
+    got = {(c["method"], c["penalty"], c["partition_name"], c["evaluate"]) for c in cells(spec)}
+    assert ("trpo", 0.0, "none", "central") in got and ("unconstrained_dnc", 0.0, "kmeans4", "central") in got
+    assert {c for c in got if c[0] == "dnc" and c[3] == "central"} == {
+        ("dnc", p, part, "central") for p in (0.1, 1.0) for part in ("kmeans2", "kmeans4", "grid4")}
+    assert {c for c in got if c[3] == "local_ensemble"} == {
+        (m, p, "kmeans4", "local_ensemble") for m in ("dnc", "dnc_no_distillation") for p in (0.1, 1.0)}
+    assert len(got) == 2 + 6 + 4
