@@ -81,9 +81,9 @@ PAPER_TASKS = ["Picking-v0", "Lobbing-v0", "Catching-v0", "AntPosition-v0", "Sta
 
 # Reduced versions of the paper's tasks for CPU-scale runs (stated precisely in docs/benchmarks/grid.rst).
 NAMED_TASKS: dict[str, TaskSpec] = {
-    # Lobbing with 50-step episodes (2.5 s at 20 Hz) instead of 100.
+    # Lobbing with 50-step episodes (2.5 s at 20 Hz) instead of 100, everything else unchanged.
     "LobbingShort-v0": TaskSpec("Lobbing-v0", max_episode_steps=50, base="Lobbing-v0"),
-    # AntPosition with 200-step episodes (20 s... of the 500) on the same 5 m circle of goals.
+    # AntPosition with 200-step episodes instead of 500, on the same circle of goals.
     "AntPositionShort-v0": TaskSpec("AntPosition-v0", max_episode_steps=200, base="AntPosition-v0"),
 }
 
@@ -103,16 +103,24 @@ PAPER: dict[str, Budget] = {
     "Stairs-v0": Budget(50_000, 1000, 100, 0.02, eval_every=25, n_eval_episodes=50),
 }
 
-# Measured on the 2-core build machine (1 torch thread, 4 env copies, VecNormalize, policy (150, 100, 50)),
-# whole trials including TRPO/critic updates, distillation and evaluation; see docs/benchmarks/grid.rst.
-CPU_SAMPLES_PER_SECOND: dict[str, dict[str, float]] = {}
+# Measured on the 2-core build machine while it was shared with other jobs (load average 6-7 on 2 cores),
+# wall-clock samples per second of one trial (1 torch thread, VecNormalize, policy (150, 100, 50), including
+# updates, distillation and evaluation); Lobbing-v0, 10,000 samples per iteration. See docs/benchmarks/grid.rst.
+CPU_SAMPLES_PER_SECOND: dict[str, dict[str, float]] = {
+    "Lobbing-v0": {"trpo": 340.0, "distral": 120.0, "unconstrained_dnc": 240.0, "centralized_dnc": 220.0, "dnc": 200.0},
+}
 
+# 5 methods x 3 seeds = 15 trials, 2 at a time: wall time = sum over trials of samples / rate / 2. For Lobbing at
+# 120,000 samples per trial: 3 * 120,000 * (1/340 + 1/120 + 1/240 + 1/220 + 1/200) / 2 = 4,580 s = 76 min at the
+# shared machine's rates above (under 2 hours with room for Ray start-up and imbalance; an idle machine is ~3x faster).
+# The other tasks get the same samples (their env steps cost about the same: learning dominates at ~1.2-3 ms per
+# sample against 0.14-0.22 ms per env step), AntPosition two thirds (measured TRPO 532 vs 802 samples/s on Lobbing).
 CPU: dict[str, Budget] = {
-    "Picking-v0": Budget(2500, 30, 5, 0.01, eval_every=3, n_eval_episodes=20, n_partition_samples=2000),
-    "Lobbing-v0": Budget(2500, 30, 5, 0.02, eval_every=3, n_eval_episodes=20, n_partition_samples=2000),
-    "Catching-v0": Budget(2500, 30, 5, 0.02, eval_every=3, n_eval_episodes=20, n_partition_samples=2000),
-    "AntPosition-v0": Budget(2500, 20, 5, 0.01, eval_every=2, n_eval_episodes=8, n_partition_samples=2000),
-    "Stairs-v0": Budget(2500, 30, 5, 0.02, eval_every=3, n_eval_episodes=8, n_partition_samples=2000),
+    "Picking-v0": Budget(1250, 24, 4, 0.01, eval_every=2, n_eval_episodes=20, n_partition_samples=2000),
+    "Lobbing-v0": Budget(1250, 24, 4, 0.02, eval_every=2, n_eval_episodes=20, n_partition_samples=2000),
+    "Catching-v0": Budget(1250, 24, 4, 0.02, eval_every=2, n_eval_episodes=20, n_partition_samples=2000),
+    "AntPosition-v0": Budget(1250, 16, 4, 0.01, eval_every=2, n_eval_episodes=8, n_partition_samples=2000),
+    "Stairs-v0": Budget(1250, 24, 4, 0.02, eval_every=4, n_eval_episodes=5, n_partition_samples=2000),
 }
 
 SMOKE_DEFAULT = Budget(64, 4, 2, 0.02, eval_every=2, n_eval_episodes=2, n_partition_samples=200, max_episode_steps=50)
