@@ -129,3 +129,27 @@ def test_cells_sweep_penalties_only_where_there_is_one():
     assert {c for c in got if c[3] == "local_ensemble"} == {
         (m, p, "kmeans4", "local_ensemble") for m in ("dnc", "dnc_no_distillation") for p in (0.1, 1.0)}
     assert len(got) == 2 + 6 + 4
+
+
+def test_partition_and_oracle_tables_appear_when_run():
+    from sb3_dnc.benchmark.report import markdown, row_label, summarize
+
+    rows = []
+    cells_run = [("dnc", "kmeans4", "central"), ("dnc", "kmeans2", "central"), ("dnc", "grid4", "central"),
+                 ("dnc", "kmeans4", "local_ensemble"), ("dnc_no_distillation", "kmeans4", "local_ensemble"),
+                 ("trpo", "none", "central")]
+    for i, (method, partition, evaluate) in enumerate(cells_run):
+        for penalty in (0.1, 1.0):
+            for seed in (0, 1):
+                rows.append(dict(task="Lobbing-v0", method=method, label=row_label(method, partition, evaluate),
+                                 penalty=penalty, partition_name=partition, evaluate=evaluate, seed=seed,
+                                 status="TERMINATED", final_return=10.0 * i + penalty + seed, final_success_rate=0.5,
+                                 final_metric=0.3, error=""))
+    text = markdown(pd.DataFrame(rows), summarize(pd.DataFrame(rows)))
+    partitions = _parse_table(text.split("## Partitions (Appendix C)", 1)[1], "Final average return")
+    assert list(partitions.index) == ["2 Contexts", "4 Contexts", "4 Contexts (Manual)"]
+    assert partitions.loc["2 Contexts", "Lobbing-v0"] == "11.5 ± 0.71"  # best penalty 1.0: seeds 11.0 and 12.0
+    final_local = _parse_table(text.split("### Final local policies", 1)[1], "Final average return")
+    assert list(final_local.index) == ["Final Global Policy (DnC)", "Final Local Policies"]
+    no_distillation = _parse_table(text.split("### No distillation", 1)[1], "Final average return")
+    assert no_distillation.loc["No Distillation", "Lobbing-v0"] == "41.5 ± 0.71"
