@@ -153,3 +153,34 @@ def test_partition_and_oracle_tables_appear_when_run():
     assert list(final_local.index) == ["Final Global Policy (DnC)", "Final Local Policies"]
     no_distillation = _parse_table(text.split("### No distillation", 1)[1], "Final average return")
     assert no_distillation.loc["No Distillation", "Lobbing-v0"] == "41.5 ± 0.71"
+
+
+@pytest.mark.parametrize("method", ["trpo", "dnc"])
+def test_checkpoint_round_trip_continues_the_trial(method, tmp_path):
+    import numpy as np
+
+    from sb3_dnc.benchmark.trial import (
+        TrialSettings,
+        build_model,
+        evaluate,
+        load_checkpoint,
+        make_eval_env,
+        model_iterations,
+        save_checkpoint,
+    )
+
+    config = {"cell": {"method": method, "penalty": 0.1, "n_contexts": 4, "partition": None, "evaluate": "central",
+                       "partition_name": "kmeans4"}, "task": TASK, "seed": 0, "budget": "smoke"}
+    settings = TrialSettings.from_config(config)
+    model = build_model(settings, None)
+    model.learn(2 * settings.schedule.samples_per_iteration)
+    save_checkpoint(model, str(tmp_path))
+    restored = load_checkpoint(settings, str(tmp_path), None)
+    assert model_iterations(restored, settings.schedule) == 2
+    obs = make_eval_env(settings).reset()
+    stats = model.get_vec_normalize_env()
+    np.testing.assert_allclose(restored.get_vec_normalize_env().obs_rms.mean, stats.obs_rms.mean)
+    np.testing.assert_allclose(restored.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+    assert np.isfinite(evaluate(restored, make_eval_env(settings), settings)["eval_return"])
+    restored.learn(settings.schedule.samples_per_iteration, reset_num_timesteps=False)
+    assert model_iterations(restored, settings.schedule) == 3
