@@ -11,6 +11,8 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import PyTorchObs
+from torch.distributions import Categorical, Normal
+from torch.distributions import Distribution as TorchDistribution
 
 from sb3_dnc.dnc.penalty import action_distribution, kl_per_state, mean_kl
 
@@ -98,14 +100,17 @@ class Distiller:
         :return: ``loss_before``, ``loss_after`` and, per context i, ``kl_to_central_i`` = E_{D_i} KL(pi_i || pi_c)
         """
         observations, actions, context, sample_weight = self._dataset(len(locals_), weights)
+        with th.no_grad():  # the targets pi_i(.|s) are fixed during the distillation
+            targets = self._targets(locals_, observations, context)
+        data = (observations, actions, targets, sample_weight)
         everything = th.arange(len(actions))
-        stats = {"loss_before": self._mean_loss(locals_, observations, actions, context, sample_weight, everything)}
+        stats = {"loss_before": self._mean_loss(data, everything)}
         self.central.set_training_mode(True)
         for _ in range(self.n_epochs):
             for rows in th.randperm(len(actions)).split(self.batch_size):
-                self._step(locals_, observations, actions, context, sample_weight, rows)
+                self._step(data, rows)
         self.central.set_training_mode(False)
-        stats["loss_after"] = self._mean_loss(locals_, observations, actions, context, sample_weight, everything)
+        stats["loss_after"] = self._mean_loss(data, everything)
         with th.no_grad():
             for i, local in enumerate(locals_):
                 own = index_observations(observations, th.nonzero(context == i).flatten())
@@ -114,7 +119,7 @@ class Distiller:
         return stats
 
     def _dataset(self, n_contexts: int, weights: np.ndarray):
-        """All recorded states, actions, context ids and per-sample weights rho_i / |D_i|."""
+        """All recorded states, actions, context ids and per-sample weights rho_i / |D_i|, context by context."""
         missing = [i for i in range(n_contexts) if i not in self.samples]
         if missing:
             raise RuntimeError(f"No states recorded for context(s) {missing}; collect a rollout before distilling")
@@ -128,40 +133,45 @@ class Distiller:
             actions = actions.long().flatten()
         return observations, actions, context, sample_weight
 
-    def _per_sample_loss(self, locals_, observations, actions, context) -> tuple[th.Tensor, th.Tensor]:
-        """Loss of every row, computed context by context; returns (losses, the rows they belong to)."""
-        losses, order = [], []
-        for i, local in enumerate(locals_):
-            rows = th.nonzero(context == i).flatten()
-            if rows.numel() == 0:
-                continue
-            obs = index_observations(observations, rows)
-            central = action_distribution(self.central, obs)
-            if self.loss == "kl":
-                with th.no_grad():
-                    target = action_distribution(local, obs)
-                losses.append(kl_per_state(target, central))
-            else:
-                losses.append(-central.log_prob(actions[rows]))
-            order.append(rows)
-        return th.cat(losses), th.cat(order)
+    @staticmethod
+    def _targets(locals_, observations: PyTorchObs, context: th.Tensor) -> TorchDistribution:
+        """pi_i(.|s) of every recorded state s of context i, as one distribution over all rows."""
+        parts = [
+            local.get_distribution(index_observations(observations, th.nonzero(context == i).flatten())).distribution
+            for i, local in enumerate(locals_)
+        ]
+        if isinstance(parts[0], Normal):
+            return Normal(th.cat([p.loc for p in parts]), th.cat([p.scale for p in parts]), validate_args=False)
+        return Categorical(logits=th.cat([p.logits for p in parts]), validate_args=False)
 
-    def _weighted_loss(self, locals_, observations, actions, context, sample_weight, rows) -> th.Tensor:
-        losses, order = self._per_sample_loss(
-            locals_, index_observations(observations, rows), actions[rows], context[rows]
-        )
-        weight = sample_weight[rows][order]
+    def _weighted_loss(self, data, rows: th.Tensor) -> th.Tensor:
+        """The rho-weighted distillation loss of a minibatch (one forward of the central policy)."""
+        observations, actions, targets, sample_weight = data
+        central = self.central.get_distribution(index_observations(observations, rows)).distribution
+        if self.loss == "kl":
+            losses = kl_per_state(_rows(targets, rows), central)
+        else:
+            log_prob = central.log_prob(actions[rows])
+            losses = -(log_prob.sum(-1) if log_prob.dim() > 1 else log_prob)
+        weight = sample_weight[rows]
         return (losses * weight).sum() / weight.sum()
 
-    def _mean_loss(self, locals_, observations, actions, context, sample_weight, rows) -> float:
+    def _mean_loss(self, data, rows: th.Tensor) -> float:
         with th.no_grad():
-            return self._weighted_loss(locals_, observations, actions, context, sample_weight, rows).item()
+            return self._weighted_loss(data, rows).item()
 
-    def _step(self, locals_, observations, actions, context, sample_weight, rows) -> None:
-        loss = self._weighted_loss(locals_, observations, actions, context, sample_weight, rows)
+    def _step(self, data, rows: th.Tensor) -> None:
+        loss = self._weighted_loss(data, rows)
         if not th.isfinite(loss):
             warnings.warn("Non-finite distillation loss: minibatch skipped, weights unchanged", RuntimeWarning, stacklevel=2)
             return
         self.optimizer.zero_grad()
         loss.backward()
         self.optimizer.step()
+
+
+def _rows(distribution: TorchDistribution, rows: th.Tensor) -> TorchDistribution:
+    """The rows of a batch of Normal or Categorical distributions."""
+    if isinstance(distribution, Normal):
+        return Normal(distribution.loc[rows], distribution.scale[rows], validate_args=False)
+    return Categorical(logits=distribution.logits[rows], validate_args=False)

@@ -8,7 +8,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
 
-import numpy as np
 import torch as th
 from gymnasium import spaces
 from sb3_contrib import TRPO
@@ -138,7 +137,7 @@ class PenalizedTRPO(TRPO):
 
     def _update_critic(self) -> float:
         """Regress the value function on the returns; non-finite losses are skipped, not applied."""
-        actor_params = {name for name, _ in self.policy.named_parameters() if "value" not in name}
+        actor_params = [param for name, param in self.policy.named_parameters() if "value" not in name]
         losses = []
         for _ in range(self.n_critic_updates):
             for rollout in self.rollout_buffer.get(self.batch_size):
@@ -148,13 +147,11 @@ class PenalizedTRPO(TRPO):
                     continue
                 self.policy.optimizer.zero_grad()
                 value_loss.backward()
-                # only the critic moves here: the actor is bound by the trust region
-                for name, param in self.policy.named_parameters():
-                    if name in actor_params:
-                        param.grad = None
+                for param in actor_params:  # only the critic moves here: the actor is bound by the trust region
+                    param.grad = None
                 self.policy.optimizer.step()
-                losses.append(value_loss.item())
-        return float(np.mean(losses)) if losses else float("nan")
+                losses.append(value_loss.detach())
+        return th.stack(losses).mean().item() if losses else float("nan")
 
     def _warn_nonfinite(self, what: str) -> None:
         message = f"Non-finite {what} in the TRPO update: step rejected, parameters unchanged"

@@ -15,6 +15,7 @@ import torch as th
 from stable_baselines3.common.distributions import Distribution, kl_divergence, sum_independent_dims
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import PyTorchObs
+from torch.distributions import Distribution as TorchDistribution
 
 
 def action_distribution(policy: ActorCriticPolicy, observations: PyTorchObs) -> Distribution:
@@ -31,14 +32,14 @@ def action_distribution(policy: ActorCriticPolicy, observations: PyTorchObs) -> 
     return copy.copy(policy.get_distribution(observations))
 
 
-def kl_per_state(p: Distribution, q: Distribution) -> th.Tensor:
+def kl_per_state(p: Distribution | TorchDistribution, q: Distribution | TorchDistribution) -> th.Tensor:
     """
-    KL(p(.|s) || q(.|s)) of each state of a batch, analytic, shape (n,).
+    KL(p(.|s) || q(.|s)) of each state of a batch, analytic, shape (n,); SB3 or torch distributions.
 
     SB3's ``kl_divergence`` returns a diagonal Gaussian's KL per action dimension; the KL of the
     distribution is their sum.
     """
-    kl = kl_divergence(p, q)
+    kl = th.distributions.kl_divergence(p, q) if isinstance(p, TorchDistribution) else kl_divergence(p, q)
     return sum_independent_dims(kl) if kl.dim() > 1 else kl
 
 
