@@ -12,6 +12,7 @@ from collections.abc import Iterable
 import numpy as np
 import pandas as pd
 
+from sb3_dnc.benchmark.budgets import TASK_METRICS, resolve_task
 from sb3_dnc.benchmark.grid import DEFAULT_PARTITION, TABLE1_METHODS, experiment_dir
 
 METHOD_NAMES = {
@@ -215,6 +216,9 @@ def markdown(trials: pd.DataFrame, summary: pd.DataFrame, title: str | None = No
         prow = partition_rows(summary)
         parts.append(f"## Partitions (Appendix C)\n\nFinal average return\n\n{table(summary, prow, tasks, header='DnC')}"
                      f"\n\nBest penalty\n\n{table(summary, prow, tasks, 'penalty', header='DnC')}")
+    comparison = dnc_vs_trpo(summary, tasks)
+    if comparison:
+        parts.append(comparison)
     oracle = oracle_tables(summary, tasks)
     if oracle:
         parts.append("## Oracle-based ablations (Appendix D)\n\n" + "\n\n".join(oracle))
@@ -225,6 +229,31 @@ def markdown(trials: pd.DataFrame, summary: pd.DataFrame, title: str | None = No
                   for r in failed.itertuples()]
         parts.append("## Failed trials\n\n" + "\n".join(lines))
     return "\n\n".join(parts) + "\n"
+
+
+def dnc_vs_trpo(summary: pd.DataFrame, tasks: list[str]) -> str:
+    """
+    Per task, whether DnC's central policy beats TRPO at equal samples by more than both standard deviations.
+
+    :param summary: from :func:`summarize`
+    :param tasks: the tasks
+    :return: a Markdown table, or "" when DnC or TRPO was not run
+    """
+    best = summary[summary["best"]] if len(summary) else summary
+    lines = ["| Task | DnC − TRPO | sd DnC | sd TRPO | seeds | beats by more than the sds |", "|---|---:|---:|---:|---:|---|"]
+    for task in tasks:
+        dnc, trpo = (best[(best["task"] == task) & (best["label"] == label)] for label in ("DnC", "TRPO"))
+        if not (len(dnc) and len(trpo)):
+            continue
+        dnc, trpo = dnc.iloc[0], trpo.iloc[0]
+        gap = dnc["final_return_mean"] - trpo["final_return_mean"]
+        beats = gap > max(dnc["final_return_sd"], trpo["final_return_sd"]) and min(dnc["n"], trpo["n"]) >= 3
+        lines.append(f"| {task} | {fmt(gap)} | {fmt(dnc['final_return_sd'])} | {fmt(trpo['final_return_sd'])} | "
+                     f"{int(min(dnc['n'], trpo['n']))} | {'yes' if beats else 'no'} |")
+    if len(lines) == 2:
+        return ""
+    return "## DnC against TRPO at equal samples\n\nFinal average return, best penalty; yes needs at least 3 seeds.\n\n" + (
+        "\n".join(lines))
 
 
 def plot_task(curves: pd.DataFrame, summary: pd.DataFrame, task: str, path: str) -> str:
@@ -243,7 +272,8 @@ def plot_task(curves: pd.DataFrame, summary: pd.DataFrame, task: str, path: str)
     import matplotlib.pyplot as plt
 
     best = summary[(summary["task"] == task) & summary["best"]]
-    panels = [("eval_return", "average return"), ("eval_success_rate", "success rate"), ("eval_metric", "task metric")]
+    metric = TASK_METRICS.get(resolve_task(task).budget_key, "task metric")
+    panels = [("eval_return", "average return"), ("eval_success_rate", "success rate"), ("eval_metric", metric)]
     task_curves = curves[curves["task"] == task]
     panels = [p for p in panels if task_curves[p[0]].notna().any()] or panels[:1]
     fig, axes = plt.subplots(1, len(panels), figsize=(4.5 * len(panels), 3.4), squeeze=False)
