@@ -285,3 +285,16 @@ def test_unsupported_spaces():
         DnC("MlpPolicy", make_vec_env(MultiBinaryActions, n_envs=1), n_contexts=1, **FAST)
     with pytest.raises(ValueError, match="Box and Dict observation spaces"):
         DnC("MlpPolicy", make_vec_env(DiscreteObservations, n_envs=1), n_contexts=1, **FAST)
+
+
+def test_same_seed_same_partition_and_training():
+    def train(seed):
+        model = DnC("MlpPolicy", point_env(seed=seed), distillation_period=1, **FAST, seed=seed)
+        centres = model.partition.centers
+        model.learn(2 * 4 * FAST["n_steps"])
+        return centres, th.cat([p.detach().flatten() for p in model.policy.parameters()])
+
+    (centres, first), (same_centres, second), (_, other) = train(4), train(4), train(5)
+    np.testing.assert_array_equal(centres, same_centres)
+    assert th.equal(first, second)
+    assert not th.equal(first, other)

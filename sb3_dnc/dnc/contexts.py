@@ -201,7 +201,7 @@ class FunctionPartition(ContextPartition):
         return np.asarray(self.assign(observations), dtype=int).reshape(-1)
 
 
-def sample_initial_observations(venv: VecEnv, n_samples: int) -> Observations:
+def sample_initial_observations(venv: VecEnv, n_samples: int, seed: int | None = None) -> Observations:
     """
     Draw ``n_samples`` initial observations by resetting the VecEnv's sub-environments.
 
@@ -210,9 +210,14 @@ def sample_initial_observations(venv: VecEnv, n_samples: int) -> Observations:
 
     :param venv: the (unrestricted) vectorized environment
     :param n_samples: number of initial observations
+    :param seed: seeds sub-environment k with ``seed + k`` at its first reset, for a reproducible sample
     :return: batch of raw initial observations
     """
     observations: list[Any] = []
+    if seed is not None:
+        for k in range(venv.num_envs):
+            ((observation, _),) = venv.env_method("reset", seed=seed + k, indices=[k])
+            observations.append(observation)
     while len(observations) < n_samples:
         observations.extend(obs for obs, _ in venv.env_method("reset"))
     return stack_observations(observations[:n_samples])

@@ -268,7 +268,7 @@ class DnC(OnPolicyAlgorithm):
             raise ValueError(f"partition must be None, 'grid', a ContextPartition or a callable, got {spec!r}")
         if partition.n_contexts != self.n_contexts:
             raise ValueError(f"The partition has {partition.n_contexts} contexts but n_contexts={self.n_contexts}")
-        return partition.fit(sample_initial_observations(raw_env, self.n_partition_samples))
+        return partition.fit(sample_initial_observations(raw_env, self.n_partition_samples, self.seed))
 
     def _features(self, raw_env: VecEnv) -> FeatureSpec:
         if isinstance(self.context_features, str) and self.context_features == "auto":
