@@ -14,7 +14,7 @@ Picking-v0:
   normalize: true
   vec_env_wrapper: sb3_dnc.zoo.ContextSlotVecEnv
   n_contexts: 4
-  penalty: 0.01
+  penalty: 0.1
   distillation_period: 100
   n_partition_samples: 10000
   n_steps: 15000
@@ -33,7 +33,7 @@ Lobbing-v0:
   normalize: true
   vec_env_wrapper: sb3_dnc.zoo.ContextSlotVecEnv
   n_contexts: 4
-  penalty: 0.01
+  penalty: 0.1
   distillation_period: 100
   n_partition_samples: 10000
   n_steps: 15000
@@ -52,7 +52,7 @@ Catching-v0:
   normalize: true
   vec_env_wrapper: sb3_dnc.zoo.ContextSlotVecEnv
   n_contexts: 4
-  penalty: 0.01
+  penalty: 0.1
   distillation_period: 100
   n_partition_samples: 10000
   n_steps: 15000
@@ -71,7 +71,7 @@ AntPosition-v0:
   normalize: true
   vec_env_wrapper: sb3_dnc.zoo.ContextSlotVecEnv
   n_contexts: 4
-  penalty: 0.01
+  penalty: 0.1
   distillation_period: 50
   n_partition_samples: 10000
   n_steps: 25000
@@ -90,7 +90,7 @@ Stairs-v0:
   normalize: true
   vec_env_wrapper: sb3_dnc.zoo.ContextSlotVecEnv
   n_contexts: 4
-  penalty: 0.01
+  penalty: 0.1
   distillation_period: 100
   n_partition_samples: 10000
   n_steps: 25000
@@ -109,7 +109,7 @@ default:
   normalize: true
   vec_env_wrapper: sb3_dnc.zoo.ContextSlotVecEnv
   n_contexts: 4
-  penalty: 0.01
+  penalty: 0.1
   distillation_period: 10
   n_partition_samples: 2000
   n_steps: 256

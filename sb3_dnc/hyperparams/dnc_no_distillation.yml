@@ -14,7 +14,7 @@ Picking-v0:
   normalize: true
   vec_env_wrapper: sb3_dnc.zoo.ContextSlotVecEnv
   n_contexts: 4
-  penalty: 0.01
+  penalty: 0.1
   n_partition_samples: 10000
   n_steps: 15000
   target_kl: 0.01
@@ -32,7 +32,7 @@ Lobbing-v0:
   normalize: true
   vec_env_wrapper: sb3_dnc.zoo.ContextSlotVecEnv
   n_contexts: 4
-  penalty: 0.01
+  penalty: 0.1
   n_partition_samples: 10000
   n_steps: 15000
   target_kl: 0.02
@@ -50,7 +50,7 @@ Catching-v0:
   normalize: true
   vec_env_wrapper: sb3_dnc.zoo.ContextSlotVecEnv
   n_contexts: 4
-  penalty: 0.01
+  penalty: 0.1
   n_partition_samples: 10000
   n_steps: 15000
   target_kl: 0.02
@@ -68,7 +68,7 @@ AntPosition-v0:
   normalize: true
   vec_env_wrapper: sb3_dnc.zoo.ContextSlotVecEnv
   n_contexts: 4
-  penalty: 0.01
+  penalty: 0.1
   n_partition_samples: 10000
   n_steps: 25000
   target_kl: 0.01
@@ -86,7 +86,7 @@ Stairs-v0:
   normalize: true
   vec_env_wrapper: sb3_dnc.zoo.ContextSlotVecEnv
   n_contexts: 4
-  penalty: 0.01
+  penalty: 0.1
   n_partition_samples: 10000
   n_steps: 25000
   target_kl: 0.02
@@ -104,7 +104,7 @@ default:
   normalize: true
   vec_env_wrapper: sb3_dnc.zoo.ContextSlotVecEnv
   n_contexts: 4
-  penalty: 0.01
+  penalty: 0.1
   n_partition_samples: 2000
   n_steps: 256
   target_kl: 0.01
