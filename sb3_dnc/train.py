@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import difflib
+import importlib
 import inspect
 import sys
 from collections.abc import Sequence
@@ -44,6 +45,8 @@ ZOO_KEYS = frozenset(
         "noise_std",
     }
 )
+# constructor arguments rl-zoo3 sets from its own flags (a hyperparameter of the same name would clash)
+FLAG_ARGUMENTS = {"seed": "--seed", "verbose": "--verbose", "device": "--device", "tensorboard_log": "--tensorboard-log"}
 
 
 def _pre_parser() -> argparse.ArgumentParser:
@@ -53,6 +56,7 @@ def _pre_parser() -> argparse.ArgumentParser:
     parser.add_argument("--env", default="CartPole-v1")
     parser.add_argument("-conf", "--conf-file", default=None)
     parser.add_argument("-params", "--hyperparams", nargs="+", action=StoreDict, default=None)
+    parser.add_argument("--gym-packages", nargs="+", default=[])
     return parser
 
 
@@ -71,7 +75,7 @@ def constructor_parameters(algorithm: type) -> set[str]:
         names |= {p.name for p in parameters if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)}
         if not any(p.kind is p.VAR_KEYWORD for p in parameters):
             break
-    return names - {"self", "env"}
+    return names - {"self", "env", "_init_setup_model"}
 
 
 def read_entry(config: str, env_id: str) -> dict[str, Any] | None:
@@ -96,12 +100,21 @@ def unknown_hyperparameters(algo: str, hyperparams: dict[str, Any]) -> list[str]
     :param hyperparams: a hyperparameter entry (with command-line overrides)
     :return: the unknown names, sorted
     """
-    accepted = constructor_parameters(METHODS[algo]) | ZOO_KEYS
+    accepted = (constructor_parameters(METHODS[algo]) - set(FLAG_ARGUMENTS)) | ZOO_KEYS
     return sorted(set(hyperparams) - accepted)
 
 
+def _hint(name: str, accepted: list[str]) -> str:
+    if name in FLAG_ARGUMENTS:
+        return f"{name!r} (set it with {FLAG_ARGUMENTS[name]})"
+    match = difflib.get_close_matches(name, accepted, n=1)
+    return f"{name!r} (did you mean {match[0]!r}?)" if match else repr(name)
+
+
 def _check_hyperparameters(parser: argparse.ArgumentParser, args: argparse.Namespace, config: str) -> None:
-    """Exit with a usage error (argparse's exit status 2) on an unknown hyperparameter name."""
+    """Exit with an error message and argparse's usage-error status 2 on an unknown hyperparameter name."""
+    for module in args.gym_packages:
+        importlib.import_module(module)  # as rl-zoo3 will: the env id may only be registered by one of them
     if not config.endswith((".yml", ".yaml")) or args.env not in gym.registry:
         return  # python configs and unknown env ids are rl-zoo3's to report
     entry = read_entry(config, args.env)
@@ -110,13 +123,10 @@ def _check_hyperparameters(parser: argparse.ArgumentParser, args: argparse.Names
     entry.update(args.hyperparams or {})
     unknown = unknown_hyperparameters(args.algo, entry)
     if unknown:
-        accepted = sorted(constructor_parameters(METHODS[args.algo]) | ZOO_KEYS)
-        hints = [f"{name!r} (did you mean {match[0]!r}?)" if (match := difflib.get_close_matches(name, accepted, n=1))
-                 else repr(name) for name in unknown]
-        parser.error(
-            f"unknown hyperparameter(s) for --algo {args.algo}: {', '.join(hints)} (from {config} or -params); "
-            f"accepted: {', '.join(accepted)}"
-        )
+        accepted = sorted((constructor_parameters(METHODS[args.algo]) - set(FLAG_ARGUMENTS)) | ZOO_KEYS)
+        hints = ", ".join(_hint(name, accepted) for name in unknown)
+        parser.exit(2, f"train.py: error: unknown hyperparameter(s) for --algo {args.algo}: {hints} "
+                       f"(from {config} or -params); accepted: {', '.join(accepted)}\n")
 
 
 def with_project_defaults(argv: Sequence[str]) -> list[str]:
