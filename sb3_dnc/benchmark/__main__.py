@@ -7,7 +7,7 @@ Run (or resume) a grid::
 
 Write its report (Markdown tables, PNG curves, CSV)::
 
-    python -m sb3_dnc.benchmark report runs/lobbing [--to docs/benchmarks/lobbing]
+    python -m sb3_dnc.benchmark report runs/lobbing [runs/lobbing_sweep ...] [--to docs/benchmarks/lobbing]
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ def run_parser() -> argparse.ArgumentParser:
 def report_parser() -> argparse.ArgumentParser:
     """The arguments of the report command."""
     parser = argparse.ArgumentParser(prog="python -m sb3_dnc.benchmark report", description="Report a grid.")
-    parser.add_argument("out", help="the grid's folder (--out of the run)")
+    parser.add_argument("out", nargs="+", help="the grid's folder (--out of the run); several are reported together")
     parser.add_argument("--to", default=None, help="folder of the report (default: OUT/report)")
     parser.add_argument("--title", default=None, help="heading of the Markdown report")
     return parser

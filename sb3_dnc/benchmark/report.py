@@ -7,7 +7,7 @@ progress dataframes), so a report can be written at any time, also of an interru
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 import pandas as pd
@@ -24,7 +24,7 @@ METHOD_NAMES = {
     "dnc_no_distillation": "DnC without distillation",
 }
 PARTITION_NAMES = {"kmeans2": "2 Contexts", "kmeans4": "4 Contexts", "grid4": "4 Contexts (Manual)", "kmeans8": "8 Contexts"}
-CONFIG_COLUMNS = ["task", "method", "label", "penalty", "partition_name", "n_contexts", "evaluate", "seed"]
+CONFIG_COLUMNS = ["budget", "task", "method", "label", "penalty", "partition_name", "n_contexts", "evaluate", "seed"]
 CURVE_COLUMNS = ["iteration", "timesteps", "eval_return", "eval_return_std", "eval_success_rate", "eval_metric",
                  "wall_time_s", "cpu_time_s"]
 FINAL_COLUMNS = {"eval_return": "final_return", "eval_success_rate": "final_success_rate",
@@ -84,7 +84,7 @@ def row_without_id(row: dict) -> dict:
 
 def _config_row(config: dict) -> dict:
     cell = config["cell"]
-    return {"task": config["task"], "method": cell["method"],
+    return {"budget": config["budget"], "task": config["task"], "method": cell["method"],
             "label": row_label(cell["method"], cell["partition_name"], cell["evaluate"]),
             "penalty": float(cell["penalty"]), "partition_name": cell["partition_name"],
             "n_contexts": int(cell["n_contexts"]), "evaluate": cell["evaluate"], "seed": int(config["seed"])}
@@ -297,19 +297,35 @@ def plot_task(curves: pd.DataFrame, summary: pd.DataFrame, task: str, path: str)
     return path
 
 
-def write_report(out: str, to: str | None = None, title: str | None = None) -> list[str]:
+def load_grids(outs: Sequence[str]) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """
+    The trials and curves of several grids together (e.g. a penalty sweep run later as a second grid).
+
+    :param outs: the grids' folders; they must share the budget and should not repeat a trial's cell and seed
+    :return: ``trials`` and ``curves`` as from :func:`load_grid`
+    """
+    loaded = [load_grid(out) for out in outs]
+    trials = pd.concat([t for t, _ in loaded], ignore_index=True)
+    curves = pd.concat([c for _, c in loaded if len(c)], ignore_index=True) if any(len(c) for _, c in loaded) else loaded[0][1]
+    if len(trials) and trials["budget"].nunique() > 1:
+        raise ValueError(f"The grids ran different budgets ({sorted(trials['budget'].unique())}); report them apart")
+    return trials, curves
+
+
+def write_report(out: str | Sequence[str], to: str | None = None, title: str | None = None) -> list[str]:
     """
     Write ``report.md``, ``curves_<task>.png``, ``curves.csv`` (every evaluation of every trial),
     ``summary.csv`` (every task x row x penalty) and ``trials.csv``.
 
-    :param out: the grid's folder
-    :param to: the report's folder (default: ``out/report``)
+    :param out: the grid's folder, or several grids' folders reported together
+    :param to: the report's folder (default: ``report`` in the first grid's folder)
     :param title: heading of the Markdown report
     :return: the written paths
     """
-    to = to or os.path.join(out, "report")
+    outs = [out] if isinstance(out, str) else list(out)
+    to = to or os.path.join(outs[0], "report")
     os.makedirs(to, exist_ok=True)
-    trials, curves = load_grid(out)
+    trials, curves = load_grids(outs)
     summary = summarize(trials)
     written = [_write(os.path.join(to, "report.md"), markdown(trials, summary, title))]
     for name, frame in (("curves.csv", curves), ("summary.csv", summary), ("trials.csv", trials)):
