@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import glob
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -14,6 +15,7 @@ import optuna
 import pytest
 import torch as th
 import yaml
+from filelock import FileLock
 from gymnasium import spaces
 from rl_zoo3 import ALGOS
 from rl_zoo3.hyperparams_opt import HYPERPARAMS_SAMPLER
@@ -61,17 +63,31 @@ def run(args: list[str], cwd: Path, timeout: int = 240) -> subprocess.CompletedP
     return subprocess.run([sys.executable, *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def trained(tmp_path_factory) -> Path:
-    """One tiny zoo-style training run of DnC on Picking-v0 with evaluation and TensorBoard."""
-    folder = tmp_path_factory.mktemp("zoo")
+    """
+    One tiny zoo-style training run of DnC on Picking-v0 with evaluation and TensorBoard.
+
+    Under pytest-xdist every worker asks for it: the first trains, the others wait on the lock and reuse it.
+    """
+    shared = tmp_path_factory.getbasetemp().parent  # common to all xdist workers of this session
+    folder = shared / "zoo_run"
+    with FileLock(str(shared / "zoo_run.lock")):
+        if not (folder / "done").is_file():
+            _train_tiny(folder)
+            (folder / "done").touch()
+    return folder
+
+
+def _train_tiny(folder: Path) -> None:
+    shutil.rmtree(folder, ignore_errors=True)
+    folder.mkdir()
     result = run(
         [str(ROOT / "train.py"), "--algo", "dnc", "--env", "Picking-v0", "-n", "1600", "--seed", "0", "--num-threads", "1",
          "--eval-freq", "800", "--eval-episodes", "1", "-f", "logs", "-tb", "tb", "-params", *TINY],
         cwd=folder,
     )
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
-    return folder
 
 
 def test_train_writes_model_and_tensorboard_keys(trained: Path) -> None:
