@@ -51,7 +51,7 @@ FLAG_ARGUMENTS = {"seed": "--seed", "verbose": "--verbose", "device": "--device"
 
 def _pre_parser() -> argparse.ArgumentParser:
     """The few rl-zoo3 options this wrapper needs to read before handing the command line over."""
-    parser = argparse.ArgumentParser(prog="train.py", add_help=False)
+    parser = argparse.ArgumentParser(prog="train.py", add_help=False, exit_on_error=False)
     parser.add_argument("--algo", default="ppo")
     parser.add_argument("--env", default="CartPole-v1")
     parser.add_argument("-conf", "--conf-file", default=None)
@@ -144,8 +144,8 @@ def with_project_defaults(argv: Sequence[str]) -> list[str]:
     parser = _pre_parser()
     try:
         args, _ = parser.parse_known_args(argv)
-    except (SyntaxError, NameError, argparse.ArgumentError):
-        return argv  # a malformed -params value: rl-zoo3's parser reports it
+    except Exception:  # e.g. a malformed -params value or a flag without its value: rl-zoo3's parser reports it
+        return argv
     if args.algo not in METHODS:
         return argv  # rl-zoo3's own algorithms and invalid names (argparse lists the choices)
     config = args.conf_file
