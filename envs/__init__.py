@@ -7,7 +7,7 @@ rl-zoo3 reaches them with ``--gym-packages dnc_envs``.
 
 from gymnasium.envs.registration import register, registry
 
-# id -> (entry point, max_episode_steps); episode lengths are justified in docs/environments_jaco.rst and docs/environments_locomotion.rst
+# id -> (entry point, max_episode_steps); the docs of each task justify its episode length
 TASKS: dict[str, tuple[str, int]] = {
     "Picking-v0": ("dnc_envs.picking:PickingEnv", 100),
     "Lobbing-v0": ("dnc_envs.lobbing:LobbingEnv", 100),

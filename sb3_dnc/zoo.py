@@ -12,16 +12,12 @@ from pathlib import Path
 from typing import Any
 
 import dnc_envs  # noqa: F401  (registers Picking-v0, ... with Gymnasium)
-import numpy as np
 from gymnasium import spaces
 from rl_zoo3 import ALGOS
 from rl_zoo3.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
 from sb3_contrib.trpo.policies import MlpPolicy, MultiInputPolicy
 from stable_baselines3.common.policies import ActorCriticPolicy
-from stable_baselines3.common.vec_env import VecEnv
-from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs
 
-from sb3_dnc.dnc.contexts import ContextRestrictedVecEnv
 from sb3_dnc.hyperparams_opt import DNC_SAMPLERS, convert_dnc_params
 from sb3_dnc.methods import METHODS
 
@@ -43,29 +39,6 @@ class AutoPolicy(ActorCriticPolicy):
         policy_class = MultiInputPolicy if isinstance(observation_space, spaces.Dict) else MlpPolicy
         # an instance of another class: Python does not call AutoPolicy.__init__ on it again
         return policy_class(observation_space, *args, **kwargs)
-
-
-class ContextSlotVecEnv(ContextRestrictedVecEnv):
-    """
-    A context restriction that restricts nothing until DnC gives it a partition.
-
-    rl-zoo3 builds the training and the evaluation env the same way and its EvalCallback synchronizes their
-    VecNormalize statistics by walking both wrapper chains in step (``sync_envs_normalization``), which
-    fails when DnC inserts its context restriction below VecNormalize in the training env only. Built by
-    rl-zoo3 in both envs (``vec_env_wrapper: sb3_dnc.zoo.ContextSlotVecEnv``), this wrapper gives the chains
-    the same depth: DnC finds it in the training env and sets its partition in place, while the evaluation env
-    keeps it unrestricted, so the central policy is evaluated on the whole initial-state distribution.
-
-    :param venv: the vectorized environment
-    """
-
-    def __init__(self, venv: VecEnv) -> None:
-        super().__init__(venv, partition=None, slot_contexts=[0] * venv.num_envs)  # type: ignore[arg-type]
-
-    def _restrict(self, observations: VecEnvObs, started: np.ndarray) -> VecEnvObs:
-        if self.partition is None:
-            return observations
-        return super()._restrict(observations, started)
 
 
 def hyperparams_path(algo: str) -> Path:

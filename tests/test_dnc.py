@@ -298,3 +298,23 @@ def test_same_seed_same_partition_and_training():
     np.testing.assert_array_equal(centres, same_centres)
     assert th.equal(first, second)
     assert not th.equal(first, other)
+
+
+def test_eval_callback_syncs_normalization_with_an_unrestricted_eval_env(tmp_path):
+    model = DnC("MlpPolicy", VecNormalize(point_env()), **FAST, seed=0)
+    eval_env = VecNormalize(make_vec_env(PointGoalEnv, n_envs=1, seed=9), training=False)
+    callback = EvalCallback(eval_env, eval_freq=FAST["n_steps"], n_eval_episodes=2, log_path=str(tmp_path))
+    model.learn(2 * 4 * FAST["n_steps"], callback=callback)
+    np.testing.assert_array_equal(eval_env.obs_rms.mean, model.get_vec_normalize_env().obs_rms.mean)
+    assert len(np.load(tmp_path / "evaluations.npz")["timesteps"]) == 2
+
+
+def test_loaded_model_predicts_on_any_env_but_learns_only_on_whole_slots(tmp_path):
+    model = DnC("MlpPolicy", point_env(), **FAST, seed=0)
+    model.save(tmp_path / "dnc")
+    single = make_vec_env(PointGoalEnv, n_envs=1, seed=0)
+    loaded = DnC.load(tmp_path / "dnc", env=single)
+    obs = single.reset()
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+    with pytest.raises(ValueError, match="not a multiple of n_contexts=4"):
+        loaded.learn(100)

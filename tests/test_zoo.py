@@ -20,7 +20,6 @@ from gymnasium import spaces
 from rl_zoo3 import ALGOS
 from rl_zoo3.hyperparams_opt import HYPERPARAMS_SAMPLER
 from sb3_contrib.trpo.policies import MlpPolicy, MultiInputPolicy
-from stable_baselines3.common.callbacks import EvalCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecNormalize
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
@@ -29,7 +28,7 @@ from sb3_dnc import DnC
 from sb3_dnc.hyperparams_opt import context_choices, sample_dnc_params
 from sb3_dnc.methods import METHODS
 from sb3_dnc.train import train, unknown_hyperparameters
-from sb3_dnc.zoo import AutoPolicy, ContextSlotVecEnv, hyperparams_path, register
+from sb3_dnc.zoo import AutoPolicy, hyperparams_path, register
 
 ROOT = Path(__file__).resolve().parents[1]
 TASKS = ("Picking-v0", "Lobbing-v0", "Catching-v0", "AntPosition-v0", "Stairs-v0")
@@ -210,23 +209,9 @@ class DictPoint(gym.Env):
 
 def test_default_entry_policy_follows_the_observation_space() -> None:
     th.set_num_threads(1)
-    dict_env = VecNormalize(ContextSlotVecEnv(make_vec_env(DictPoint, n_envs=8)))
+    dict_env = VecNormalize(make_vec_env(DictPoint, n_envs=8))
     model = ALGOS["dnc"](policy=AutoPolicy, env=dict_env, n_steps=8, n_partition_samples=50)
     assert type(model.policy) is MultiInputPolicy
     model.learn(64)
     box_model = ALGOS["trpo"](policy=AutoPolicy, env="Pendulum-v1", n_steps=64, batch_size=64)
     assert type(box_model.policy) is MlpPolicy
-
-
-def test_eval_callback_syncs_normalization_through_the_context_slots() -> None:
-    th.set_num_threads(1)
-
-    def make() -> VecNormalize:
-        return VecNormalize(ContextSlotVecEnv(make_vec_env("Pendulum-v1", n_envs=4)))
-
-    model = DnC("MlpPolicy", make(), n_steps=16, n_partition_samples=50, distillation_period=1)
-    eval_env = make()
-    eval_env.training = False  # as rl-zoo3 builds it: evaluation does not update the statistics
-    model.learn(128, callback=EvalCallback(eval_env, eval_freq=16, n_eval_episodes=1))
-    assert eval_env.venv.partition is None  # the evaluation env stays unrestricted
-    assert np.allclose(eval_env.obs_rms.mean, model.get_vec_normalize_env().obs_rms.mean)

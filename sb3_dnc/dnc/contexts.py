@@ -11,12 +11,13 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from sklearn.cluster import KMeans
 from sklearn.preprocessing import StandardScaler
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
-from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
 Observations = np.ndarray | dict[str, np.ndarray]
 # None (whole flattened observation), observation indices, Dict keys, or a callable observations -> features
@@ -230,13 +231,18 @@ def stack_observations(observations: list[Any]) -> Observations:
     return np.stack(observations)
 
 
-class ContextRestrictedVecEnv(VecEnvWrapper):
+class ContextRestrictedVecEnv(VecEnv):
     """
     Ties each slot of a VecEnv to a context: a slot starts episodes only in its context.
 
     After every reset of a slot, whether by :meth:`reset` or by the VecEnv's automatic reset at the end of an
     episode, the slot's initial observation is classified; while it lies in another context the slot's
     environment is reset again (rejection sampling), at most ``max_resets`` times.
+
+    It delegates everything else to the VecEnv it restricts. It is deliberately not a ``VecEnvWrapper``: it
+    sits below ``VecNormalize`` (contexts are defined on raw observations), and SB3's
+    ``sync_envs_normalization`` (``EvalCallback``) walks the training and evaluation wrapper chains in
+    lockstep, so an extra wrapper level would break evaluation against an unrestricted eval env.
 
     :param venv: the vectorized environment whose slots are restricted
     :param partition: the context partition
@@ -247,16 +253,21 @@ class ContextRestrictedVecEnv(VecEnvWrapper):
     def __init__(
         self, venv: VecEnv, partition: ContextPartition, slot_contexts: Sequence[int], max_resets: int = 1000
     ) -> None:
-        super().__init__(venv)
         if len(slot_contexts) != venv.num_envs:
             raise ValueError(f"Expected one context per slot ({venv.num_envs}), got {len(slot_contexts)}")
+        self.venv = venv
+        super().__init__(venv.num_envs, venv.observation_space, venv.action_space)
         self.partition = partition
         self.slot_contexts = np.asarray(slot_contexts, dtype=int)
         self.max_resets = max_resets
 
     def reset(self) -> VecEnvObs:
         observations = self.venv.reset()
+        self.reset_infos = self.venv.reset_infos
         return self._restrict(observations, np.ones(self.num_envs, dtype=bool))
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self.venv.step_async(actions)
 
     def step_wait(self) -> VecEnvStepReturn:
         observations, rewards, dones, infos = self.venv.step_wait()
@@ -283,6 +294,42 @@ class ContextRestrictedVecEnv(VecEnvWrapper):
             f"(estimated rho={self.partition.weights[context]:.4g}); the cell is (nearly) unreachable: use fewer "
             "contexts or another partition"
         )
+
+    # everything else is the restricted VecEnv's
+    def close(self) -> None:
+        self.venv.close()
+
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
+        return self.venv.seed(seed)
+
+    def set_options(self, options: list[dict] | dict | None = None) -> None:
+        self.venv.set_options(options)
+
+    def render(self, mode: str | None = None) -> np.ndarray | None:
+        return self.venv.render(mode=mode)
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        return self.venv.get_images()
+
+    def has_attr(self, attr_name: str) -> bool:
+        return self.venv.has_attr(attr_name)
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        return self.venv.get_attr(attr_name, indices)
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        self.venv.set_attr(attr_name, value, indices)
+
+    def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list[Any]:
+        return self.venv.env_method(method_name, *method_args, indices=indices, **method_kwargs)
+
+    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
+        return self.venv.env_is_wrapped(wrapper_class, indices)
+
+    def __getattr__(self, name: str) -> Any:
+        if name == "venv":  # not set yet (e.g. while unpickling)
+            raise AttributeError(name)
+        return getattr(self.venv, name)
 
 
 def _take(observations: VecEnvObs, slots: np.ndarray) -> Observations:
@@ -321,7 +368,7 @@ def restrict_to_contexts(venv: VecEnv, partition: ContextPartition, slot_context
 
 
 def unrestricted(venv: VecEnv) -> VecEnv:
-    """The innermost VecEnv below any restriction and wrappers (for sampling initial states)."""
-    while isinstance(venv, VecEnvWrapper):
+    """The innermost VecEnv below any wrappers and restriction (for sampling initial states)."""
+    while isinstance(venv, VecEnvWrapper | ContextRestrictedVecEnv):
         venv = venv.venv
     return venv

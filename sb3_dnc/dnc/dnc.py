@@ -203,6 +203,8 @@ class DnC(OnPolicyAlgorithm):
         self.partition: ContextPartition | None = None
         self.n_distillations = 0
         if _init_setup_model:
+            if self.env is not None:
+                self._check_slots(self.env)
             self._setup_model()
 
     # ------------------------------------------------------------------ set-up
@@ -210,11 +212,12 @@ class DnC(OnPolicyAlgorithm):
     def _setup_model(self) -> None:
         self._setup_lr_schedule()
         self.set_random_seed(self.seed)
+        self._check_spaces()
         if self.env is not None:
-            self._check_env(self.env)
             if self.partition is None:
                 self.partition = self._fit_partition(self.env)
-            self.env = restrict_to_contexts(self.env, self.partition, self._slot_contexts(self.env.num_envs))
+            if self.env.num_envs % self.n_contexts == 0:  # else (a loaded model given an env to predict): no learning
+                self._restrict(self.env)
         elif self.partition is None:
             raise ValueError("DnC needs an environment to partition its initial states (got env=None)")
         self.policy = self.policy_class(
@@ -235,17 +238,24 @@ class DnC(OnPolicyAlgorithm):
         )
         self.rollout_buffer = None  # type: ignore[assignment]  # each learner holds its context's buffer
 
-    def _check_env(self, env: VecEnv) -> None:
+    def _check_spaces(self) -> None:
         if not isinstance(self.observation_space, spaces.Box | spaces.Dict):
             raise ValueError(f"DnC supports Box and Dict observation spaces, got {self.observation_space}")
         if not isinstance(self.action_space, spaces.Box | spaces.Discrete):
             raise ValueError(f"DnC supports Box and Discrete action spaces, got {self.action_space}")
+
+    def _check_slots(self, env: VecEnv) -> None:
         if env.num_envs % self.n_contexts != 0:
             raise ValueError(
                 f"The VecEnv has n_envs={env.num_envs}, which is not a multiple of n_contexts={self.n_contexts}: "
                 "DnC ties an equal number of slots to every context"
             )
+
+    def _restrict(self, env: VecEnv) -> None:
+        """Tie the env's slots to the contexts, in consecutive blocks of ``n_envs_per_context``."""
+        self._check_slots(env)
         self.n_envs_per_context = env.num_envs // self.n_contexts
+        self.env = restrict_to_contexts(env, self.partition, self._slot_contexts(env.num_envs))
 
     def _slot_contexts(self, num_envs: int) -> np.ndarray:
         return np.arange(num_envs) // (num_envs // self.n_contexts)
@@ -316,11 +326,12 @@ class DnC(OnPolicyAlgorithm):
 
     def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
         super().set_env(env, force_reset)
-        self._check_env(self.env)
-        self.env = restrict_to_contexts(self.env, self.partition, self._slot_contexts(self.env.num_envs))
+        self._restrict(self.env)
 
     def _setup_learn(self, total_timesteps: int, callback: MaybeCallback = None, reset_num_timesteps: bool = True,
                      tb_log_name: str = "run", progress_bar: bool = False) -> tuple[int, BaseCallback]:
+        if self.env is not None:
+            self._check_slots(self.env)
         result = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
         for i, learner in enumerate(self.learners):
             learner.set_logger(ContextLogger(self.logger, f"context_{i}"))

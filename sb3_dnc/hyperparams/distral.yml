@@ -4,7 +4,6 @@
 # n_envs = n_contexts * k slots with k = 2, so n_steps * k = B; n_timesteps = contexts * B * iterations.
 # Not in the paper (chosen here, see docs/training.rst): penalty alpha (small sweep), critic minibatch and
 # epochs, gamma, gae_lambda, observation and reward normalization (VecNormalize, `normalize: true`).
-# vec_env_wrapper: sb3_dnc.zoo.ContextSlotVecEnv lets rl-zoo3's evaluation callback sync VecNormalize.
 
 # B = 30000 per context, 1000 iterations, R = 100, D_KL = 0.01
 Picking-v0:
@@ -12,7 +11,6 @@ Picking-v0:
   n_envs: 8
   n_timesteps: 120000000
   normalize: true
-  vec_env_wrapper: sb3_dnc.zoo.ContextSlotVecEnv
   n_contexts: 4
   penalty: 0.1
   distillation_epochs: 1
@@ -31,7 +29,6 @@ Lobbing-v0:
   n_envs: 8
   n_timesteps: 120000000
   normalize: true
-  vec_env_wrapper: sb3_dnc.zoo.ContextSlotVecEnv
   n_contexts: 4
   penalty: 0.1
   distillation_epochs: 1
@@ -50,7 +47,6 @@ Catching-v0:
   n_envs: 8
   n_timesteps: 90000000
   normalize: true
-  vec_env_wrapper: sb3_dnc.zoo.ContextSlotVecEnv
   n_contexts: 4
   penalty: 0.1
   distillation_epochs: 1
@@ -69,7 +65,6 @@ AntPosition-v0:
   n_envs: 8
   n_timesteps: 150000000
   normalize: true
-  vec_env_wrapper: sb3_dnc.zoo.ContextSlotVecEnv
   n_contexts: 4
   penalty: 0.1
   distillation_epochs: 1
@@ -88,7 +83,6 @@ Stairs-v0:
   n_envs: 8
   n_timesteps: 200000000
   normalize: true
-  vec_env_wrapper: sb3_dnc.zoo.ContextSlotVecEnv
   n_contexts: 4
   penalty: 0.1
   distillation_epochs: 1
@@ -107,7 +101,6 @@ default:
   n_envs: 8
   n_timesteps: 1000000
   normalize: true
-  vec_env_wrapper: sb3_dnc.zoo.ContextSlotVecEnv
   n_contexts: 4
   penalty: 0.1
   distillation_epochs: 1
