@@ -318,3 +318,12 @@ def test_loaded_model_predicts_on_any_env_but_learns_only_on_whole_slots(tmp_pat
     np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
     with pytest.raises(ValueError, match="not a multiple of n_contexts=4"):
         loaded.learn(100)
+
+
+def test_gymnasium_env_with_a_spec_as_only_argument():
+    import gymnasium as gym
+
+    model = DnC(gym.make("Pendulum-v1"), n_contexts=2, **FAST, seed=0)
+    assert model.env.num_envs == 2 and model.policy_class is MlpPolicy
+    model.learn(2 * FAST["n_steps"])
+    assert model.num_timesteps == 2 * FAST["n_steps"]
