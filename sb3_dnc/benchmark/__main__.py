@@ -77,7 +77,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     init_ray(args.address, args.num_cpus, args.ray_temp_dir)
     results = run_grid(spec, args.out, restart_errored=args.restart_errored)
-    print(f"{len(results)} trials, {results.num_errors} failed, {results.num_terminated} finished")
+    print(f"{len(results)} trials, {results.num_errors} failed (see the report for the others' status)")
     if not args.no_report:
         for path in write_report(args.out):
             print(path)
