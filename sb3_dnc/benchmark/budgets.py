@@ -103,18 +103,24 @@ PAPER: dict[str, Budget] = {
     "Stairs-v0": Budget(50_000, 1000, 100, 0.02, eval_every=25, n_eval_episodes=50),
 }
 
-# Measured on the 2-core build machine while it was shared with other jobs (load average 6-7 on 2 cores),
-# wall-clock samples per second of one trial (1 torch thread, VecNormalize, policy (150, 100, 50), including
-# updates, distillation and evaluation); Lobbing-v0, 10,000 samples per iteration. See docs/benchmarks/grid.rst.
-CPU_SAMPLES_PER_SECOND: dict[str, dict[str, float]] = {
-    "Lobbing-v0": {"trpo": 340.0, "distral": 120.0, "unconstrained_dnc": 240.0, "centralized_dnc": 220.0, "dnc": 200.0},
+# Samples per second of one trial on Lobbing-v0 at the cpu budget, measured on the 2-core build machine in the
+# committed grid (docs/benchmarks/cpu_lobbing): "wall" while the machine was shared with other jobs (load average
+# 3-13 on 2 cores), "cpu" per second of the trial's own CPU time (what an idle core gives). Everything is included:
+# rollouts, TRPO and critic updates, distillation, evaluation, checkpoints. See docs/benchmarks/grid.rst.
+CPU_SAMPLES_PER_SECOND: dict[str, dict[str, dict[str, float]]] = {
+    "Lobbing-v0": {
+        "wall": {"trpo": 380.0, "distral": 234.0, "unconstrained_dnc": 343.0, "centralized_dnc": 392.0, "dnc": 384.0},
+        "cpu": {"trpo": 781.0, "distral": 458.0, "unconstrained_dnc": 635.0, "centralized_dnc": 636.0, "dnc": 611.0},
+    },
 }
 
-# 5 methods x 3 seeds = 15 trials, 2 at a time: wall time = sum over trials of samples / rate / 2. For Lobbing at
-# 120,000 samples per trial: 3 * 120,000 * (1/340 + 1/120 + 1/240 + 1/220 + 1/200) / 2 = 4,580 s = 76 min at the
-# shared machine's rates above (under 2 hours with room for Ray start-up and imbalance; an idle machine is ~3x faster).
-# The other tasks get the same samples (their env steps cost about the same: learning dominates at ~1.2-3 ms per
-# sample against 0.14-0.22 ms per env step), AntPosition two thirds (measured TRPO 532 vs 802 samples/s on Lobbing).
+# Set before the grid from a calibration run at the worst contention (TRPO 340, Distral 120, unconstrained 240,
+# centralized DnC and DnC 200-220 samples/s): 5 methods x 3 seeds = 15 trials, 2 at a time, take
+# 3 * S * (1/340 + 1/120 + 1/240 + 1/220 + 1/200) / 2 s = 76 min for S = 120,000 samples per trial, within 2 hours.
+# Measured afterwards: the grid took 53 min wall on the shared machine; at the CPU-time rates above
+# 3 * 120,000 * (1/781 + 1/458 + 1/635 + 1/636 + 1/611) / 2 s = 25 min on an idle one.
+# The other tasks get the same samples (learning dominates: ~1.3-2.2 ms of CPU per sample against 0.14-0.22 ms per
+# env step), AntPosition two thirds (its TRPO ran 532 instead of 802 samples/s in a calibration).
 CPU: dict[str, Budget] = {
     "Picking-v0": Budget(1250, 24, 4, 0.01, eval_every=2, n_eval_episodes=20, n_partition_samples=2000),
     "Lobbing-v0": Budget(1250, 24, 4, 0.02, eval_every=2, n_eval_episodes=20, n_partition_samples=2000),
