@@ -17,7 +17,15 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
-from sb3_dnc.benchmark.budgets import REFERENCE_CONTEXTS, TASK_METRICS, Budget, TaskSpec, get_budget, resolve_task
+from sb3_dnc.benchmark.budgets import (
+    REFERENCE_CONTEXTS,
+    TASK_METRICS,
+    Budget,
+    TaskSpec,
+    get_budget,
+    resolve_task,
+    with_overrides,
+)
 from sb3_dnc.dnc import DnC
 from sb3_dnc.dnc.variants import get_variant
 from sb3_dnc.methods import METHODS
@@ -77,12 +85,12 @@ class TrialSettings:
 
     @property
     def spec(self) -> TaskSpec:
+        """The task's Gymnasium id and arguments."""
         return resolve_task(self.task)
 
     @property
     def schedule(self) -> Budget:
-        from sb3_dnc.benchmark.budgets import with_overrides
-
+        """The task's budget with this grid's overrides."""
         return with_overrides(get_budget(self.budget, self.task), **dict(self.overrides))
 
 
