@@ -18,7 +18,7 @@ from collections.abc import Sequence
 
 from rl_zoo3.enjoy import enjoy as zoo_enjoy
 
-from sb3_dnc.zoo import register
+from sb3_dnc.zoo import command_line, register
 
 DEFAULT_FOLDER = "logs"  # train.py's (rl-zoo3's) default log folder
 RECORD_FLAG = "--record-video"
@@ -46,13 +46,8 @@ def enjoy(argv: Sequence[str] | None = None) -> None:
     :param argv: command-line arguments without the program name (default: ``sys.argv[1:]``)
     """
     register()
-    argv = with_default_folder(sys.argv[1:] if argv is None else argv)
-    saved_argv = sys.argv
-    sys.argv = [saved_argv[0] if saved_argv else "enjoy.py", *argv]
-    try:
+    with command_line("enjoy.py", with_default_folder(sys.argv[1:] if argv is None else argv)):
         zoo_enjoy()
-    finally:
-        sys.argv = saved_argv
 
 
 def record_video(argv: Sequence[str] | None = None) -> None:
@@ -65,13 +60,8 @@ def record_video(argv: Sequence[str] | None = None) -> None:
     :param argv: command-line arguments without the program name and ``--record-video``
     """
     register()
-    argv = with_default_folder(sys.argv[1:] if argv is None else argv)
-    saved_argv = sys.argv
-    sys.argv = ["record_video.py", *argv]
-    try:
+    with command_line("record_video.py", with_default_folder(sys.argv[1:] if argv is None else argv)):
         runpy.run_module("rl_zoo3.record_video", run_name="__main__")
-    finally:
-        sys.argv = saved_argv
 
 
 def main() -> None:

@@ -27,7 +27,7 @@ from rl_zoo3.train import train as zoo_train
 from rl_zoo3.utils import StoreDict
 
 from sb3_dnc.methods import METHODS
-from sb3_dnc.zoo import hyperparams_path, register
+from sb3_dnc.zoo import command_line, hyperparams_path, register
 
 # keys rl-zoo3 consumes itself (ExperimentManager._preprocess_hyperparams); the rest go to the constructor
 ZOO_KEYS = frozenset(
@@ -163,13 +163,8 @@ def train(argv: Sequence[str] | None = None) -> None:
     :param argv: command-line arguments without the program name (default: ``sys.argv[1:]``)
     """
     register()  # before rl-zoo3 builds its parser: the --algo choices are the keys of ALGOS
-    argv = with_project_defaults(sys.argv[1:] if argv is None else argv)
-    saved_argv = sys.argv
-    sys.argv = [saved_argv[0] if saved_argv else "train.py", *argv]
-    try:
+    with command_line("train.py", with_project_defaults(sys.argv[1:] if argv is None else argv)):
         zoo_train()
-    finally:
-        sys.argv = saved_argv
 
 
 def main() -> None:

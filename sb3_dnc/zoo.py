@@ -7,6 +7,9 @@ rl-zoo3 looks algorithms up in the plain dict ``rl_zoo3.ALGOS`` and samplers in
 
 from __future__ import annotations
 
+import sys
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -51,6 +54,22 @@ def hyperparams_path(algo: str) -> Path:
     if algo not in METHODS:
         raise ValueError(f"No project hyperparameters for {algo!r}; expected one of {sorted(METHODS)}")
     return Path(str(resources.files("sb3_dnc") / "hyperparams" / f"{algo}.yml"))
+
+
+@contextmanager
+def command_line(program: str, argv: Sequence[str]) -> Iterator[None]:
+    """
+    ``sys.argv`` set to ``[program, *argv]`` while an rl-zoo3 script parses it, restored afterwards.
+
+    :param program: the program name the script's usage messages show
+    :param argv: the arguments
+    """
+    saved = sys.argv
+    sys.argv = [program, *argv]
+    try:
+        yield
+    finally:
+        sys.argv = saved
 
 
 def register() -> None:
