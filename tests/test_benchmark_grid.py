@@ -6,6 +6,7 @@ is run once per module and shared by the tests, since starting Ray takes a while
 
 from __future__ import annotations
 
+import json
 import os
 import re
 
@@ -34,22 +35,40 @@ def _invocations(out: str) -> dict[str, int]:
     return counts
 
 
-@pytest.fixture(scope="module")
-def grid(tmp_path_factory):
-    """Run the grid once; hand out its folder and the invocation counts after the first run."""
+def _run_grids(out: str, temp_dir: str) -> dict:
+    """The grid, the same command again (a resume of the finished grid) and a resume with --restart-errored."""
     import ray
 
-    out = str(tmp_path_factory.mktemp("grid"))
-    temp_dir = str(tmp_path_factory.mktemp("ray"))
     ray.init(num_cpus=2, include_dashboard=False, _temp_dir=temp_dir, log_to_driver=False)
     try:
         assert main([*ARGS, "--out", out]) == 0
         first = _invocations(out)
-        trials_first = pd.read_csv(os.path.join(out, "report", "trials.csv"))
+        trials_first = pd.read_csv(os.path.join(out, "report", "trials.csv"))["trial_id"].tolist()
         assert main([*ARGS, "--out", out]) == 0  # the same command again resumes the finished grid
-        yield {"out": out, "first": first, "trials_first": trials_first, "resumed": _invocations(out)}
+        resumed = _invocations(out)
+        assert main([*ARGS, "--out", out, "--restart-errored", "--no-report"]) == 0
+        restarted = _invocations(out)
     finally:
         ray.shutdown()
+    return {"out": out, "first": first, "trials_first": trials_first, "resumed": resumed, "restarted": restarted}
+
+
+@pytest.fixture(scope="module")
+def grid(tmp_path_factory):
+    """
+    The grid's folder and the trainable's invocation counts after each of the three runs.
+
+    Under pytest-xdist every worker asks for it: the first runs the grids, the others wait on the lock and reuse them.
+    """
+    from filelock import FileLock
+
+    shared = tmp_path_factory.getbasetemp().parent  # common to all xdist workers of this session
+    summary = shared / "benchmark_grid.json"
+    with FileLock(str(shared / "benchmark_grid.lock")):
+        if not summary.is_file():
+            out, temp_dir = str(shared / "benchmark_grid"), str(shared / "benchmark_ray")
+            summary.write_text(json.dumps(_run_grids(out, temp_dir)))
+    return json.loads(summary.read_text())
 
 
 def _parse_table(markdown: str, heading: str) -> pd.DataFrame:
@@ -101,12 +120,11 @@ def test_resume_skips_finished_and_failed_trials(grid):
     assert len(grid["first"]) == 6 and set(grid["first"].values()) == {1}
     assert grid["resumed"] == grid["first"]  # nothing was started again
     trials = pd.read_csv(os.path.join(grid["out"], "report", "trials.csv"))
-    assert sorted(trials["trial_id"]) == sorted(grid["trials_first"]["trial_id"])
+    assert sorted(trials["trial_id"]) == sorted(grid["trials_first"])
 
 
 def test_restart_errored_reruns_only_the_failed_trials(grid):
-    assert main([*ARGS, "--out", grid["out"], "--restart-errored", "--no-report"]) == 0
-    counts = _invocations(grid["out"])
+    counts = grid["restarted"]
     # Tune restarts an errored trial under a new trial id, hence in a new folder; the finished ones stay as they were.
     new = {name for name in counts if name not in grid["first"]}
     assert len(new) == 2 and all("p-1" in name for name in new)
