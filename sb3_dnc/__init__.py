@@ -2,27 +2,9 @@
 
 import dnc_envs  # noqa: F401  (registers the paper's tasks, so DnC("Picking-v0") works)
 
-from sb3_dnc.dnc import (
-    VARIANTS,
-    ContextPartition,
-    DnC,
-    FunctionPartition,
-    GridPartition,
-    KMeansPartition,
-    LocalEnsemble,
-    PenalizedTRPO,
-)
+from sb3_dnc import dnc
+from sb3_dnc.dnc import *  # noqa: F403  (the public API is the algorithm package's)
 
 __version__ = "0.1.0"
 
-__all__ = [
-    "VARIANTS",
-    "ContextPartition",
-    "DnC",
-    "FunctionPartition",
-    "GridPartition",
-    "KMeansPartition",
-    "LocalEnsemble",
-    "PenalizedTRPO",
-    "__version__",
-]
+__all__ = [*dnc.__all__, "__version__"]
