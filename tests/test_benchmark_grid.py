@@ -173,6 +173,19 @@ def test_partition_and_oracle_tables_appear_when_run():
     assert no_distillation.loc["No Distillation", "Lobbing-v0"] == "41.5 ± 0.71"
 
 
+def test_report_keeps_only_the_selected_tasks():
+    from sb3_dnc.benchmark.report import select_tasks
+
+    trials = pd.DataFrame({"task": ["A-v0", "B-v0", "A-v0"], "seed": [0, 0, 1]})
+    curves = pd.DataFrame({"task": ["B-v0", "A-v0", "A-v0", "B-v0"], "iteration": [0, 0, 2, 2]})
+    kept_trials, kept_curves = select_tasks(trials, curves, ["A-v0"])
+    assert kept_trials["seed"].tolist() == [0, 1]
+    assert kept_curves["iteration"].tolist() == [0, 2] and set(kept_curves["task"]) == {"A-v0"}
+    assert select_tasks(trials, curves, None)[0] is trials
+    with pytest.raises(ValueError, match=r"C-v0.*they ran"):
+        select_tasks(trials, curves, ["C-v0"])
+
+
 @pytest.mark.parametrize("method", ["trpo", "dnc"])
 def test_checkpoint_round_trip_continues_the_trial(method, tmp_path):
     import numpy as np

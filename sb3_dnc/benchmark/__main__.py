@@ -50,6 +50,7 @@ def report_parser() -> argparse.ArgumentParser:
     parser.add_argument("out", nargs="+", help="the grid's folder (--out of the run); several are reported together")
     parser.add_argument("--to", default=None, help="folder of the report (default: OUT/report)")
     parser.add_argument("--title", default=None, help="heading of the Markdown report")
+    parser.add_argument("--tasks", nargs="+", default=None, help="report only these tasks (default: all)")
     return parser
 
 
@@ -63,7 +64,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "report":
         args = report_parser().parse_args(argv[1:])
-        for path in write_report(args.out, args.to, title=args.title):
+        for path in write_report(args.out, args.to, title=args.title, tasks=args.tasks):
             print(path)
         return 0
     if argv and argv[0] == "run":

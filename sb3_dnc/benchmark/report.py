@@ -312,7 +312,8 @@ def load_grids(outs: Sequence[str]) -> tuple[pd.DataFrame, pd.DataFrame]:
     return trials, curves
 
 
-def write_report(out: str | Sequence[str], to: str | None = None, title: str | None = None) -> list[str]:
+def write_report(out: str | Sequence[str], to: str | None = None, title: str | None = None,
+                 tasks: Sequence[str] | None = None) -> list[str]:
     """
     Write ``report.md``, ``curves_<task>.png``, ``curves.csv`` (every evaluation of every trial),
     ``summary.csv`` (every task x row x penalty) and ``trials.csv``.
@@ -320,12 +321,13 @@ def write_report(out: str | Sequence[str], to: str | None = None, title: str | N
     :param out: the grid's folder, or several grids' folders reported together
     :param to: the report's folder (default: ``report`` in the first grid's folder)
     :param title: heading of the Markdown report
+    :param tasks: report only these tasks (default: every task of the grids)
     :return: the written paths
     """
     outs = [out] if isinstance(out, str) else list(out)
+    trials, curves = select_tasks(*load_grids(outs), tasks)
     to = to or os.path.join(outs[0], "report")
     os.makedirs(to, exist_ok=True)
-    trials, curves = load_grids(outs)
     summary = summarize(trials)
     written = [_write(os.path.join(to, "report.md"), markdown(trials, summary, title))]
     for name, frame in (("curves.csv", curves), ("summary.csv", summary), ("trials.csv", trials)):
@@ -334,6 +336,26 @@ def write_report(out: str | Sequence[str], to: str | None = None, title: str | N
     written += [plot_task(curves, summary, task, os.path.join(to, f"curves_{_safe(task)}.png"))
                 for task in _tasks(trials) if len(curves)]
     return written
+
+
+def select_tasks(trials: pd.DataFrame, curves: pd.DataFrame,
+                 tasks: Sequence[str] | None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """
+    The trials and curves of the given tasks only.
+
+    :param trials: trials as from :func:`load_grids`
+    :param curves: curves as from :func:`load_grids`
+    :param tasks: the tasks to keep (None: all)
+    :return: ``trials`` and ``curves`` restricted to ``tasks``
+    """
+    if tasks is None:
+        return trials, curves
+    missing = sorted(set(tasks) - set(_tasks(trials)))
+    if missing:
+        raise ValueError(f"No trials of the tasks {missing} in the grids; they ran {_tasks(trials)}")
+    keep = list(tasks)
+    return (trials[trials["task"].isin(keep)].reset_index(drop=True),
+            curves[curves["task"].isin(keep)].reset_index(drop=True) if len(curves) else curves)
 
 
 def _tasks(trials: pd.DataFrame) -> Iterable[str]:
