@@ -173,6 +173,23 @@ def test_partition_and_oracle_tables_appear_when_run():
     assert no_distillation.loc["No Distillation", "Lobbing-v0"] == "41.5 ± 0.71"
 
 
+def test_every_evaluation_of_a_seed_plays_the_same_episodes():
+    from sb3_dnc.benchmark.trial import TrialSettings, build_model, evaluate, make_eval_env
+
+    def settings(seed: int) -> TrialSettings:
+        cell = {"method": "trpo", "penalty": 0.0, "n_contexts": 1, "partition": None, "evaluate": "central",
+                "partition_name": "none"}
+        return TrialSettings.from_config({"cell": cell, "task": TASK, "seed": seed, "budget": "smoke"})
+
+    model = build_model(settings(0), None)  # deterministic actions: the return depends on the episodes only
+    eval_env = make_eval_env(settings(0))
+    first = evaluate(model, eval_env, settings(0))["eval_return"]
+    assert evaluate(model, eval_env, settings(0))["eval_return"] == first  # the env's RNG does not move on
+    assert evaluate(model, make_eval_env(settings(0)), settings(0))["eval_return"] == first  # any trial of seed 0
+    # Another seed draws other initial states (Pendulum's angle and speed are random), so other returns.
+    assert evaluate(model, make_eval_env(settings(1)), settings(1))["eval_return"] != first
+
+
 def test_report_keeps_only_the_selected_tasks():
     from sb3_dnc.benchmark.report import select_tasks
 

@@ -33,6 +33,7 @@ from sb3_dnc.methods import METHODS
 # Keys of the last step's info recorded at the end of every evaluation episode (whichever the task reports).
 INFO_KEYS = ("is_success", "distance_to_target", "distance_to_goal", "forward_progress")
 N_EVAL_ENVS = 4  # parallel evaluation envs; evaluate_policy balances the episodes over them
+EVAL_SEED_OFFSET = 10_000  # evaluation episodes are seeded apart from the training envs' seeds
 MARKER_FILE = "invocations.txt"  # one line per start of the trainable in a trial dir (for resume checks)
 CHECKPOINT_MODEL = "model.zip"
 CHECKPOINT_VECNORMALIZE = "vecnormalize.pkl"
@@ -198,9 +199,14 @@ def _maybe_normalize(env: VecEnv, normalize: bool) -> VecEnv:
     return VecNormalize(env, norm_obs=True, norm_reward=True) if normalize else env
 
 
+def eval_seed(settings: TrialSettings) -> int:
+    """Seed of the evaluation episodes: the same for every evaluation of every trial of this training seed."""
+    return settings.seed + EVAL_SEED_OFFSET
+
+
 def make_eval_env(settings: TrialSettings) -> VecEnv:
     """The unrestricted evaluation env (the full task distribution), normalized like training but frozen."""
-    env = make_env(settings.spec, N_EVAL_ENVS, settings.seed + 10_000, settings.schedule)
+    env = make_env(settings.spec, N_EVAL_ENVS, eval_seed(settings), settings.schedule)
     if settings.normalize:
         env = VecNormalize(env, training=False, norm_obs=True, norm_reward=False)
     return env
@@ -219,6 +225,9 @@ def evaluate(model: BaseAlgorithm, eval_env: VecEnv, settings: TrialSettings) ->
         # Sync the training statistics: the policies act on normalized observations.
         eval_env.obs_rms = copy.deepcopy(model.get_vec_normalize_env().obs_rms)
     agent = model.local_ensemble() if settings.evaluate == "local_ensemble" else model
+    # The same initial states at every evaluation and for every method with this seed: curves and the methods'
+    # differences then reflect the policies, not which goals or balls an evaluation happened to draw.
+    eval_env.seed(eval_seed(settings))
     finals: dict[str, list[float]] = {key: [] for key in INFO_KEYS}
 
     def record(local_vars: dict[str, Any], _globals: dict[str, Any]) -> None:
