@@ -126,7 +126,8 @@ CPU: dict[str, Budget] = {
     "Lobbing-v0": Budget(1250, 24, 4, 0.02, eval_every=2, n_eval_episodes=20, n_partition_samples=2000),
     # Catching's return is a count of steps with the ball in hand: per-episode sd ~20, so 60 episodes per evaluation.
     "Catching-v0": Budget(1250, 24, 4, 0.02, eval_every=2, n_eval_episodes=60, n_partition_samples=2000),
-    "AntPosition-v0": Budget(1250, 16, 4, 0.01, eval_every=2, n_eval_episodes=8, n_partition_samples=2000),
+    # Goals all round the circle: per-episode sd ~15-25 of the return, so 20 episodes per evaluation.
+    "AntPosition-v0": Budget(1250, 16, 4, 0.01, eval_every=2, n_eval_episodes=20, n_partition_samples=2000),
     "Stairs-v0": Budget(1250, 24, 4, 0.02, eval_every=4, n_eval_episodes=5, n_partition_samples=2000),
 }
 
