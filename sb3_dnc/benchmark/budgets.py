@@ -103,14 +103,25 @@ PAPER: dict[str, Budget] = {
     "Stairs-v0": Budget(50_000, 1000, 100, 0.02, eval_every=25, n_eval_episodes=50),
 }
 
-# Samples per second of one trial on Lobbing-v0 at the cpu budget, measured on the 2-core build machine in the
-# committed grid (docs/benchmarks/cpu_lobbing): "wall" while the machine was shared with other jobs (load average
-# 3-13 on 2 cores), "cpu" per second of the trial's own CPU time (what an idle core gives). Everything is included:
-# rollouts, TRPO and critic updates, distillation, evaluation, checkpoints. See docs/benchmarks/grid.rst.
+# Samples per second of one trial at the cpu budget, measured on the 2-core build machine in the committed grids
+# (docs/benchmarks/cpu_*): "wall" with two trials at a time on the 2 cores (during Lobbing-v0 the machine was
+# also shared with other jobs, load average 3-13), "cpu" per second of the trial's own CPU time (what an idle
+# core gives). Everything is included: rollouts, TRPO and critic updates, distillation, evaluation, checkpoints.
+# See docs/benchmarks/grid.rst.
 CPU_SAMPLES_PER_SECOND: dict[str, dict[str, dict[str, float]]] = {
     "Lobbing-v0": {
         "wall": {"trpo": 380.0, "distral": 234.0, "unconstrained_dnc": 343.0, "centralized_dnc": 392.0, "dnc": 384.0},
         "cpu": {"trpo": 781.0, "distral": 458.0, "unconstrained_dnc": 635.0, "centralized_dnc": 636.0, "dnc": 611.0},
+    },
+    # docs/benchmarks/cpu_catching (60 evaluation episodes included; load average ~2.2).
+    "Catching-v0": {
+        "wall": {"trpo": 561.0, "distral": 297.0, "unconstrained_dnc": 462.0, "centralized_dnc": 498.0, "dnc": 549.0},
+        "cpu": {"trpo": 759.0, "distral": 426.0, "unconstrained_dnc": 613.0, "centralized_dnc": 619.0, "dnc": 649.0},
+    },
+    # docs/benchmarks/cpu_antshort (AntPositionShort-v0, 20 evaluation episodes of 200 steps included).
+    "AntPositionShort-v0": {
+        "wall": {"trpo": 532.0, "distral": 359.0, "unconstrained_dnc": 511.0, "centralized_dnc": 466.0, "dnc": 457.0},
+        "cpu": {"trpo": 630.0, "distral": 387.0, "unconstrained_dnc": 529.0, "centralized_dnc": 515.0, "dnc": 498.0},
     },
 }
 
