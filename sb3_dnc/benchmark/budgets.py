@@ -135,7 +135,7 @@ CPU_SAMPLES_PER_SECOND: dict[str, dict[str, dict[str, float]]] = {
 CPU: dict[str, Budget] = {
     "Picking-v0": Budget(1250, 24, 4, 0.01, eval_every=2, n_eval_episodes=20, n_partition_samples=2000),
     "Lobbing-v0": Budget(1250, 24, 4, 0.02, eval_every=2, n_eval_episodes=20, n_partition_samples=2000),
-    # Catching's return is a count of steps with the ball in hand: per-episode sd ~20, so 60 episodes per evaluation.
+    # Catching's return counts steps with the ball within reach of the hand: per-episode sd ~20, so 60 episodes.
     "Catching-v0": Budget(1250, 24, 4, 0.02, eval_every=2, n_eval_episodes=60, n_partition_samples=2000),
     # Goals all round the circle: per-episode sd ~15-25 of the return, so 20 episodes per evaluation.
     "AntPosition-v0": Budget(1250, 16, 4, 0.01, eval_every=2, n_eval_episodes=20, n_partition_samples=2000),
