@@ -13,12 +13,10 @@ import re
 import pandas as pd
 import pytest
 
-pytest.importorskip("ray.tune")
-pytest.importorskip("matplotlib")
-
-from sb3_dnc.benchmark.__main__ import main  # noqa: E402
-from sb3_dnc.benchmark.grid import GridSpec, cells, run_grid  # noqa: E402
-from sb3_dnc.benchmark.trial import MARKER_FILE  # noqa: E402
+# ray[tune] and matplotlib come with the test extras: a missing one must fail here, not skip the grid tests.
+from sb3_dnc.benchmark.__main__ import main
+from sb3_dnc.benchmark.grid import GridSpec, cells, run_grid
+from sb3_dnc.benchmark.trial import MARKER_FILE
 
 TASK = "Pendulum-v1"
 ARGS = ["--tasks", TASK, "--methods", "trpo", "dnc", "--penalties", "0.1", "-1", "--seeds", "0", "1",
