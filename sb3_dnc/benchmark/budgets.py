@@ -123,6 +123,11 @@ CPU_SAMPLES_PER_SECOND: dict[str, dict[str, dict[str, float]]] = {
         "wall": {"trpo": 532.0, "distral": 359.0, "unconstrained_dnc": 511.0, "centralized_dnc": 466.0, "dnc": 457.0},
         "cpu": {"trpo": 630.0, "distral": 387.0, "unconstrained_dnc": 529.0, "centralized_dnc": 515.0, "dnc": 498.0},
     },
+    # docs/benchmarks/cpu_stairs (the learned policies end their episodes within 6 steps, so evaluation is cheap).
+    "Stairs-v0": {
+        "wall": {"trpo": 680.0, "distral": 328.0, "unconstrained_dnc": 465.0, "centralized_dnc": 559.0, "dnc": 548.0},
+        "cpu": {"trpo": 865.0, "distral": 434.0, "unconstrained_dnc": 591.0, "centralized_dnc": 605.0, "dnc": 600.0},
+    },
 }
 
 # Set before the grid from a calibration run at the worst contention (TRPO 340, Distral 120, unconstrained 240,
