@@ -123,6 +123,16 @@ CPU_SAMPLES_PER_SECOND: dict[str, dict[str, dict[str, float]]] = {
         "wall": {"trpo": 532.0, "distral": 359.0, "unconstrained_dnc": 511.0, "centralized_dnc": 466.0, "dnc": 457.0},
         "cpu": {"trpo": 630.0, "distral": 387.0, "unconstrained_dnc": 529.0, "centralized_dnc": 515.0, "dnc": 498.0},
     },
+    # docs/benchmarks/cpu_picking (TRPO and DnC ran in one session, the other three in the next).
+    "Picking-v0": {
+        "wall": {"trpo": 903.0, "distral": 480.0, "unconstrained_dnc": 679.0, "centralized_dnc": 709.0, "dnc": 741.0},
+        "cpu": {"trpo": 922.0, "distral": 488.0, "unconstrained_dnc": 679.0, "centralized_dnc": 696.0, "dnc": 752.0},
+    },
+    # docs/benchmarks/cpu_antpos (20 evaluation episodes of 500 steps included).
+    "AntPosition-v0": {
+        "wall": {"trpo": 434.0, "distral": 284.0, "unconstrained_dnc": 332.0, "centralized_dnc": 345.0, "dnc": 343.0},
+        "cpu": {"trpo": 474.0, "distral": 321.0, "unconstrained_dnc": 385.0, "centralized_dnc": 384.0, "dnc": 379.0},
+    },
     # docs/benchmarks/cpu_stairs (the learned policies end their episodes within 6 steps, so evaluation is cheap).
     "Stairs-v0": {
         "wall": {"trpo": 680.0, "distral": 328.0, "unconstrained_dnc": 465.0, "centralized_dnc": 559.0, "dnc": 548.0},
