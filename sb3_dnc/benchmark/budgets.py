@@ -9,7 +9,7 @@ all of them in one batch, Appendix A's ``B * N``).
 
 * ``paper``: Appendix A's table (steps per local iteration, iterations, distillation period, learning rate).
 * ``cpu``: sized so that 5 methods x 1 task x 3 seeds (15 trials, one core each) finish within 2 hours on
-  2 cores; the arithmetic is in ``docs/benchmarks/grid.rst`` and next to :data:`CPU_SAMPLES_PER_SECOND`.
+  2 cores; the arithmetic and the measured throughput of every task are in ``docs/benchmarks/grid.rst``.
 * ``smoke``: seconds per trial, for tests; episodes are cut to 50 steps.
 """
 
@@ -103,47 +103,10 @@ PAPER: dict[str, Budget] = {
     "Stairs-v0": Budget(50_000, 1000, 100, 0.02, eval_every=25, n_eval_episodes=50),
 }
 
-# Samples per second of one trial at the cpu budget, measured on the 2-core build machine in the committed grids
-# (docs/benchmarks/cpu_*): "wall" with two trials at a time on the 2 cores (during Lobbing-v0 the machine was
-# also shared with other jobs, load average 3-13), "cpu" per second of the trial's own CPU time (what an idle
-# core gives). Everything is included: rollouts, TRPO and critic updates, distillation, evaluation, checkpoints.
-# See docs/benchmarks/grid.rst.
-CPU_SAMPLES_PER_SECOND: dict[str, dict[str, dict[str, float]]] = {
-    "Lobbing-v0": {
-        "wall": {"trpo": 380.0, "distral": 234.0, "unconstrained_dnc": 343.0, "centralized_dnc": 392.0, "dnc": 384.0},
-        "cpu": {"trpo": 781.0, "distral": 458.0, "unconstrained_dnc": 635.0, "centralized_dnc": 636.0, "dnc": 611.0},
-    },
-    # docs/benchmarks/cpu_catching (60 evaluation episodes included; load average ~2.2).
-    "Catching-v0": {
-        "wall": {"trpo": 561.0, "distral": 297.0, "unconstrained_dnc": 462.0, "centralized_dnc": 498.0, "dnc": 549.0},
-        "cpu": {"trpo": 759.0, "distral": 426.0, "unconstrained_dnc": 613.0, "centralized_dnc": 619.0, "dnc": 649.0},
-    },
-    # docs/benchmarks/cpu_antshort (AntPositionShort-v0, 20 evaluation episodes of 200 steps included).
-    "AntPositionShort-v0": {
-        "wall": {"trpo": 532.0, "distral": 359.0, "unconstrained_dnc": 511.0, "centralized_dnc": 466.0, "dnc": 457.0},
-        "cpu": {"trpo": 630.0, "distral": 387.0, "unconstrained_dnc": 529.0, "centralized_dnc": 515.0, "dnc": 498.0},
-    },
-    # docs/benchmarks/cpu_picking (TRPO and DnC ran in one session, the other three in the next).
-    "Picking-v0": {
-        "wall": {"trpo": 903.0, "distral": 480.0, "unconstrained_dnc": 679.0, "centralized_dnc": 709.0, "dnc": 741.0},
-        "cpu": {"trpo": 922.0, "distral": 488.0, "unconstrained_dnc": 679.0, "centralized_dnc": 696.0, "dnc": 752.0},
-    },
-    # docs/benchmarks/cpu_antpos (20 evaluation episodes of 500 steps included).
-    "AntPosition-v0": {
-        "wall": {"trpo": 434.0, "distral": 284.0, "unconstrained_dnc": 332.0, "centralized_dnc": 345.0, "dnc": 343.0},
-        "cpu": {"trpo": 474.0, "distral": 321.0, "unconstrained_dnc": 385.0, "centralized_dnc": 384.0, "dnc": 379.0},
-    },
-    # docs/benchmarks/cpu_stairs (the learned policies end their episodes within 6 steps, so evaluation is cheap).
-    "Stairs-v0": {
-        "wall": {"trpo": 680.0, "distral": 328.0, "unconstrained_dnc": 465.0, "centralized_dnc": 559.0, "dnc": 548.0},
-        "cpu": {"trpo": 865.0, "distral": 434.0, "unconstrained_dnc": 591.0, "centralized_dnc": 605.0, "dnc": 600.0},
-    },
-}
-
 # Set before the grid from a calibration run at the worst contention (TRPO 340, Distral 120, unconstrained 240,
 # centralized DnC and DnC 200-220 samples/s): 5 methods x 3 seeds = 15 trials, 2 at a time, take
 # 3 * S * (1/340 + 1/120 + 1/240 + 1/220 + 1/200) / 2 s = 76 min for S = 120,000 samples per trial, within 2 hours.
-# Measured afterwards: the grid took 53 min wall on the shared machine; at the CPU-time rates above
+# Measured afterwards: the grid took 53 min wall on the shared machine; at its CPU-time rates (grid.rst)
 # 3 * 120,000 * (1/781 + 1/458 + 1/635 + 1/636 + 1/611) / 2 s = 25 min on an idle one.
 # The other tasks get the same samples (learning dominates: ~1.3-2.2 ms of CPU per sample against 0.14-0.22 ms per
 # env step), AntPosition two thirds (its TRPO ran 532 instead of 802 samples/s in a calibration).
