@@ -1,24 +1,32 @@
-"""Stairs: Gymnasium's planar Walker2d climbs randomised stairs (Ghosh et al., ICLR 2018, App. B).
+"""Stairs: a planar biped climbs randomised stairs (Ghosh et al., ICLR 2018, Appendix B).
 
-The model is Gymnasium's installed ``walker2d_v5.xml`` with stair bodies added through ``MjSpec`` once,
-at construction. Each reset draws a new staircase and moves/resizes those bodies in place (no
-recompilation), updating every quantity the collision pipeline precomputed at compile time. See
-``docs/environments_locomotion.rst`` for the observation layout, reward and design choices.
+The authors never released this task; the paper's text is the specification, read with the authors'
+conventions (their Ant's control cost). The robot is Gymnasium's installed ``walker2d_v5.xml`` with stair
+bodies added through ``MjSpec`` once, at construction. Each reset draws a new staircase and moves/resizes
+those bodies in place (no recompilation), updating every quantity the collision pipeline precomputed at
+compile time. See ``docs/environments_locomotion.rst`` for the formulas and every design choice.
+
+Observation, reward and termination are plain functions of state arrays and of the terrain layout
+(:func:`terrain_height`, :func:`stairs_observation`, :func:`stairs_reward_terms`, :func:`stairs_healthy`);
+the environment feeds them from its ``MjData``.
 """
 
 from __future__ import annotations
 
-import bisect
+import inspect
 from typing import Any
 
 import mujoco
 import numpy as np
 from gymnasium import utils
-from gymnasium.envs.mujoco.walker2d_v5 import Walker2dEnv
+from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 from gymnasium.spaces import Box
 
-from .validation import ActionChecker, InstabilityMonitor
+from .validation import ActionChecker, InstabilityMonitor, check_interval, check_scalar, render_kwargs
 
+#: Gymnasium's walker model (RK4, 0.002 s), stepped 4 times per env step as in Walker2d-v5
+WALKER_XML = "walker2d_v5.xml"
+FRAME_SKIP = 4
 #: x offsets (metres, relative to the torso) of the 25 terrain-height samples: 0.5 m behind to 1 m ahead
 TERRAIN_OFFSETS = np.linspace(-0.5, 1.0, 25)
 #: x of the first stair's front edge; the walker starts at x = 0 with its toes at about x = 0.26
@@ -30,6 +38,8 @@ STAIR_HALF_WIDTH = 1.0
 #: the healthy-height reference is the terrain this far behind the torso (the lower of the two stairs a
 #: walker straddles, since the stairs only go up)
 HEALTH_LOOKBACK = 0.3
+#: Walker2d-v5's clip of the observed velocities
+VELOCITY_CLIP = 10.0
 
 STAIRS_CAMERA_CONFIG: dict[str, Any] = {
     "trackbodyid": 1,
@@ -42,6 +52,107 @@ STAIRS_CAMERA_CONFIG: dict[str, Any] = {
 _LOOKUP_OFFSETS = np.concatenate(([0.0], TERRAIN_OFFSETS))  # the torso's own x, then the samples
 _PROPRIO_SIZE = 17  # torso height above terrain, 7 angles, 9 clipped velocities
 _HEIGHTS_START = _PROPRIO_SIZE
+_OBS_SIZE = _PROPRIO_SIZE + len(TERRAIN_OFFSETS)
+
+# Gymnasium Walker2d-v5 arguments users may carry over, and why this task refuses them.
+_WALKER_V5_HINTS = {
+    "healthy_reward": "the paper's 0.01 alive bonus is the argument alive_bonus",
+    "terminate_when_unhealthy": "the episode always ends when the walker falls",
+    "exclude_current_positions_from_observation": "x is never observed: the terrain samples locate the walker",
+    "xml_file": "the model is Gymnasium's walker2d_v5.xml plus the stairs",
+    "frame_skip": "the control step is Walker2d-v5's 4 x 0.002 s",
+}
+
+
+def terrain_height(x: np.ndarray | float, edges: np.ndarray, edge_values: np.ndarray) -> np.ndarray:
+    """
+    Height of the terrain surface (floor, stair top or landing) at world x, from the stair layout.
+
+    :param x: world x coordinate(s) in metres, any shape
+    :param edges: increasing x of every stair's front edge, then the landing's far end
+    :param edge_values: terrain height left of the first edge, between consecutive edges and past the last
+        (one more entry than ``edges``)
+    :return: terrain height(s) in metres, the shape of ``x``
+    """
+    return edge_values[np.searchsorted(edges, x, side="right")]
+
+
+def stairs_observation(qpos: np.ndarray, qvel: np.ndarray, edges: np.ndarray, edge_values: np.ndarray) -> np.ndarray:
+    """
+    The 42-entry observation from state arrays (any leading batch axes) on one stair layout.
+
+    :param qpos: walker joint positions (..., 9): rootx, rootz, rooty (pitch), then the 6 joint angles
+    :param qvel: walker joint velocities (..., 9)
+    :param edges: layout edges, see :func:`terrain_height`
+    :param edge_values: layout heights, see :func:`terrain_height`
+    :return: torso height above the terrain under it, pitch and joint angles, clipped velocities, and the
+        25 terrain samples relative to the terrain under the torso (..., 42)
+    """
+    heights = terrain_height(qpos[..., :1] + _LOOKUP_OFFSETS, edges, edge_values)
+    ground = heights[..., :1]
+    return np.concatenate(
+        (qpos[..., 1:2] - ground, qpos[..., 2:9], np.clip(qvel[..., :9], -VELOCITY_CLIP, VELOCITY_CLIP),
+         heights[..., 1:] - ground),
+        axis=-1,
+    )
+
+
+def stairs_reward_terms(
+    x_velocity: np.ndarray | float,
+    action: np.ndarray,
+    forward_reward_weight: float,
+    ctrl_cost_weight: float,
+    alive_bonus: float,
+) -> dict[str, np.ndarray]:
+    """
+    The reward terms (any leading batch axes); the reward is their sum.
+
+    :param x_velocity: torso x displacement over the step divided by the step's duration (m/s)
+    :param action: the action clipped to [-1, 1] (..., 6)
+    :param forward_reward_weight: weight of ``v_x``
+    :param ctrl_cost_weight: weight of ``sum(a^2)`` (0.5 * 1e-2, the authors' reading of "0.01 ||a||")
+    :param alive_bonus: constant paid every step
+    :return: ``reward_forward``, ``reward_ctrl`` (<= 0) and ``reward_alive``
+    """
+    ctrl = -ctrl_cost_weight * np.sum(np.square(action), axis=-1)
+    return {
+        "reward_forward": forward_reward_weight * np.asarray(x_velocity),
+        "reward_ctrl": ctrl,
+        "reward_alive": np.full_like(ctrl, alive_bonus),
+    }
+
+
+def stairs_healthy(
+    qpos: np.ndarray,
+    reference_ground: np.ndarray | float,
+    healthy_z_range: tuple[float, float],
+    healthy_angle_range: tuple[float, float],
+) -> np.ndarray:
+    """
+    Walker2d's health check measured from the terrain instead of the floor (any leading batch axes).
+
+    :param qpos: walker joint positions (..., 9)
+    :param reference_ground: terrain height the torso height is measured from (...), the terrain
+        ``HEALTH_LOOKBACK`` behind the torso
+    :param healthy_z_range: open interval of allowed torso heights above that ground (m)
+    :param healthy_angle_range: open interval of allowed torso pitch (rad)
+    :return: True where the walker has not fallen
+    """
+    z_rel = qpos[..., 1] - reference_ground
+    angle = qpos[..., 2]
+    return (
+        (healthy_z_range[0] < z_rel) & (z_rel < healthy_z_range[1])
+        & (healthy_angle_range[0] < angle) & (angle < healthy_angle_range[1])
+    )
+
+
+def stairs_climbed(rear_foot_x: np.ndarray | float, stair_starts: np.ndarray) -> np.ndarray:
+    """
+    :param rear_foot_x: x of the rear foot (the lesser of the two foot capsule centres)
+    :param stair_starts: x of every stair's front edge
+    :return: number of stairs whose front edge the rear foot has passed
+    """
+    return np.searchsorted(stair_starts, rear_foot_x, side="right")
 
 
 def _context_indices(
@@ -69,31 +180,31 @@ def _context_indices(
     return features, grid
 
 
-def _check_range(name: str, value: tuple[float, float], allow_zero: bool) -> tuple[float, float]:
-    low, high = (float(v) for v in value)
-    if not (np.isfinite(low) and np.isfinite(high)):
-        raise ValueError(f"{name} must be two finite numbers (low, high) in metres, got {value}.")
-    if low < 0 or (low == 0 and not allow_zero):
-        bound = ">= 0" if allow_zero else "> 0"
-        raise ValueError(f"{name} must have low {bound} metres, got {value}.")
-    if low > high:
-        raise ValueError(f"{name} must be ordered (low <= high), got {value}.")
-    return low, high
-
-
 _DEFAULT_CONTEXT = _context_indices((0.05, 0.25), (0.5, 0.6), 5e-3 + 1e-3)
 
 
-class StairsEnv(Walker2dEnv):
+class StairsEnv(MujocoEnv, utils.EzPickle):
     """
     Stairs task: a planar biped (Walker2d, 6 torque actuators) climbs a staircase drawn anew each episode.
 
     Stairs only go up: ``n_stairs`` steps, each with a rise uniform in ``height_range`` and a tread
     length uniform in ``length_range``, starting at x = 0.3 m, followed by a 50 m landing at the top.
-    Reward per step: ``forward_reward_weight * v_x - ctrl_cost_weight * ||a||_2 + alive_bonus`` with
+    Reward per step: ``forward_reward_weight * v_x - ctrl_cost_weight * sum(a^2) + alive_bonus`` with
     ``v_x`` the torso's x velocity and ``a`` the action clipped to [-1, 1]. The episode ends when the
-    walker falls (torso height above the lower nearby stair outside ``healthy_z_range``, or torso angle
-    outside ``healthy_angle_range``) or the physics goes unstable.
+    walker falls (torso height above the terrain 0.3 m behind it outside ``healthy_z_range``, or torso
+    pitch outside ``healthy_angle_range``) or the physics goes unstable.
+
+    Observation (42 entries, float64):
+
+    ========  ===========================================================================================
+    index     content
+    ========  ===========================================================================================
+    0         torso height above the terrain directly below the torso (m)
+    1         torso pitch (rad)
+    2-7       thigh, leg, foot, thigh_left, leg_left, foot_left angles (rad)
+    8-16      torso vx, vz (m/s), pitch rate, the 6 joint velocities (rad/s), each clipped to [-10, 10]
+    17-41     terrain height at the torso's x + -0.5, -0.4375, ..., 1.0 m, minus the terrain under the torso
+    ========  ===========================================================================================
 
     :param n_stairs: number of stairs (>= 1)
     :param height_range: (low, high) rise of each stair in metres, 0 <= low <= high
@@ -101,15 +212,18 @@ class StairsEnv(Walker2dEnv):
     :param success_stairs: ``info["is_success"]`` is True once both feet are past the front edge of this
         many stairs (1 <= success_stairs <= n_stairs)
     :param forward_reward_weight: weight of the forward velocity in the reward
-    :param ctrl_cost_weight: weight of the action norm in the reward
-    :param alive_bonus: constant added to every step's reward
+    :param ctrl_cost_weight: weight of ``sum(a^2)`` in the reward (0.5 * 1e-2)
+    :param alive_bonus: constant added to every step's reward (the paper's 0.01)
     :param healthy_z_range: allowed torso height above the terrain 0.3 m behind the torso (metres)
+    :param healthy_angle_range: allowed torso pitch (rad)
+    :param reset_noise_scale: half-width of Walker2d-v5's uniform noise on the initial qpos and qvel
     :param default_camera_config: settings of the free camera, used when ``camera_id=-1`` is passed
         (by default frames come from the model's ``track`` camera, which follows the walker)
-    :param kwargs: further keyword arguments of Gymnasium's ``Walker2dEnv`` (e.g. ``render_mode``,
-        ``reset_noise_scale``, ``healthy_angle_range``, ``width``, ``height``)
+    :param kwargs: rendering options of Gymnasium's ``MujocoEnv`` (``render_mode``, ``width``, ``height``,
+        ``camera_id``, ``camera_name``, ``max_geom``, ``visual_options``); anything else raises ``ValueError``
     """
 
+    metadata = {"render_modes": ["human", "rgb_array", "depth_array", "rgbd_tuple"], "render_fps": 125}
     #: observation indices of the terrain samples that lie on the stairs at reset (defaults; the
     #: constructor recomputes both attributes for its ranges and reset noise)
     context_features: tuple[int, ...] = _DEFAULT_CONTEXT[0]
@@ -123,35 +237,30 @@ class StairsEnv(Walker2dEnv):
         length_range: tuple[float, float] = (0.5, 0.6),
         success_stairs: int = 10,
         forward_reward_weight: float = 1.0,
-        ctrl_cost_weight: float = 0.5,
+        ctrl_cost_weight: float = 0.5e-2,
         alive_bonus: float = 0.01,
         healthy_z_range: tuple[float, float] = (0.8, 2.0),
+        healthy_angle_range: tuple[float, float] = (-1.0, 1.0),
+        reset_noise_scale: float = 5e-3,
         default_camera_config: dict[str, Any] | None = None,
         **kwargs: Any,
     ) -> None:
+        own_args = [name for name in inspect.signature(StairsEnv.__init__).parameters if name not in ("self", "kwargs")]
+        render_options = render_kwargs(type(self).__name__, kwargs, own_args, _WALKER_V5_HINTS)
         if int(n_stairs) != n_stairs or n_stairs < 1:
             raise ValueError(f"n_stairs must be an integer >= 1 (at least one stair), got {n_stairs}.")
         if int(success_stairs) != success_stairs or not 1 <= success_stairs <= n_stairs:
             raise ValueError(f"success_stairs must be an integer in [1, n_stairs={n_stairs}], got {success_stairs}.")
-        if "exclude_current_positions_from_observation" in kwargs:
-            raise ValueError("exclude_current_positions_from_observation is fixed by StairsEnv and cannot be passed.")
         self._n_stairs = int(n_stairs)
-        self._height_range = _check_range("height_range", height_range, allow_zero=True)
-        self._length_range = _check_range("length_range", length_range, allow_zero=False)
+        self._height_range = check_interval("height_range", height_range, minimum=0.0)
+        self._length_range = check_interval("length_range", length_range, minimum=0.0, strict=True)
         self._success_stairs = int(success_stairs)
-        self._alive_bonus = float(alive_bonus)
-        camera = STAIRS_CAMERA_CONFIG if default_camera_config is None else default_camera_config
-        if "camera_id" not in kwargs and "camera_name" not in kwargs:
-            # Walker2d's side camera follows the walker's centre of mass, also up the stairs
-            kwargs["camera_name"] = "track"
-        super().__init__(
-            forward_reward_weight=forward_reward_weight,
-            ctrl_cost_weight=ctrl_cost_weight,
-            healthy_z_range=healthy_z_range,
-            default_camera_config=camera,
-            exclude_current_positions_from_observation=True,
-            **kwargs,
-        )
+        self._forward_reward_weight = check_scalar("forward_reward_weight", forward_reward_weight, minimum=-np.inf)
+        self._ctrl_cost_weight = check_scalar("ctrl_cost_weight", ctrl_cost_weight)
+        self._alive_bonus = check_scalar("alive_bonus", alive_bonus, minimum=-np.inf)
+        self._healthy_z_range = check_interval("healthy_z_range", healthy_z_range)
+        self._healthy_angle_range = check_interval("healthy_angle_range", healthy_angle_range)
+        self._reset_noise_scale = check_scalar("reset_noise_scale", reset_noise_scale)
         utils.EzPickle.__init__(
             self,
             n_stairs=n_stairs,
@@ -162,11 +271,19 @@ class StairsEnv(Walker2dEnv):
             ctrl_cost_weight=ctrl_cost_weight,
             alive_bonus=alive_bonus,
             healthy_z_range=healthy_z_range,
+            healthy_angle_range=healthy_angle_range,
+            reset_noise_scale=reset_noise_scale,
             default_camera_config=default_camera_config,
             **kwargs,
         )
-        obs_size = _PROPRIO_SIZE + len(TERRAIN_OFFSETS)
-        self.observation_space = Box(low=-np.inf, high=np.inf, shape=(obs_size,), dtype=np.float64)
+        camera = STAIRS_CAMERA_CONFIG if default_camera_config is None else default_camera_config
+        if "camera_id" not in render_options and "camera_name" not in render_options:
+            # Walker2d's side camera follows the walker's centre of mass, also up the stairs
+            render_options["camera_name"] = "track"
+        observation_space = Box(low=-np.inf, high=np.inf, shape=(_OBS_SIZE,), dtype=np.float64)
+        MujocoEnv.__init__(
+            self, WALKER_XML, FRAME_SKIP, observation_space, default_camera_config=camera, **render_options
+        )
         self.observation_structure = {"torso_height": 1, "qpos": 7, "qvel": 9, "terrain_heights": len(TERRAIN_OFFSETS)}
         self.context_features, self.context_grid = _context_indices(
             self._height_range, self._length_range, self._reset_noise_scale + 1e-3
@@ -300,8 +417,6 @@ class StairsEnv(Walker2dEnv):
         # terrain(x) = values[searchsorted(edges, x, side="right")]: floor, each stair top, floor past the landing
         self._edges = np.append(starts, landing_start + LANDING_LENGTH)
         self._edge_values = np.concatenate(([0.0], tops, [0.0]))
-        self._edges_list, self._edge_values_list = self._edges.tolist(), self._edge_values.tolist()
-        self._starts_list = starts.tolist()
 
     # ------------------------------------------------------------------------------------- properties
     @property
@@ -321,52 +436,46 @@ class StairsEnv(Walker2dEnv):
 
     def terrain_height(self, x: np.ndarray | float) -> np.ndarray:
         """
-        Height of the terrain surface (floor, stair top or landing) at world x, from the layout.
+        Height of the terrain surface (floor, stair top or landing) at world x in this episode.
 
         :param x: world x coordinate(s) in metres
         :return: terrain height(s) in metres
         """
-        return self._edge_values[np.searchsorted(self._edges, x, side="right")]
-
-    def _terrain_at(self, x: float) -> float:
-        # scalar lookup via bisect on Python lists: ~10x cheaper than numpy for one point
-        return self._edge_values_list[bisect.bisect_right(self._edges_list, x)]
+        return terrain_height(x, self._edges, self._edge_values)
 
     def stairs_climbed(self) -> int:
         """Number of stairs whose front edge both feet (capsule centres) have passed."""
-        xpos = self.data.geom_xpos
-        rear_foot_x = min(xpos[self._foot_geoms[0], 0], xpos[self._foot_geoms[1], 0])
-        return min(bisect.bisect_right(self._starts_list, rear_foot_x), self._n_stairs)
-
-    # ------------------------------------------------------------------------------------ observation
-    def _get_obs(self) -> np.ndarray:
-        qpos, qvel = self.data.qpos, self.data.qvel
-        # one lookup for the ground under the torso (entry 0) and the 25 samples
-        heights = self._edge_values[np.searchsorted(self._edges, qpos[0] + _LOOKUP_OFFSETS, side="right")]
-        ground = heights[0]
-        obs = np.empty(_PROPRIO_SIZE + len(TERRAIN_OFFSETS))
-        obs[0] = qpos[1] - ground
-        obs[1:8] = qpos[2:9]
-        np.maximum(qvel[:9], -10.0, out=obs[8:17])  # Walker2d's velocity clip, without np.clip's overhead
-        np.minimum(obs[8:17], 10.0, out=obs[8:17])
-        np.subtract(heights[1:], ground, out=obs[_HEIGHTS_START:])
-        return obs
+        rear_foot_x = self.data.geom_xpos[self._foot_geoms, 0].min()
+        return int(min(stairs_climbed(rear_foot_x, self._stair_starts), self._n_stairs))
 
     @property
     def is_healthy(self) -> bool:
-        """Torso height above the lower nearby stair and torso angle within their ranges."""
-        x, z, angle = self.data.qpos[0:3]
-        z_rel = z - self._terrain_at(x - HEALTH_LOOKBACK)
-        min_z, max_z = self._healthy_z_range
-        min_a, max_a = self._healthy_angle_range
-        return bool(min_z < z_rel < max_z and min_a < angle < max_a)
+        """Torso height above the terrain 0.3 m behind the torso and torso pitch within their ranges."""
+        ground = self.terrain_height(self.data.qpos[0] - HEALTH_LOOKBACK)
+        return bool(stairs_healthy(self.data.qpos, ground, self._healthy_z_range, self._healthy_angle_range))
+
+    # ------------------------------------------------------------------------------- obs / reward
+    def _get_obs(self) -> np.ndarray:
+        return stairs_observation(self.data.qpos, self.data.qvel, self._edges, self._edge_values)
+
+    def _get_rew(self, x_velocity: float, action: np.ndarray) -> tuple[float, dict[str, float]]:
+        """
+        :param x_velocity: torso x velocity over the step (m/s)
+        :param action: the action clipped to the bounds
+        :return: the reward and its terms
+        """
+        terms = stairs_reward_terms(
+            x_velocity, action, self._forward_reward_weight, self._ctrl_cost_weight, self._alive_bonus
+        )
+        reward_info = {key: float(value) for key, value in terms.items()}
+        return sum(reward_info.values()), reward_info
 
     # ------------------------------------------------------------------------------------------- step
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """
         Advance the simulation by one control step (``frame_skip`` physics steps).
 
-        :param action: 6 torques in [-1, 1]; wrong shape or non-finite entries raise ``ValueError``
+        :param action: 6 torques in [-1, 1] (clipped); wrong shape or non-finite entries raise ``ValueError``
         :return: observation, reward, terminated, truncated (always False: ``TimeLimit`` truncates), info
         """
         ctrl = self._check_action(action)
@@ -375,21 +484,15 @@ class StairsEnv(Walker2dEnv):
         if self._monitor.check():
             # the state is meaningless after a blow-up: repeat the last finite figures, flag the failure
             return self._last_obs.copy(), 0.0, True, False, {**self._last_info, "is_success": False, "physics_unstable": True}
-        x_after = self.data.qpos[0]
-        x_velocity = (x_after - x_before) / self.dt
-        terms = {
-            "reward_forward": float(self._forward_reward_weight * x_velocity),
-            "reward_ctrl": -self._ctrl_cost_weight * float(np.linalg.norm(ctrl)),
-            "reward_alive": self._alive_bonus,
-        }
+        x_velocity = (self.data.qpos[0] - x_before) / self.dt
+        reward, reward_info = self._get_rew(x_velocity, ctrl)
         obs = self._get_obs()
-        self._last_obs = obs
-        terminated = self._terminate_when_unhealthy and not self.is_healthy
-        info = {**self._state_info(), "x_velocity": float(x_velocity), **terms, "physics_unstable": False}
-        self._last_info = info
+        terminated = not self.is_healthy
+        info = {**self._state_info(), "x_velocity": float(x_velocity), **reward_info, "physics_unstable": False}
+        self._last_obs, self._last_info = obs, info
         if self.render_mode == "human":
             self.render()
-        return obs, float(sum(terms.values())), bool(terminated), False, info
+        return obs, reward, terminated, False, info
 
     def _state_info(self) -> dict[str, Any]:
         climbed = self.stairs_climbed()
@@ -407,9 +510,12 @@ class StairsEnv(Walker2dEnv):
         return heights, lengths
 
     def reset_model(self) -> np.ndarray:
-        """Draw and install a new staircase, then apply Walker2d's reset noise to the robot."""
+        """Draw and install a new staircase, then apply Walker2d-v5's uniform reset noise to the robot."""
         self._apply_layout(*self._sample_layout())
-        super().reset_model()  # noise + set_state, whose mj_forward also places the moved stairs
+        noise = self._reset_noise_scale
+        qpos = self.init_qpos + self.np_random.uniform(-noise, noise, size=self.model.nq)
+        qvel = self.init_qvel + self.np_random.uniform(-noise, noise, size=self.model.nv)
+        self.set_state(qpos, qvel)  # its mj_forward also places the moved stairs
         self._x_start = float(self.data.qpos[0])
         self._monitor.reset()
         self._last_obs = self._get_obs()

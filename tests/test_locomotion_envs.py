@@ -1,5 +1,12 @@
-"""Tests of the locomotion tasks AntPosition-v0 and Stairs-v0 (dnc_envs.ant_position, dnc_envs.stairs)."""
+"""Tests of the locomotion tasks AntPosition-v0 and Stairs-v0 (dnc_envs.ant_position, dnc_envs.stairs).
 
+Expected values come from closed forms and hand-worked numbers: the authors' initial pose and cost
+weights written out here, the ant's centre of mass summed from body masses, free fall (the centre of mass
+keeps its horizontal position without contacts; a rigid walker in the air keeps its velocity), and
+E[min(z^2, 1)] = 1 - 2 phi(1) for the clipped unit-Gaussian control cost.
+"""
+
+import math
 import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede the first mujoco import
@@ -9,11 +16,20 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
-from dnc_envs.ant_position import AntPositionEnv
-from dnc_envs.stairs import FIRST_STAIR_X, LANDING_LENGTH, TERRAIN_OFFSETS, StairsEnv
+from dnc_envs import TASKS
+from dnc_envs.ant_position import AntPositionEnv, ant_terminated
+from dnc_envs.stairs import FIRST_STAIR_X, LANDING_LENGTH, TERRAIN_OFFSETS, StairsEnv, stairs_healthy
 from gymnasium.utils.env_checker import check_env
 
 IDS = ["AntPosition-v0", "Stairs-v0"]
+
+# The authors' ant.xml, written out by hand: initial pose of the ant (15) and of the goal body (7)
+AUTHORS_ANT_QPOS = [0.0, 0.0, 0.55, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0, 0.0, -1.0, 0.0, 1.0]
+AUTHORS_GOAL_QPOS_TAIL = [0.15, 1.0, 1.0, 0.0, 0.0]  # z, quaternion after the goal's x, y
+ANT_CTRL_W, ANT_CONTACT_W, STAIRS_CTRL_W = 0.5e-2, 0.5e-3, 0.5e-2
+GRAVITY = 9.81
+# E[min(z^2, 1)] for z ~ N(0, 1): E[z^2; |z| < 1] + P(|z| > 1) = (erf(1/sqrt2) - 2 phi(1)) + (1 - erf(1/sqrt2))
+CLIPPED_SQUARE_MEAN = 1.0 - 2.0 * math.exp(-0.5) / math.sqrt(2.0 * math.pi)
 
 
 def make(env_id: str, **kwargs):
@@ -60,11 +76,17 @@ def test_check_env(env_id):
     check_env(env, skip_render_check=True)
 
 
-@pytest.mark.parametrize(("env_id", "obs_dim", "act_dim"), [("AntPosition-v0", 112, 8), ("Stairs-v0", 42, 6)])
-def test_dimensions(env_id, obs_dim, act_dim):
+@pytest.mark.parametrize(
+    ("env_id", "obs_dim", "act_dim", "dt"), [("AntPosition-v0", 148, 8, 0.04), ("Stairs-v0", 42, 6, 0.008)]
+)
+def test_dimensions_and_control_step(env_id, obs_dim, act_dim, dt):
     env = gym.make(env_id)
     assert env.observation_space.shape == (obs_dim,)
     assert env.action_space.shape == (act_dim,)
+    np.testing.assert_array_equal(env.action_space.low, -1.0)
+    np.testing.assert_array_equal(env.action_space.high, 1.0)
+    assert env.unwrapped.dt == pytest.approx(dt)
+    assert env.spec.max_episode_steps == TASKS[env_id][1]
     obs, _ = env.reset(seed=0)
     assert obs.shape == (obs_dim,) and obs.dtype == np.float64
     obs, *_ = env.step(env.action_space.sample())
@@ -106,18 +128,37 @@ def test_rgb_render(env_id):
 
 
 # -------------------------------------------------------------------------------------- AntPosition
-def test_ant_goal_on_circle_and_in_observation():
+def ant_com(env: AntPositionEnv) -> np.ndarray:
+    """Centre of mass of the 13 ant bodies, summed from the model's masses (not MuJoCo's subtree_com)."""
+    m, d = env.model, env.data
+    ant = [i for i in range(1, m.nbody) if m.body(i).name != "goal"]
+    assert len(ant) == 13
+    mass = m.body_mass[ant]
+    return (mass[:, None] * d.xipos[ant]).sum(axis=0) / mass.sum()
+
+
+def test_ant_reset_follows_the_authors():
     env = make("AntPosition-v0")
-    goals = []
+    goals, qvels = [], []
     for i in range(300):
         obs, info = env.reset(seed=i)
         goal = env.goal
         np.testing.assert_allclose(np.linalg.norm(goal), 5.0, atol=1e-12)
+        # qpos: the authors' pose, the goal written into the goal body's x, y; no position noise
+        np.testing.assert_array_equal(obs[:22], AUTHORS_ANT_QPOS + list(goal) + AUTHORS_GOAL_QPOS_TAIL)
+        qvel = obs[22:42]
+        assert (np.abs(qvel) <= 0.005).all()
+        np.testing.assert_array_equal(qvel[9:12], 0.0)  # the authors' quirk
+        np.testing.assert_array_equal(obs[141:143], goal)
         np.testing.assert_array_equal(obs[list(env.context_features)], goal)
-        np.testing.assert_allclose(obs[109:111], goal - env.data.body("torso").xpos[:2])
-        assert obs[111] == pytest.approx(1.0)
-        assert info["distance_to_goal"] == pytest.approx(np.linalg.norm(goal - env.data.body("torso").xpos[:2]))
+        com = ant_com(env)
+        np.testing.assert_allclose(obs[143:146], com, atol=1e-12)
+        np.testing.assert_allclose(obs[146:148], com[:2] - goal, atol=1e-12)
+        assert info["distance_to_goal"] == pytest.approx(np.linalg.norm(com[:2] - goal))
         goals.append(goal)
+        qvels.append(qvel)
+    spread = np.abs(np.array(qvels)).max(axis=0)
+    assert (np.delete(spread, [9, 10, 11]) > 0.0045).all()  # the noise really spans +-0.005
     angles = np.arctan2(*np.array(goals).T[::-1])
     # uniform on the circle: every 45-degree sector is hit (p of a miss ~ 300 * (7/8)^300)
     counts = np.histogram(angles, bins=8, range=(-np.pi, np.pi))[0]
@@ -130,48 +171,156 @@ def test_ant_goal_on_circle_and_in_observation():
     assert (cells > 40).all(), cells
 
 
+def test_ant_observation_layout_after_a_step():
+    env = make("AntPosition-v0")
+    env.reset(seed=7)
+    obs, *_ = env.step(np.full(8, 0.3))
+    d = env.data
+    np.testing.assert_array_equal(obs[:22], d.qpos)
+    np.testing.assert_array_equal(obs[22:42], d.qvel)
+    np.testing.assert_array_equal(obs[42:132], np.clip(d.cfrc_ext, -1, 1).ravel())
+    assert np.abs(obs[42:132]).max() <= 1.0 and np.abs(obs[42:132]).max() > 0  # the feet touch the floor
+    np.testing.assert_array_equal(obs[132:141], d.body("torso").xmat)
+    np.testing.assert_allclose(obs[143:146], ant_com(env), atol=1e-12)
+    # everything describes the state after the step (rllab ends a step with a forward pass): recompute it
+    # from the observed qpos, qvel and the applied ctrl in fresh data
+    fresh = mujoco.MjData(env.model)
+    fresh.qpos[:], fresh.qvel[:], fresh.ctrl[:] = obs[:22], obs[22:42], 0.3
+    mujoco.mj_forward(env.model, fresh)
+    mujoco.mj_rnePostConstraint(env.model, fresh)
+    np.testing.assert_allclose(obs[132:141], fresh.body("torso").xmat, atol=1e-12)
+    np.testing.assert_allclose(obs[143:146], fresh.subtree_com[1], atol=1e-12)
+    np.testing.assert_allclose(obs[42:132], np.clip(fresh.cfrc_ext, -1, 1).ravel(), atol=1e-6)
+
+
+def test_ant_model_is_the_authors():
+    env = make("AntPosition-v0")
+    m = env.model
+    assert m.opt.timestep == 0.02 and m.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4 and env.frame_skip == 2
+    np.testing.assert_array_equal(m.actuator_gear[:, 0], 150.0)
+    np.testing.assert_array_equal(m.actuator_ctrlrange, [[-1.0, 1.0]] * 8)
+    np.testing.assert_array_equal(m.geom_solimp[:, :3], [[0.8, 0.8, 0.01]] * m.ngeom)
+    np.testing.assert_array_equal(m.geom_solref, [[0.02, 1.0]] * m.ngeom)
+    np.testing.assert_array_equal(m.geom_margin, 0.01)
+    goal = m.body("goal").id
+    goal_geoms = np.flatnonzero(m.geom_bodyid == goal)
+    assert m.body_mass[goal] == pytest.approx(0.6) and len(goal_geoms) == 3
+    np.testing.assert_array_equal(m.geom_contype[goal_geoms], 1)
+    np.testing.assert_array_equal(m.geom_conaffinity[goal_geoms], 2)
+    np.testing.assert_array_equal(m.geom_size[m.geom("goal_box").id], [0.5, 0.5, 0.5])
+    ant_geoms = np.flatnonzero((m.geom_bodyid != goal) & (m.geom_bodyid != 0))
+    np.testing.assert_array_equal(m.geom_conaffinity[ant_geoms], 0)  # so the ant never collides with the goal
+    assert m.geom_conaffinity[m.geom("floor").id] == 1
+    np.testing.assert_array_equal(m.dof_damping[6:14], 1.0)
+    np.testing.assert_array_equal(m.dof_armature[6:14], 1.0)
+    np.testing.assert_array_equal(m.dof_damping[14:], 0.0)
+
+
+def _ant_in_the_air(env: AntPositionEnv, xy, z: float = 0.9) -> np.ndarray:
+    """Set the ant at rest in the air with an asymmetric pose and the goal body 5 m up; returns qpos."""
+    qpos = env.init_qpos.copy()
+    qpos[:3] = [*xy, z]
+    qpos[7], qpos[9] = 0.5, 0.4  # hip_1 and hip_2 turned: the centre of mass leaves the torso's axis
+    qpos[17] = 5.0
+    env.set_state(qpos, np.zeros(env.model.nv))
+    return qpos
+
+
+@pytest.mark.parametrize(("xy", "action"), [((1.0, -2.0), np.full(8, 0.0)), ((-3.0, 0.5), np.linspace(-2, 2, 8))])
+def test_ant_reward_closed_form_in_the_air(xy, action):
+    env = make("AntPosition-v0")
+    env.reset(seed=3)
+    goal = env.goal
+    _ant_in_the_air(env, xy)
+    com0 = ant_com(env)
+    assert np.linalg.norm(com0[:2] - np.asarray(xy)) > 0.01  # the torso's own position would give another reward
+    _, reward, terminated, _, info = env.step(action)
+    assert env.data.ncon == 0 and not terminated  # nothing touches: no contact cost, no termination
+    com = ant_com(env)
+    a = np.clip(action, -1, 1)
+    expected = 1.0 - np.linalg.norm(com[:2] - goal) / 5.0 - ANT_CTRL_W * np.sum(a**2)
+    assert reward == pytest.approx(expected, abs=1e-12)
+    assert info["reward_ctrl"] == pytest.approx(-ANT_CTRL_W * np.sum(a**2), abs=1e-15)
+    assert info["reward_contact"] == 0.0
+    assert info["distance_to_goal"] == pytest.approx(np.linalg.norm(com[:2] - goal), abs=1e-12)
+    if not action.any():
+        # at rest with zero torques the ant falls rigidly: the centre of mass keeps x, y and drops g t^2 / 2
+        np.testing.assert_allclose(com[:2], com0[:2], atol=1e-9)
+        assert com[2] == pytest.approx(com0[2] - 0.5 * GRAVITY * 0.04**2, abs=1e-6)
+        assert reward == pytest.approx(1.0 - np.linalg.norm(com0[:2] - goal) / 5.0, abs=1e-9)
+
+
+def test_ant_contact_cost_of_the_resting_goal_body():
+    env = make("AntPosition-v0")
+    env.reset(seed=4)
+    zero = np.zeros(8)
+    for _ in range(40):  # the goal body drops from its initial pose and comes to rest on its 1 m box
+        env.step(zero)
+    goal_qpos = env.data.qpos[15:22].copy()
+    assert goal_qpos[2] == pytest.approx(0.5, abs=0.03)
+    qpos = _ant_in_the_air(env, (0.0, 0.0))
+    qpos[15:22] = goal_qpos
+    env.set_state(qpos, np.zeros(env.model.nv))
+    _, reward, _, _, info = env.step(zero)
+    # at rest the floor carries the goal's weight, 3 x 0.2 kg x 9.81 = 5.9 N, clipped to 1; no net torque
+    assert info["reward_contact"] == pytest.approx(-ANT_CONTACT_W * 1.0, abs=2e-6)
+    expected = 1.0 - np.linalg.norm(ant_com(env)[:2] - env.goal) / 5.0 - ANT_CONTACT_W
+    assert reward == pytest.approx(expected, abs=2e-6)
+
+
+def test_ant_at_goal_scores_close_to_one_and_succeeds():
+    env = make("AntPosition-v0")
+    env.reset(seed=3)
+    goal = env.goal
+    qpos = env.init_qpos.copy()
+    qpos[:2] = goal  # the ant stands on the goal (the goal body does not collide with it)
+    qpos[15:17] = goal
+    env.set_state(qpos, np.zeros(env.model.nv))
+    for _ in range(20):
+        _, reward, terminated, _, info = env.step(np.zeros(8))
+    assert not terminated
+    distance = np.linalg.norm(ant_com(env)[:2] - goal)
+    assert info["distance_to_goal"] == pytest.approx(distance) and distance < 0.05 and info["is_success"]
+    assert 0.95 < reward < 1.0
+
+
+def test_ant_termination_function():
+    qpos, qvel = np.array(AUTHORS_ANT_QPOS + [0.0] * 7), np.zeros(20)
+
+    def ended(z, on_floor=False, bad=None):
+        q, v = qpos.copy(), qvel.copy()
+        q[2] = z
+        if bad is not None:
+            v[bad] = np.nan
+        return bool(ant_terminated(q, v, on_floor, (0.2, 1.0)))
+
+    assert [ended(z) for z in (0.19, 0.2, 0.55, 1.0, 1.01)] == [True, False, False, False, True]
+    assert ended(0.55, on_floor=True) and ended(0.55, bad=3)
+    batch = ant_terminated(np.stack([qpos, qpos]), np.stack([qvel, qvel]), np.array([False, True]), (0.2, 1.0))
+    np.testing.assert_array_equal(batch, [False, True])
+
+
+def test_ant_terminates_when_the_torso_touches_the_floor_or_flies():
+    env = make("AntPosition-v0")
+    env.reset(seed=0)
+    qpos = env.init_qpos.copy()
+    qpos[2], qpos[3:7] = 0.25, [0.0, 1.0, 0.0, 0.0]  # upside down, the torso sphere on the floor
+    env.set_state(qpos, np.zeros(env.model.nv))
+    _, _, terminated, _, _ = env.step(np.zeros(8))
+    assert terminated and 0.2 <= env.data.qpos[2] <= 1.0  # ended by the contact, not by the height
+    _ant_in_the_air(env, (0.0, 0.0), z=1.2)
+    _, _, terminated, _, _ = env.step(np.zeros(8))
+    assert terminated and env.data.ncon == 0 and env.data.qpos[2] > 1.0
+    _ant_in_the_air(env, (0.0, 0.0), z=0.9)
+    assert not env.step(np.zeros(8))[2]
+
+
 def test_ant_goal_radius_argument():
     env = make("AntPosition-v0", goal_radius=2.5)
     for i in range(20):
-        env.reset(seed=i)
+        obs, info = env.reset(seed=i)
         assert np.linalg.norm(env.goal) == pytest.approx(2.5)
-
-
-def test_ant_at_goal_at_rest_scores_close_to_one():
-    env = make("AntPosition-v0")
-    env.reset(seed=3)
-    goal = env.goal.copy()
-    initial_distance = np.linalg.norm(goal - env.data.body("torso").xpos[:2])
-    qpos = env.init_qpos.copy()
-    qpos[:2] = goal
-    env.set_state(qpos, np.zeros(env.model.nv))
-    zero = np.zeros(8)
-    for _ in range(20):  # let it settle onto its legs
-        _, reward, terminated, _, info = env.step(zero)
-    assert not terminated
-    distance = np.linalg.norm(goal - env.data.qpos[:2])
-    contact = np.linalg.norm(np.clip(env.data.cfrc_ext[1:], -1.0, 1.0))
-    expected = 1.0 - distance / initial_distance - 0.001 * contact
-    assert reward == pytest.approx(expected, abs=1e-9)
-    assert reward > 0.98
-    assert info["distance_to_goal"] == pytest.approx(distance) and info["is_success"]
-
-
-def test_ant_reward_terms_far_from_goal():
-    env = make("AntPosition-v0")
-    _, info0 = env.reset(seed=4)
-    action = np.full(8, 0.5)
-    _, reward, _, _, info = env.step(action)
-    assert info["reward_ctrl"] == pytest.approx(-0.01 * np.linalg.norm(action))
-    # torso position = the free joint's x, y (xpos lags one substep behind qpos after mj_step)
-    d = np.linalg.norm(env.goal - env.data.qpos[:2])
-    assert info["reward_distance"] == pytest.approx(1 - d / info0["distance_to_goal"])
-    assert reward == pytest.approx(info["reward_distance"] + info["reward_ctrl"] + info["reward_contact"])
-    assert abs(reward) < 0.1 and not info["is_success"]
-    # out-of-range actions are clipped before control and cost
-    _, _, _, _, info = env.step(np.full(8, 3.0))
-    assert info["reward_ctrl"] == pytest.approx(-0.01 * np.sqrt(8))
-    np.testing.assert_array_equal(env.data.ctrl, np.ones(8))
+        assert info["normalized_distance"] == pytest.approx(1.0)
 
 
 # ------------------------------------------------------------------------------------------- Stairs
@@ -294,28 +443,89 @@ def test_stairs_health_follows_stair_height_and_success():
     start = env.stair_starts
     # standing on stair index 12 (the 13th): healthy although metres above the floor; 13 stairs climbed
     _place_walker(env, start[12] + 0.3, 1.25)
-    assert env._terrain_at(env.data.qpos[0]) > 1.0
+    assert env.terrain_height(env.data.qpos[0]) > 1.0
+    assert env.data.qpos[1] > 2.0  # an absolute height check (Walker2d's) would call this a fall
     _, _, terminated, _, info = env.step(np.zeros(6))
     assert not terminated and info["stairs_climbed"] == 13 and info["is_success"]
     assert info["forward_progress"] == pytest.approx(env.data.qpos[0] - env.init_qpos[0], abs=0.02)
-    # crouched 0.5 m above the stair: fallen
+    # crouched 0.5 m above the stair: fallen, although 1.5 m above the floor
     _place_walker(env, start[12] + 0.3, 0.5)
-    assert env.step(np.zeros(6))[2]
+    assert env.data.qpos[1] > 0.8 and env.step(np.zeros(6))[2]
     # on stair index 3 (4 climbed): healthy, not yet a success (needs 10)
     _place_walker(env, start[3] + 0.3, 1.25)
     _, _, terminated, _, info = env.step(np.zeros(6))
     assert not terminated and info["stairs_climbed"] == 4 and not info["is_success"]
 
 
-def test_stairs_reward_terms():
+def test_stairs_health_reference_is_the_terrain_behind_the_torso():
+    env = make("Stairs-v0")
+    env.reset(seed=5)
+    edge = env.stair_starts[4]
+    low, high = env.terrain_height(edge - 0.01), env.terrain_height(edge + 0.01)
+    qpos = env.init_qpos.copy()
+    # torso 0.2 m past the edge: the terrain 0.3 m behind it is the lower stair
+    qpos[0], qpos[1] = edge + 0.2, low + 0.85
+    assert env.terrain_height(qpos[0] - 0.3) == low and qpos[1] - high < 0.8
+    assert stairs_healthy(qpos, env.terrain_height(qpos[0] - 0.3), (0.8, 2.0), (-1.0, 1.0))
+    qpos[0] = edge + 0.31  # now the reference is the higher stair, 0.85 - rise above it
+    assert not stairs_healthy(qpos, env.terrain_height(qpos[0] - 0.3), (0.8, 2.0), (-1.0, 1.0))
+    # the environment measures from that same reference
+    env.set_state(qpos, np.zeros(env.model.nv))
+    assert not env.is_healthy
+    qpos[0] = edge + 0.2
+    env.set_state(qpos, np.zeros(env.model.nv))
+    assert env.is_healthy
+    for angle, ok in ((-1.01, False), (-0.99, True), (0.99, True), (1.01, False)):
+        qpos[0], qpos[1], qpos[2] = 0.0, 1.25, angle
+        assert bool(stairs_healthy(qpos, 0.0, (0.8, 2.0), (-1.0, 1.0))) is ok
+
+
+def _walker_in_the_air(env: StairsEnv, x: float, vx: float) -> None:
+    """The walker at rest pose 1.5 m above the terrain, moving forward at vx, joints still."""
+    qpos = env.init_qpos.copy()
+    qpos[0], qpos[1] = x, float(env.terrain_height(x)) + 1.5
+    qvel = np.zeros(env.model.nv)
+    qvel[0] = vx
+    env.set_state(qpos, qvel)
+
+
+def test_stairs_reward_closed_form_in_the_air():
     env = make("Stairs-v0")
     env.reset(seed=1)
+    # zero torques, joints still, no contact: the walker moves rigidly, so v_x is exactly its initial vx
+    _walker_in_the_air(env, 2.0, 1.3)
+    _, reward, terminated, _, info = env.step(np.zeros(6))
+    assert env.data.ncon == 0 and not terminated
+    assert info["x_velocity"] == pytest.approx(1.3, abs=1e-9)
+    assert reward == pytest.approx(1.3 + 0.01, abs=1e-9)
+    assert info["reward_ctrl"] == 0.0 and info["reward_alive"] == 0.01
+    # torques: the control cost is 0.5e-2 * sum(a^2) of the clipped action
+    _walker_in_the_air(env, 2.0, 0.0)
     x0 = env.data.qpos[0]
-    action = np.array([0.3, -0.2, 0.1, 0.0, 0.5, -0.4])
+    action = np.array([0.3, -0.2, 0.1, 0.0, 1.5, -4.0])
     _, reward, _, _, info = env.step(action)
-    vx = (env.data.qpos[0] - x0) / env.dt
+    ctrl = STAIRS_CTRL_W * (0.09 + 0.04 + 0.01 + 0.0 + 1.0 + 1.0)
+    assert info["reward_ctrl"] == pytest.approx(-ctrl, abs=1e-15)
+    vx = (env.data.qpos[0] - x0) / 0.008
     assert info["x_velocity"] == pytest.approx(vx)
-    assert reward == pytest.approx(vx - 0.5 * np.linalg.norm(action) + 0.01)
+    assert reward == pytest.approx(vx - ctrl + 0.01, abs=1e-12)
+
+
+def test_stairs_control_cost_of_the_untrained_policy():
+    env = make("Stairs-v0")
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    costs = []
+    for _ in range(2000):
+        _, _, terminated, _, info = env.step(rng.standard_normal(6))  # unit Gaussian, clipped by the env
+        costs.append(-info["reward_ctrl"])
+        if terminated:
+            env.reset()
+    costs = np.array(costs)
+    expected = STAIRS_CTRL_W * 6 * CLIPPED_SQUARE_MEAN  # 0.0155
+    assert expected <= 0.05 and costs.max() <= STAIRS_CTRL_W * 6 + 1e-15
+    # per-step sd is about 0.005, so the 2000-step mean is within 1.1e-4 (1 sd) of its expectation
+    assert costs.mean() == pytest.approx(expected, abs=5e-4)
 
 
 # ---------------------------------------------------------------------------------------- bad input
@@ -342,6 +552,14 @@ def test_bad_actions_raise(env_id):
     [
         (AntPositionEnv, {"goal_radius": 0.0}, "goal_radius"),
         (AntPositionEnv, {"goal_radius": -5.0}, "goal_radius"),
+        (AntPositionEnv, {"success_distance": 0.0}, "success_distance"),
+        (AntPositionEnv, {"ctrl_cost_weight": -1.0}, "ctrl_cost_weight"),
+        (AntPositionEnv, {"contact_cost_weight": np.nan}, "contact_cost_weight"),
+        (AntPositionEnv, {"healthy_z_range": (1.0, 0.2)}, "healthy_z_range"),
+        (AntPositionEnv, {"reset_noise_scale": -0.1}, "reset_noise_scale"),
+        (StairsEnv, {"ctrl_cost_weight": -0.5}, "ctrl_cost_weight"),
+        (StairsEnv, {"healthy_angle_range": (1.0,)}, "healthy_angle_range"),
+        (StairsEnv, {"alive_bonus": np.inf}, "alive_bonus"),
         (StairsEnv, {"n_stairs": 0}, "n_stairs"),
         (StairsEnv, {"height_range": (-0.05, 0.25)}, "height_range"),
         (StairsEnv, {"height_range": (0.25, 0.05)}, "height_range"),
@@ -354,6 +572,70 @@ def test_bad_actions_raise(env_id):
 def test_constructor_validation(cls, kwargs, match):
     with pytest.raises(ValueError, match=match):
         cls(**kwargs)
+
+
+# Gymnasium Ant-v5 / Walker2d-v5 arguments the old subclasses accepted and ignored, and their neighbours
+REFUSED = [
+    (AntPositionEnv, "healthy_reward", 1.0),
+    (AntPositionEnv, "forward_reward_weight", 1.0),
+    (AntPositionEnv, "terminate_when_unhealthy", False),
+    (AntPositionEnv, "contact_force_range", (-2.0, 2.0)),
+    (AntPositionEnv, "frame_skip", 5),
+    (AntPositionEnv, "xml_file", "ant.xml"),
+    (StairsEnv, "healthy_reward", 1.0),
+    (StairsEnv, "terminate_when_unhealthy", False),
+    (StairsEnv, "frame_skip", 2),
+    (StairsEnv, "no_such_argument", 0),
+]
+
+
+@pytest.mark.parametrize(("cls", "name", "value"), REFUSED)
+def test_unused_keyword_arguments_raise_naming_them(cls, name, value):
+    with pytest.raises(ValueError, match=f"unsupported keyword argument.*{name}"):
+        cls(**{name: value})
+    with pytest.raises(ValueError, match=name):  # also through gymnasium.make
+        gym.make("AntPosition-v0" if cls is AntPositionEnv else "Stairs-v0", **{name: value})
+
+
+def _first_step_info(env_id: str, action: np.ndarray | None = None, **kwargs) -> tuple[bool, dict]:
+    env = make(env_id, **kwargs)
+    env.reset(seed=0)
+    _, _, terminated, _, info = env.step(np.full(env.action_space.shape, 0.5) if action is None else action)
+    return terminated, info
+
+
+def test_ant_arguments_act():
+    _, base = _first_step_info("AntPosition-v0")
+    _, info = _first_step_info("AntPosition-v0", ctrl_cost_weight=0.1)
+    assert info["reward_ctrl"] == pytest.approx(-0.1 * 8 * 0.25) and base["reward_ctrl"] == pytest.approx(-ANT_CTRL_W * 2)
+    _, info = _first_step_info("AntPosition-v0", contact_cost_weight=1.0)
+    assert info["reward_contact"] == pytest.approx(base["reward_contact"] / ANT_CONTACT_W)
+    _, info = _first_step_info("AntPosition-v0", success_distance=10.0)
+    assert info["is_success"] and not base["is_success"]
+    terminated, _ = _first_step_info("AntPosition-v0", healthy_z_range=(0.2, 0.5))  # the torso starts at 0.55
+    assert terminated
+    env = make("AntPosition-v0", reset_noise_scale=0.0)
+    obs, _ = env.reset(seed=0)
+    np.testing.assert_array_equal(obs[22:42], 0.0)
+
+
+def test_stairs_arguments_act():
+    zero = np.zeros(6)
+    _, base = _first_step_info("Stairs-v0", zero)
+    _, info = _first_step_info("Stairs-v0", zero, alive_bonus=0.5)
+    assert info["reward_alive"] == 0.5 and base["reward_alive"] == 0.01
+    _, info = _first_step_info("Stairs-v0", zero, forward_reward_weight=2.0)
+    assert info["reward_forward"] == pytest.approx(2.0 * base["reward_forward"])
+    _, info = _first_step_info("Stairs-v0", ctrl_cost_weight=1.0)
+    assert info["reward_ctrl"] == pytest.approx(-6 * 0.25)
+    terminated, _ = _first_step_info("Stairs-v0", zero, healthy_z_range=(1.3, 2.0))  # the torso starts at 1.25
+    assert terminated and not _first_step_info("Stairs-v0", zero)[0]
+    terminated, _ = _first_step_info("Stairs-v0", zero, healthy_angle_range=(0.5, 1.0))
+    assert terminated
+    env = make("Stairs-v0", reset_noise_scale=0.0)
+    obs, _ = env.reset(seed=0)
+    np.testing.assert_array_equal(obs[1:8], 0.0)
+    np.testing.assert_array_equal(obs[8:17], 0.0)
 
 
 @pytest.mark.parametrize("env_id", IDS)
