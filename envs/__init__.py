@@ -9,8 +9,8 @@ from gymnasium.envs.registration import register, registry
 
 # id -> (entry point, max_episode_steps); the docs of each task justify its episode length
 TASKS: dict[str, tuple[str, int]] = {
-    "Picking-v0": ("dnc_envs.picking:PickingEnv", 100),
-    "Lobbing-v0": ("dnc_envs.lobbing:LobbingEnv", 100),
+    "Picking-v0": ("dnc_envs.picking:PickingEnv", 50),
+    "Lobbing-v0": ("dnc_envs.lobbing:LobbingEnv", 50),
     "Catching-v0": ("dnc_envs.catching:CatchingEnv", 100),
     "AntPosition-v0": ("dnc_envs.ant_position:AntPositionEnv", 500),
     "Stairs-v0": ("dnc_envs.stairs:StairsEnv", 1000),

@@ -1,17 +1,22 @@
-"""Shared Kinova Jaco scene and base environment for the Picking, Lobbing and Catching tasks.
+"""Base environment and shared reward terms of the Jaco tasks (Picking, Lobbing, Catching).
 
-The arm and hand come from dm-control's installed model files (``dm_control/third_party/kinova``); nothing is
-copied into this repository. :func:`build_jaco_spec` composes them with :class:`mujoco.MjSpec` into a scene
-with a floor, a table and torque actuators; each task adds its object on top of that spec.
+The tasks follow the authors' released ``dnc/envs/{picker,lob,catch}.py`` (rllab, MuJoCo 1.31), which
+produced Table 1 of the paper; the arm is built by :mod:`dnc_envs.jaco_model`. Every difference from the
+paper's Appendix B and from the authors' code is listed in ``docs/environments_jaco.rst``.
 
-World frame: the origin is the arm's base on the table top, z points up, x points away from the table's back
-edge (towards the lobbing targets and the ball thrower). The floor lies ``TABLE_HEIGHT`` below the table top.
+Rewards, terminations and observations are plain functions of state arrays that broadcast over leading
+batch axes (:func:`finger_centre`, :func:`holding_reward`, and the tasks' own); the environments feed them
+from their ``MjData``.
+
+Reading positions: rllab's ``model.step()`` is ``mj_step``, after which MuJoCo's positions
+(``subtree_com``) and contacts still describe the state at the start of that physics step. The authors
+read them there; so do Picking and Lobbing (one reading per physics step). Catching ran rllab's
+``model.forward()`` after its physics steps and reads the new state.
 """
 
 from __future__ import annotations
 
 import copy
-import os
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -21,118 +26,53 @@ from gymnasium import spaces
 from gymnasium.envs.mujoco import MujocoEnv
 from gymnasium.utils import EzPickle
 
-# Peak joint torques from Kinova's datasheet (the values dm-control uses as force limits), in N m.
-ARM_TORQUE_LIMITS = (30.5, 30.5, 30.5, 6.8, 6.8, 6.8)
-# Torque on each finger hinge at full finger action. dm-control's hand uses +-1 N m per finger (~25 N grip);
-# against the hinges' damping that closes the hand in ~0.8 s, too slow to catch a ball, so we use 2 N m.
-DEFAULT_FINGER_TORQUE = 2.0
-TABLE_HEIGHT = 0.4
-# Table top extent in the world frame (x_min, x_max, y_min, y_max); the arm base sits at the origin.
-TABLE_EXTENT = (-0.3, 0.8, -0.6, 0.6)
-FINGER_OPEN = 0.15  # lower limit of the finger hinges (open hand)
-N_ARM_JOINTS = 6
-N_HAND_JOINTS = 3
-N_JACO_JOINTS = N_ARM_JOINTS + N_HAND_JOINTS
-ACTION_DIM = N_ARM_JOINTS + 1
-HAND_PREFIX = "hand_"
+from .jaco_model import FINGER_BODIES, kinova_mesh_dir
+from .validation import ActionChecker, InstabilityMonitor
 
-# MuJoCo resets the simulation by itself when it meets these; we turn them into a terminated episode.
-_INSTABILITY_WARNINGS = (
-    int(mujoco.mjtWarning.mjWARN_BADQPOS),
-    int(mujoco.mjtWarning.mjWARN_BADQVEL),
-    int(mujoco.mjtWarning.mjWARN_BADQACC),
-)
+#: the authors' holding test: the object counts as held while its centre is at least this high (m) ...
+HOLD_MIN_HEIGHT = 0.08
+#: ... closer than this to the finger centre (m) ...
+HOLD_REACH = 0.1
+#: ... and in front of the arm (x above this, m)
+HOLD_MIN_X = 0.2
 
 
-def kinova_model_dir() -> str:
-    """Return the folder of dm-control's installed Kinova Jaco model files."""
-    import dm_control
+def finger_centre(finger_coms: np.ndarray) -> np.ndarray:
+    """The authors' end-effector: the mean of the three finger links' centres of mass.
 
-    return os.path.join(os.path.dirname(dm_control.__file__), "third_party", "kinova")
-
-
-def _load_part(filename: str) -> mujoco.MjSpec:
-    """Load one dm-control Jaco MJCF file as a spec with absolute mesh paths (so it can be attached anywhere)."""
-    folder = kinova_model_dir()
-    spec = mujoco.MjSpec.from_file(os.path.join(folder, filename))
-    mesh_dir = os.path.join(folder, spec.meshdir)
-    for mesh in spec.meshes:
-        mesh.file = os.path.join(mesh_dir, mesh.file)
-    spec.meshdir = ""
-    return spec
-
-
-def _add_table_and_floor(spec: mujoco.MjSpec) -> None:
-    """Add lights, a checkered floor and the table the arm stands on."""
-    spec.add_texture(
-        name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
-        rgb1=[0.35, 0.4, 0.45], rgb2=[0.25, 0.3, 0.35], width=256, height=256,
-    )
-    spec.add_material(name="floor", textures=["", "grid"], texrepeat=[8, 8], reflectance=0.1)
-    spec.add_material(name="table", rgba=[0.6, 0.45, 0.3, 1.0])
-    world = spec.worldbody
-    world.add_light(pos=[0.5, -1.0, 3.0], dir=[-0.2, 0.3, -1.0], diffuse=[0.7, 0.7, 0.7])
-    world.add_light(pos=[1.5, 1.0, 2.5], dir=[-0.3, -0.3, -1.0], diffuse=[0.3, 0.3, 0.3])
-    world.add_geom(
-        name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[6.0, 6.0, 0.1], pos=[1.0, 0.0, -TABLE_HEIGHT],
-        material="floor",
-    )
-    x0, x1, y0, y1 = TABLE_EXTENT
-    world.add_geom(
-        name="table", type=mujoco.mjtGeom.mjGEOM_BOX, material="table",
-        size=[(x1 - x0) / 2, (y1 - y0) / 2, TABLE_HEIGHT / 2],
-        pos=[(x1 + x0) / 2, (y1 + y0) / 2, -TABLE_HEIGHT / 2],
-    )
-
-
-def _add_actuators(spec: mujoco.MjSpec, finger_torque: float) -> None:
-    """Six arm torque motors and one motor on a fixed tendon that closes the three fingers together.
-
-    Controls live in [-1, 1]; the gear turns them into torques at the joints' force limits.
+    :param finger_coms: centres of mass of the three finger bodies (..., 3, 3)
+    :return: their mean (..., 3)
     """
-    for i, limit in enumerate(ARM_TORQUE_LIMITS):
-        motor = spec.add_actuator(name=f"motor_{i + 1}", target=f"joint_{i + 1}", trntype=mujoco.mjtTrn.mjTRN_JOINT)
-        motor.set_to_motor()
-        motor.gear[0] = limit
-        motor.ctrllimited = 1
-        motor.ctrlrange = [-1.0, 1.0]
-    tendon = spec.add_tendon(name="fingers")
-    for i in range(N_HAND_JOINTS):
-        tendon.wrap_joint(f"{HAND_PREFIX}finger_{i + 1}", 1.0)
-    grip = spec.add_actuator(name="motor_fingers", target="fingers", trntype=mujoco.mjtTrn.mjTRN_TENDON)
-    grip.set_to_motor()
-    grip.gear[0] = finger_torque
-    grip.ctrllimited = 1
-    grip.ctrlrange = [-1.0, 1.0]
+    return finger_coms.sum(axis=-2) / finger_coms.shape[-2]
 
 
-def build_jaco_spec(
-    timestep: float = 0.01, finger_torque: float = DEFAULT_FINGER_TORQUE, gravity_compensation: bool = True
-) -> mujoco.MjSpec:
-    """Compose arm, hand, table, floor and actuators into one spec (tasks then add their objects).
+def distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Euclidean distance between points over the last axis."""
+    return np.sqrt(np.square(np.subtract(a, b)).sum(axis=-1))
 
-    :param timestep: physics time step in seconds
-    :param finger_torque: torque on each finger hinge at finger action 1 (N m)
-    :param gravity_compensation: let MuJoCo cancel gravity on the arm and hand bodies, as the Jaco's own
-        controller does in torque mode; the object stays fully subject to gravity
-    :return: the composed, not yet compiled spec
+
+def holding_reward(object_pos: np.ndarray, fingers: np.ndarray) -> np.ndarray:
+    """The authors' per-physics-step holding reward (Picking, and Lobbing before the throw).
+
+    :param object_pos: object centre (..., 3)
+    :param fingers: finger centre (..., 3)
+    :return: the object's height where it is held (at least 0.08 m high, within 0.1 m of the finger centre,
+        at x > 0.2 m), else 0 (...)
     """
-    # The arm's spec becomes the scene (its base body is a child of the world at the origin).
-    spec = _load_part("jaco_arm.xml")
-    spec.modelname = "jaco_scene"
-    spec.option.timestep = timestep
-    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    spec.visual.global_.offwidth = 640
-    spec.visual.global_.offheight = 480
-    _add_table_and_floor(spec)
-    hand = _load_part("jaco_hand.xml")
-    spec.attach(hand, site=spec.site("wristsite"), prefix=HAND_PREFIX)
-    if gravity_compensation:
-        for body in spec.bodies:
-            if body.name.startswith("b_") or body.name.startswith(HAND_PREFIX):
-                body.gravcomp = 1.0
-    _add_actuators(spec, finger_torque)
-    return spec
+    z = object_pos[..., 2]
+    held = (z >= HOLD_MIN_HEIGHT) & (distance(object_pos, fingers) < HOLD_REACH) & (object_pos[..., 0] > HOLD_MIN_X)
+    return np.where(held, z, 0.0)
+
+
+def touches(contact_pairs: np.ndarray, geom: int, partners: np.ndarray) -> bool:
+    """Whether a contact list holds a contact between ``geom`` and any geom flagged in ``partners``.
+
+    :param contact_pairs: (geom1, geom2) of each contact, MuJoCo's ``data.contact.geom[:ncon]``
+    :param geom: the geom id
+    :param partners: one flag per geom of the model (bool)
+    """
+    first, second = contact_pairs[:, 0], contact_pairs[:, 1]
+    return bool(np.any(((first == geom) & partners[second]) | ((second == geom) & partners[first])))
 
 
 # Compiled models keyed by (task class, construction arguments); each env gets its own deep copy.
@@ -151,33 +91,39 @@ def cached_model(key: tuple, build: Callable[[], mujoco.MjSpec]) -> mujoco.MjMod
     return copy.deepcopy(_MODEL_CACHE[key])
 
 
-def check_positive(**values: float) -> None:
-    """Raise ``ValueError`` unless every keyword value is a finite number > 0."""
-    for name, value in values.items():
-        if not (isinstance(value, int | float | np.floating | np.integer) and np.isfinite(value) and value > 0):
-            raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+def check_number(name: str, value: Any, minimum: float = 0.0) -> float:
+    """Return ``value`` as a float; raise ``ValueError`` unless it is a finite number >= ``minimum``."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        number = float("nan")
+    if not (np.isfinite(number) and number >= minimum):
+        raise ValueError(f"{name} must be a finite number >= {minimum}, got {value!r}")
+    return number
 
 
-def check_range(name: str, low: float, high: float) -> None:
-    """Raise ``ValueError`` unless ``low < high`` are finite numbers."""
-    if not (np.isfinite(low) and np.isfinite(high) and low < high):
-        raise ValueError(f"{name} must be a finite interval (low, high) with low < high, got ({low!r}, {high!r})")
+def check_point(name: str, value: Any, size: int = 2) -> np.ndarray:
+    """Return ``value`` as a float array; raise ``ValueError`` unless it is ``size`` finite numbers."""
+    try:
+        point = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        point = np.full(0, np.nan)
+    if point.shape != (size,) or not np.all(np.isfinite(point)):
+        raise ValueError(f"{name} must be {size} finite numbers, got {value!r}")
+    return point
 
 
 class JacoEnv(MujocoEnv, EzPickle):
-    """Base class for the Jaco tasks: 7 torque actions in [-1, 1], cached model, safe stepping.
+    """Base class of the Jaco tasks: the authors' arm, 7 torque actions in [-1, 1], safe stepping.
 
-    Subclasses define ``_add_objects`` (extend the spec), ``reset_model``, ``_get_obs`` and ``_evaluate``
-    (reward, terminated, info) and set ``metadata["render_fps"]`` to ``1 / (timestep * frame_skip)``.
+    A task defines :meth:`_build_spec` (its scene), ``reset_model``, ``_get_obs``, :meth:`_get_rew`,
+    :meth:`_terminated` and :meth:`_state_info`, and may replace :meth:`_simulate` (how the physics steps
+    of one control step run and what is read after them).
 
-    :param obs_dim: size of the observation vector
-    :param timestep: physics time step (s)
-    :param frame_skip: physics steps per control step
-    :param home_qpos: six arm joint angles (rad) of the home pose, inside the joint limits
-    :param arm_noise: half width of the uniform noise added to each arm joint at reset (rad)
-    :param finger_torque: torque per finger hinge at finger action 1 (N m)
-    :param gravity_compensation: cancel gravity on the arm and hand (see :func:`build_jaco_spec`)
-    :param model_key: extra hashable values that identify the task's model for the compile cache
+    :param frame_skip: physics steps (0.01 s each) per control step
+    :param obs_size: length of the observation vector
+    :param object_body: name of the body whose centre of mass is the task's object (box or ball)
+    :param model_key: hashable values that, with the class, identify the compiled model
     :param render_mode: ``None``, ``"human"``, ``"rgb_array"`` or ``"depth_array"``
     :param width: rendered image width (pixels)
     :param height: rendered image height (pixels)
@@ -189,13 +135,9 @@ class JacoEnv(MujocoEnv, EzPickle):
 
     def __init__(
         self,
-        obs_dim: int,
-        timestep: float,
         frame_skip: int,
-        home_qpos: Sequence[float],
-        arm_noise: float,
-        finger_torque: float,
-        gravity_compensation: bool,
+        obs_size: int,
+        object_body: str,
         model_key: tuple,
         render_mode: str | None,
         width: int,
@@ -203,153 +145,125 @@ class JacoEnv(MujocoEnv, EzPickle):
         default_camera_config: dict[str, Any],
         ezpickle_kwargs: dict[str, Any],
     ) -> None:
-        check_positive(finger_torque=finger_torque, width=width, height=height)
-        if not (isinstance(frame_skip, int | np.integer) and frame_skip >= 1):
-            raise ValueError(f"frame_skip must be an integer >= 1, got {frame_skip!r}")
-        if not (np.isfinite(arm_noise) and arm_noise >= 0):
-            raise ValueError(f"arm_noise must be a finite number >= 0, got {arm_noise!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        for name, size in (("width", width), ("height", height)):
+            if not (isinstance(size, int | np.integer) and size > 0):
+                raise ValueError(f"{name} must be a positive integer (pixels), got {size!r}")
         EzPickle.__init__(self, **ezpickle_kwargs)
-        self._timestep = float(timestep)
-        self._finger_torque = float(finger_torque)
-        self._gravity_compensation = bool(gravity_compensation)
-        self._model_key = (type(self).__name__, self._timestep, self._finger_torque, self._gravity_compensation, *model_key)
-        self.home_qpos = np.asarray(home_qpos, dtype=np.float64)
-        self.arm_noise = float(arm_noise)
-        obs_space = spaces.Box(-np.inf, np.inf, shape=(obs_dim,), dtype=np.float64)
+        self._model_key = (type(self).__name__, *model_key)
+        obs_space = spaces.Box(-np.inf, np.inf, shape=(obs_size,), dtype=np.float64)
+        # the model is built in code; the path given to MujocoEnv is the folder its meshes are read from
         MujocoEnv.__init__(
-            self, os.path.join(kinova_model_dir(), "jaco_arm.xml"), frame_skip, obs_space,
-            render_mode=render_mode, width=width, height=height, default_camera_config=default_camera_config,
+            self, kinova_mesh_dir(), frame_skip, obs_space, render_mode=render_mode, width=width, height=height,
+            default_camera_config=default_camera_config,
         )
-        self._check_home_pose()
-        self._cache_ids()
-        self._warning_counts = self._instability_count()
+        self._object = self.model.body(object_body).id
+        self._fingers = np.array([self.model.body(name).id for name in FINGER_BODIES])
+        self._tracked = np.array([self._object, *self._fingers])  # the bodies read after each physics step
+        self._reading = (np.zeros(3), np.zeros(3))  # (object, finger centre) of the last reading
+        self._check_action = ActionChecker(self.action_space)
+        self._monitor = InstabilityMonitor(self.data)
+        self._last_obs = np.zeros(obs_size)
+        self._last_info: dict[str, Any] = {}
 
     # --- model -------------------------------------------------------------------------------------------------
     def _initialize_simulation(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
-        """Build (or copy from the module cache) the composed model instead of loading ``self.fullpath``."""
-
-        def build() -> mujoco.MjSpec:
-            spec = build_jaco_spec(self._timestep, self._finger_torque, self._gravity_compensation)
-            self._add_objects(spec)
-            return spec
-
-        model = cached_model(self._model_key, build)
+        """Compile (or copy from the module cache) the task's scene instead of loading a file."""
+        model = cached_model(self._model_key, self._build_spec)
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
         return model, mujoco.MjData(model)
 
-    def _add_objects(self, spec: mujoco.MjSpec) -> None:
-        """Add the task's objects to the composed spec (override)."""
+    def _build_spec(self) -> mujoco.MjSpec:
+        """The task's scene: ground, arm, objects and motors (override)."""
         raise NotImplementedError
 
-    def _check_home_pose(self) -> None:
-        """Reject a home pose outside the arm's joint limits (qpos = 0 is outside for joints 2 and 3)."""
-        if self.home_qpos.shape != (N_ARM_JOINTS,) or not np.all(np.isfinite(self.home_qpos)):
-            raise ValueError(f"home_qpos must be {N_ARM_JOINTS} finite joint angles, got {self.home_qpos!r}")
-        limited = self.model.jnt_limited[:N_ARM_JOINTS].astype(bool)
-        low, high = self.model.jnt_range[:N_ARM_JOINTS].T
-        margin = self.arm_noise
-        inside = (self.home_qpos - margin >= low) & (self.home_qpos + margin <= high)
-        if not np.all(inside | ~limited):
-            raise ValueError(f"home_qpos +- arm_noise must lie inside the joint limits {self.model.jnt_range[:6].tolist()}")
+    # --- state readings --------------------------------------------------------------------------------------------
+    @property
+    def object_position(self) -> np.ndarray:
+        """Centre of mass of the box or ball as MuJoCo last computed it (m, a copy)."""
+        return self.data.subtree_com[self._object].copy()
 
-    def _cache_ids(self) -> None:
-        """Look up the site and geom ids used every step once."""
-        m = self.model
-        self._fingertip_geoms = np.array(
-            [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{HAND_PREFIX}finger_tip_{i + 1}") for i in range(N_HAND_JOINTS)]
-        )
-        self._floor_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
-        self._table_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table")
-
-    # --- helpers for subclasses ----------------------------------------------------------------------------------
     @property
     def finger_centre(self) -> np.ndarray:
-        """World position of the end-effector: the mean of the three fingertip (distal link) centres.
+        """Mean of the three finger links' centres of mass as MuJoCo last computed it (m, a copy)."""
+        return finger_centre(self.data.subtree_com[self._fingers])
 
-        It follows the fingers as they close; a grasped 5 cm box sits about 2-3 cm from it.
+    def _read_positions(self) -> tuple[np.ndarray, np.ndarray]:
+        """(object centre, finger centre) from the positions MuJoCo last computed; kept for the observation."""
+        coms = self.data.subtree_com[self._tracked]
+        self._reading = (coms[0], finger_centre(coms[1:]))
+        return self._reading
+
+    def _simulate(self) -> tuple[np.ndarray, np.ndarray]:
+        """Run the physics steps of one control step, reading the positions after each (as rllab did).
+
+        :return: object centres and finger centres, one row per physics step (frame_skip, 3) each
         """
-        return self.data.geom_xpos[self._fingertip_geoms].mean(axis=0)
-
-    def _home_arm_qpos(self) -> np.ndarray:
-        """Home pose (6 arm joints) plus uniform noise, and open fingers."""
-        noise = self.np_random.uniform(-self.arm_noise, self.arm_noise, N_ARM_JOINTS) if self.arm_noise > 0 else 0.0
-        return np.concatenate([self.home_qpos + noise, np.full(N_HAND_JOINTS, FINGER_OPEN)])
-
-    def geom_touches(self, geom_id: int, others: Sequence[int] | None = None) -> bool:
-        """Whether ``geom_id`` is in an active contact (with any geom, or only with ``others``)."""
-        n = self.data.ncon
-        if n == 0:
-            return False
-        pairs = self.data.contact.geom[:n]
-        hit = (pairs[:, 0] == geom_id) | (pairs[:, 1] == geom_id)
-        if others is None:
-            return bool(hit.any())
-        partner = np.where(pairs[:, 0] == geom_id, pairs[:, 1], pairs[:, 0])
-        return bool(np.isin(partner[hit], others).any())
+        coms = np.empty((self.frame_skip, len(self._tracked), 3))
+        for k in range(self.frame_skip):
+            mujoco.mj_step(self.model, self.data)
+            coms[k] = self.data.subtree_com[self._tracked]
+        objects, fingers = coms[:, 0], finger_centre(coms[:, 1:])
+        self._reading = (objects[-1], fingers[-1])
+        return objects, fingers
 
     # --- stepping ------------------------------------------------------------------------------------------------
-    def _validate_action(self, action: Any) -> np.ndarray:
-        """Return the action as float64 clipped to [-1, 1]; raise ``ValueError`` on wrong shape or NaN/inf."""
-        try:
-            a = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError) as err:
-            raise ValueError(f"action must be numeric with shape ({ACTION_DIM},), got {action!r}") from err
-        if a.shape != (ACTION_DIM,):
-            raise ValueError(f"action must have shape ({ACTION_DIM},), got shape {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action must be finite (no NaN or inf), got {a}")
-        return np.clip(a, -1.0, 1.0)
-
-    def _instability_count(self) -> int:
-        """Total count of MuJoCo's bad-state warnings (each one means MuJoCo reset the state)."""
-        return int(sum(self.data.warning[w].number for w in _INSTABILITY_WARNINGS))
-
-    def _physics_unstable(self) -> bool:
-        """True if the state is non-finite or MuJoCo reported (and auto-reset) a blow-up during the last step."""
-        count = self._instability_count()
-        blew_up = count != self._warning_counts
-        self._warning_counts = count
-        return blew_up or not (np.isfinite(self.data.qpos).all() and np.isfinite(self.data.qvel).all())
-
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """Apply the torque action for ``frame_skip`` physics steps and score the new state.
+        """Apply the 7 motor controls for one control step and score it as the authors did.
 
-        :param action: 7 values in [-1, 1] (6 arm joints, fingers); values outside are clipped
+        :param action: 7 values in [-1, 1] (arm joints 1-6, fingers); values outside are clipped, a wrong
+            shape or a NaN/inf entry raises ``ValueError`` before anything reaches the simulation
         :return: observation, reward, terminated, truncated (always False: the TimeLimit wrapper truncates), info
         """
-        ctrl = self._validate_action(action)
-        self.data.ctrl[:] = ctrl
-        mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
-        if self._physics_unstable():
-            info = self._unstable_info()
-            info["physics_unstable"] = True
-            info["is_success"] = False
-            return np.zeros(self.observation_space.shape), 0.0, True, False, info
-        reward, terminated, info = self._evaluate()
-        info["physics_unstable"] = False
+        self.data.ctrl[:] = self._check_action(action)
+        objects, fingers = self._simulate()
+        if self._monitor.check():
+            # the state is meaningless after a blow-up: repeat the last finite figures, flag the failure
+            return self._last_obs.copy(), 0.0, True, False, {**self._last_info, "is_success": False, "physics_unstable": True}
+        reward, reward_info = self._get_rew(objects, fingers)
+        terminated = self._terminated(reward)
+        obs = self._get_obs()
+        info = {**self._state_info(objects[-1], fingers[-1]), **reward_info, "physics_unstable": False}
+        self._last_obs, self._last_info = obs, info
         if self.render_mode == "human":
             self.render()
-        return self._get_obs(), float(reward), bool(terminated), False, info
+        return obs.copy(), reward, terminated, False, info
 
-    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict[str, Any]]:
-        """Reset the episode (see :meth:`reset_model` of the task for the randomization)."""
-        obs, info = super().reset(seed=seed, options=options)
-        self._warning_counts = self._instability_count()
-        return obs, info
-
-    def _set_state(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
-        """Write qpos/qvel and recompute positions (without MujocoEnv.set_state's asserts)."""
-        self.data.qpos[:] = qpos
-        self.data.qvel[:] = qvel
-        mujoco.mj_forward(self.model, self.data)
-
-    def _evaluate(self) -> tuple[float, bool, dict[str, Any]]:
-        """Reward, terminated and info (with ``is_success``) of the current state (override)."""
+    def _get_rew(self, objects: np.ndarray, fingers: np.ndarray) -> tuple[float, dict[str, Any]]:
+        """Reward of the control step and its terms, from the readings of :meth:`_simulate` (override)."""
         raise NotImplementedError
 
-    def _unstable_info(self) -> dict[str, Any]:
-        """Info entries (the task metric) to report when the physics blew up (override if needed)."""
-        return {}
+    def _terminated(self, reward: float) -> bool:
+        """Whether the episode ends after a step that earned ``reward`` (override; default never)."""
+        return False
+
+    def _state_info(self, object_pos: np.ndarray, fingers: np.ndarray) -> dict[str, Any]:
+        """Info entries every task reports; tasks extend it with their metrics.
+
+        :param object_pos: the object's centre (m)
+        :param fingers: the finger centre (m)
+        """
+        return {"distance_to_hand": float(distance(object_pos, fingers)), "object_position": object_pos.copy()}
+
+    def _set_state(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        """Write the state as the authors' ``set_state`` did (then ``mj_forward``) and start a new episode."""
+        self.set_state(qpos, qvel)
+        self._monitor.reset()
+
+    def _finish_reset(self) -> np.ndarray:
+        """Read the reset state's positions, record its observation (for blow-up steps) and return a copy."""
+        self._read_positions()
+        self._last_obs = self._get_obs()
+        return self._last_obs.copy()
+
+    def _get_reset_info(self) -> dict[str, Any]:
+        objects, fingers = self._reading
+        self._last_info = {**self._state_info(objects, fingers), "physics_unstable": False}
+        return dict(self._last_info)
+
+    @staticmethod
+    def _uniform_square(rng: np.random.Generator, centre: Sequence[float], half_width: float) -> np.ndarray:
+        """A point uniform in the square ``centre +- half_width`` (the authors' ``2 (rand - 0.5) noise``)."""
+        return np.asarray(centre, dtype=np.float64) + rng.uniform(-half_width, half_width, size=len(centre))

@@ -1,4 +1,5 @@
-"""Lobbing: throw a box held in the hand onto a random target out of reach (Ghosh et al., ICLR 2018)."""
+"""Lobbing: pick a box up from the ground and throw it into a goal box out of reach, as the authors ran it
+(``dnc/envs/lob.py``)."""
 
 from __future__ import annotations
 
@@ -6,189 +7,196 @@ from typing import Any
 
 import mujoco
 import numpy as np
-from dnc_envs.jaco import DEFAULT_FINGER_TORQUE, N_ARM_JOINTS, N_JACO_JOINTS, TABLE_HEIGHT, JacoEnv, check_positive
-from dnc_envs.picking import PICK_HOME_QPOS
 
-# Settled grasp states (qpos) keyed by model key: computed once per process, shared by all instances.
-_GRASP_CACHE: dict[tuple, np.ndarray] = {}
+from .jaco import JacoEnv, check_number, check_point, holding_reward, touches
+from .jaco_model import TIMESTEP, add_free_body, add_geom, add_hinge, add_jaco, add_motors, new_scene
+from .picking import BOX_HALF_SIZE, BOX_MASS, BOX_START_HEIGHT, box_start_state
+
+#: the authors' ``lob.xml`` motors (twice Picking's): joint 1, joints 2-6, finger tendon
+LOBBING_GEARS = (10.0, 20.0, 20.0, 20.0, 20.0, 20.0, 20.0)
+FRAME_SKIP = 5
+#: the box starts on the ground here (the authors' fixed start)
+BOX_START = (0.6, 0.2, BOX_START_HEIGHT)
+#: the goal body's position before its slide joints move it by the episode's offset
+GOAL_HOME = (1.5, -0.2, 0.0)
+#: the landing pays LANDING_REWARD x (1 - min(1, d / d0)), or all of it within ON_TARGET (m, horizontal)
+LANDING_REWARD = 40.0
+ON_TARGET = 0.1
+#: a landing counts only after the box was held for more than this many physics steps
+MIN_HELD_SUBSTEPS = 10
+#: geoms a landing box touches: the ground and the goal's four walls (not its floor plate)
+LANDING_GEOMS = ("ground", "goal_wall1", "goal_wall2", "goal_wall3", "goal_wall4")
+_GOAL_QPOS = slice(16, 18)  # goal_slidey, goal_slidex (the authors' joint order)
+
+# The authors' goal box: (name, type, pos, size, conaffinity, mass or None for density 1000, rgba); contype 1.
+_BOX, _CAPSULE, _SPHERE = mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_SPHERE
+_WHITE = (1.0, 1.0, 1.0, 1.0)
+_GOAL_GEOMS = (
+    ("goal_bottom", _BOX, (0.0, 0.0, 0.005), (0.075, 0.075, 0.001), 1, 1000.0, (1.0, 1.0, 0.0, 1.0)),
+    ("goal_wall1", _BOX, (0.0, 0.075, 0.054), (0.075, 0.001, 0.05), 0, 1000.0, _WHITE),
+    ("goal_wall2", _BOX, (0.0, -0.075, 0.054), (0.075, 0.001, 0.05), 0, 1000.0, _WHITE),
+    ("goal_wall3", _BOX, (0.075, 0.0, 0.054), (0.001, 0.075, 0.05), 0, 1000.0, _WHITE),
+    ("goal_wall4", _BOX, (-0.076, 0.0, 0.054), (0.001, 0.075, 0.05), 0, 1000.0, _WHITE),
+    # the two small spheres the authors mark the goal with (bodies of their own there; same masses here)
+    ("goal_marker1", _SPHERE, (0.075, 0.0, 0.1), (0.005, 0.0, 0.0), 1, None, (1.0, 0.0, 1.0, 1.0)),
+    ("goal_marker2", _SPHERE, (-0.075, 0.0, 0.1), (0.005, 0.0, 0.0), 1, None, (1.0, 0.0, 1.0, 1.0)),
+)
+_GOAL_POSTS = ((0.073, 0.073), (0.073, -0.073), (-0.073, 0.073), (-0.073, -0.073))
+
+
+def landing_reward(object_pos: np.ndarray, goal_pos: np.ndarray, initial_distance: np.ndarray | float) -> np.ndarray:
+    """The authors' reward for the landing (any leading batch axes).
+
+    :param object_pos: box centre at the landing (..., 3) or (..., 2)
+    :param goal_pos: goal centre at the landing (..., 3) or (..., 2)
+    :param initial_distance: box-to-goal distance at the reset (...); the authors measure it in 3-D
+    :return: 40 if the horizontal distance ``d`` is below 0.1 m, else ``40 (1 - min(1, d / initial_distance))``
+    """
+    d = np.linalg.norm(np.asarray(object_pos)[..., :2] - np.asarray(goal_pos)[..., :2], axis=-1)
+    shaped = LANDING_REWARD * (1.0 - np.minimum(1.0, d / initial_distance))
+    return np.where(d < ON_TARGET, LANDING_REWARD, shaped)
+
+
+def lobbing_landed(box_touches_landing: np.ndarray | bool, held_substeps: np.ndarray | int) -> np.ndarray:
+    """The authors' end of a Lobbing episode: the box touches the ground or a goal wall after a hold.
+
+    :param box_touches_landing: whether the box is in contact with the ground or a goal wall (...)
+    :param held_substeps: physics steps with the box held so far (...)
+    """
+    return np.asarray(box_touches_landing) & (np.asarray(held_substeps) > MIN_HELD_SUBSTEPS)
 
 
 class LobbingEnv(JacoEnv):
-    """Jaco lobbing task: the episode ends when the thrown box lands; reward ``t_air + 40 max(0, 1 - d')``.
+    """Jaco Lobbing: pick the box up from the ground, then throw it into a goal box 0.5-1.4 m beyond it.
 
-    The box starts grasped in the closed hand above the table. It counts as *thrown* once it touches
-    nothing and is more than ``release_distance`` from the end-effector; it *lands* on the first later step
-    on which it touches anything. ``d'`` is the horizontal landing distance to the target divided by the
-    horizontal box-to-target distance at reset; ``t_air`` is the time (s) from the box's last contact to
-    the landing.
+    Reward of a control step (5 physics steps of 0.01 s): Picking's holding reward (the sum over its
+    physics steps of the box height where the box is held), plus, on the step where the box touches the
+    ground or one of the goal's walls after it was held for more than 10 physics steps (a *landing*),
+    ``40`` if the horizontal box-goal distance ``d`` is below 0.1 m and ``40 (1 - min(1, d / d0))``
+    otherwise, with ``d0`` the box-goal distance at the reset (3-D, as the authors measure it). The episode
+    ends at the landing. ``info["is_success"]``: the box is within 0.1 m (horizontally) of the goal centre
+    (the authors' "PctInGoal", read at the last step). The arm starts as in Picking (twice its motor gears).
 
-    Observation (40): ``[0:9]`` arm and finger angles, ``[9:12]`` box position, ``[12:16]`` box quaternion,
-    ``[16:18]`` target (x, y), ``[18:27]`` arm and finger velocities, ``[27:30]`` box linear velocity,
-    ``[30:33]`` box angular velocity, ``[33:36]`` end-effector position, ``[36:38]`` target minus box (x, y),
-    ``[38]`` time since the box's last contact (s), ``[39]`` thrown flag (0 or 1).
+    Observation (40 entries, float64):
 
-    :param target_centre: (x, y) centre of the target square on the floor (m, world frame)
-    :param target_range: side length of the target square (m); the paper uses 1 m
-    :param success_distance: largest normalized landing distance ``d'`` that counts as a success
-    :param release_distance: box to end-effector distance beyond which a free box counts as thrown (m)
-    :param box_size: edge length of the cubic box (m)
-    :param box_mass: mass of the box (kg)
-    :param finger_torque: torque per finger hinge at finger action 1 (N m)
-    :param gravity_compensation: cancel gravity on the arm and hand, as the Jaco's torque mode does
+    ========  ============================================================================================
+    index     content
+    ========  ============================================================================================
+    0-5       arm joint angles 1-6 (rad)
+    6-8       finger joint angles 1-3 (rad)
+    9-11      box position x, y, z (m)
+    12-15     box orientation quaternion (w, x, y, z)
+    16-17     goal slide joints: goal offset y, x from (1.5, -0.2) (m; the authors' joint order)
+    18-26     joint velocities, same order as 0-8 (rad/s)
+    27-29     box linear velocity (world frame, m/s)
+    30-32     box angular velocity (box frame, rad/s)
+    33-34     goal slide velocities y, x (m/s)
+    35-37     finger centre (m), as MuJoCo computed it at the start of the last physics step
+    38-39     the episode's goal offset y, x (m), fixed per episode; ``context_features``
+    ========  ============================================================================================
+
+    :param goal_offset_centre: centre of the goal offsets, (y, x) in the authors' order (m)
+    :param goal_noise: half-width of the square the goal offset is drawn from (m); the authors' 0.4
     :param render_mode: ``None``, ``"human"``, ``"rgb_array"`` or ``"depth_array"``
     :param width: rendered image width (pixels)
     :param height: rendered image height (pixels)
+    :param default_camera_config: free-camera settings; ``None`` for a view of the arm and the goal square
     """
 
     metadata = {"render_modes": ["human", "rgb_array", "depth_array"], "render_fps": 20}
-    context_features: tuple[int, ...] = (16, 17)
-    context_grid: tuple[tuple[int, float], tuple[int, float]] = ((16, 1.5), (17, 0.0))
-    TARGET_XY = slice(16, 18)
+    #: observation indices of the goal offset (y, x), the randomised part of the initial state
+    context_features: tuple[int, ...] = (38, 39)
+    #: manual 2 x 2 partition at zero offset
+    context_grid: tuple[tuple[int, float], tuple[int, float]] = ((38, 0.0), (39, 0.0))
 
     def __init__(
         self,
-        target_centre: tuple[float, float] = (1.5, 0.0),
-        target_range: float = 1.0,
-        success_distance: float = 0.1,
-        release_distance: float = 0.1,
-        box_size: float = 0.05,
-        box_mass: float = 0.1,
-        finger_torque: float = DEFAULT_FINGER_TORQUE,
-        gravity_compensation: bool = True,
+        goal_offset_centre: tuple[float, float] = (0.0, 0.0),
+        goal_noise: float = 0.4,
         render_mode: str | None = None,
         width: int = 480,
         height: int = 480,
+        default_camera_config: dict[str, Any] | None = None,
     ) -> None:
-        check_positive(target_range=target_range, success_distance=success_distance,
-                       release_distance=release_distance, box_size=box_size, box_mass=box_mass)
-        centre = np.asarray(target_centre, dtype=np.float64)
-        if centre.shape != (2,) or not np.all(np.isfinite(centre)):
-            raise ValueError(f"target_centre must be two finite numbers (x, y), got {target_centre!r}")
-        self.target_low = centre - target_range / 2
-        self.target_high = centre + target_range / 2
-        self.success_distance = float(success_distance)
-        self.release_distance = float(release_distance)
-        self.box_size = float(box_size)
-        self.box_mass = float(box_mass)
-        self.context_grid = ((16, float(centre[0])), (17, float(centre[1])))
-        self.target = centre.copy()
-        self._reset_flight(initial_distance=1.0)
-        kwargs = dict(target_centre=tuple(target_centre), target_range=target_range, success_distance=success_distance,
-                      release_distance=release_distance, box_size=box_size, box_mass=box_mass,
-                      finger_torque=finger_torque, gravity_compensation=gravity_compensation,
-                      render_mode=render_mode, width=width, height=height)
+        self._offset_centre = check_point("goal_offset_centre", goal_offset_centre)
+        self._goal_noise = check_number("goal_noise", goal_noise)
+        self.context_grid = ((38, float(self._offset_centre[0])), (39, float(self._offset_centre[1])))
+        camera = default_camera_config or {"distance": 2.9, "azimuth": 150.0, "elevation": -28.0,
+                                           "lookat": np.array([0.8, -0.1, 0.2])}
         super().__init__(
-            obs_dim=40, timestep=0.01, frame_skip=5, home_qpos=PICK_HOME_QPOS, arm_noise=0.0,
-            finger_torque=finger_torque, gravity_compensation=gravity_compensation,
-            model_key=(self.box_size, self.box_mass), render_mode=render_mode, width=width, height=height,
-            default_camera_config={"distance": 3.2, "azimuth": 135.0, "elevation": -25.0, "lookat": np.array([0.9, 0.0, 0.0])},
-            ezpickle_kwargs=kwargs,
+            frame_skip=FRAME_SKIP, obs_size=40, object_body="object", model_key=(), render_mode=render_mode,
+            width=width, height=height, default_camera_config=camera,
+            ezpickle_kwargs=dict(goal_offset_centre=goal_offset_centre, goal_noise=goal_noise, render_mode=render_mode,
+                                 width=width, height=height, default_camera_config=default_camera_config),
         )
-        m = self.model
-        self._box_qpos = m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "box")]
-        self._box_dof = m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "box")]
-        self._box_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "box")
-        self._target_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "target")
-        self._grasp_qpos = self._grasp_state()
+        self._goal = self.model.body("goal").id
+        self._box_geom = self.model.geom("geom_object").id
+        self._landing_geoms = np.zeros(self.model.ngeom, dtype=bool)
+        self._landing_geoms[[self.model.geom(name).id for name in LANDING_GEOMS]] = True
+        self._offset = self._offset_centre.copy()
+        self._held_substeps = 0
+        self._landed = False
+        self._initial_distance = 1.0
 
-    # --- model and grasp ------------------------------------------------------------------------------------------
-    def _add_objects(self, spec: mujoco.MjSpec) -> None:
-        """Add the free box and a visual-only target disc on the floor."""
-        body = spec.worldbody.add_body(name="box", pos=[0.5, 0.0, self.box_size / 2])
-        body.add_freejoint(name="box")
-        half = self.box_size / 2
-        body.add_geom(name="box", type=mujoco.mjtGeom.mjGEOM_BOX, size=[half, half, half], mass=self.box_mass,
-                      rgba=[0.85, 0.2, 0.2, 1.0], condim=4)
-        spec.worldbody.add_site(name="target", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.1, 0.002, 0.0],
-                                pos=[1.5, 0.0, -TABLE_HEIGHT + 0.002], rgba=[0.1, 0.8, 0.2, 0.8], group=0)
+    def _build_spec(self) -> mujoco.MjSpec:
+        spec = new_scene("lobbing")
+        add_jaco(spec, base_collides=False)
+        add_free_body(spec, "object", (0.4, 0.1, BOX_START_HEIGHT), type=mujoco.mjtGeom.mjGEOM_BOX,
+                      size=[BOX_HALF_SIZE] * 3, mass=BOX_MASS, rgba=[0.85, 0.25, 0.2, 1.0])
+        goal = spec.worldbody.add_body(name="goal", pos=list(GOAL_HOME))
+        for name, kind, pos, size, conaffinity, mass, rgba in _GOAL_GEOMS:
+            extra = {} if mass is None else {"mass": mass}
+            add_geom(goal, name=name, type=kind, pos=list(pos), size=list(size), conaffinity=conaffinity,
+                     rgba=list(rgba), **extra)
+        for x, y in _GOAL_POSTS:
+            add_geom(goal, type=_CAPSULE, fromto=[x, y, 0.0075, x, y, 0.1], size=[0.005, 0.0, 0.0], rgba=list(_WHITE))
+        for axis, name in (((0.0, 1.0, 0.0), "goal_slidey"), ((1.0, 0.0, 0.0), "goal_slidex")):
+            add_hinge(goal, name, axis, (-10.3213, 10.3), type=mujoco.mjtJoint.mjJNT_SLIDE, damping=1.0)
+        add_motors(spec, LOBBING_GEARS)
+        return spec
 
-    def _grasp_state(self) -> np.ndarray:
-        """qpos of the arm at home holding the box in its closed fingers (simulated once, then cached).
-
-        The arm is pinned at home and the box pinned between the open fingers while they close for 0.6 s;
-        then the box is released and the grasp settles for 0.6 s.
-        """
-        key = self._model_key
-        if key not in _GRASP_CACHE:
-            m, d = self.model, self.data
-            mujoco.mj_resetData(m, d)
-            d.qpos[:N_JACO_JOINTS] = self._home_arm_qpos()
-            mujoco.mj_forward(m, d)
-            # the hand's grip site (between the knuckles) is where the closing fingers wedge the box stably
-            box = self.data.site_xpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "hand_gripsite")].copy()
-            b, v = self._box_qpos, self._box_dof
-            d.qpos[b:b + 7] = [*box, 1.0, 0.0, 0.0, 0.0]
-            d.ctrl[:] = 0.0
-            d.ctrl[-1] = 1.0
-            n_pin, n_free = int(0.6 / m.opt.timestep), int(0.6 / m.opt.timestep)
-            for i in range(n_pin + n_free):
-                d.qpos[:N_ARM_JOINTS] = self.home_qpos
-                d.qvel[:N_ARM_JOINTS] = 0.0
-                if i < n_pin:
-                    d.qpos[b:b + 7] = [*box, 1.0, 0.0, 0.0, 0.0]
-                    d.qvel[v:v + 6] = 0.0
-                mujoco.mj_step(m, d)
-            _GRASP_CACHE[key] = d.qpos.copy()
-            mujoco.mj_resetData(m, d)
-        return _GRASP_CACHE[key].copy()
-
-    # --- episode --------------------------------------------------------------------------------------------------
-    def _reset_flight(self, initial_distance: float) -> None:
-        """Clear the throw bookkeeping."""
-        self._initial_distance = initial_distance
-        self._since_contact = 0.0
-        self._thrown = False
-
+    # --- state readings ----------------------------------------------------------------------------------------
     @property
-    def box_position(self) -> np.ndarray:
-        """Current box centre (view into qpos)."""
-        return self.data.qpos[self._box_qpos:self._box_qpos + 3]
+    def goal_position(self) -> np.ndarray:
+        """Centre of mass of the goal body (its centre, 4.4 cm above the ground) as last computed (m, a copy)."""
+        return self.data.subtree_com[self._goal].copy()
 
-    def horizontal_distance(self) -> float:
-        """Horizontal distance from the box to the target (m)."""
-        return float(np.hypot(*(self.target - self.box_position[:2])))
+    def box_touches_landing(self) -> bool:
+        """Whether the box is in contact with the ground or a goal wall (in MuJoCo's last contact list)."""
+        return touches(self.data.contact.geom[: self.data.ncon], self._box_geom, self._landing_geoms)
 
+    # --- episode -----------------------------------------------------------------------------------------------
     def reset_model(self) -> np.ndarray:
-        """Box grasped at home (deterministic); target uniform in the square on the floor."""
-        self.target = self.np_random.uniform(self.target_low, self.target_high)
-        self.model.site_pos[self._target_site, :2] = self.target
-        self._set_state(self._grasp_qpos.copy(), np.zeros(self.model.nv))
-        self._reset_flight(initial_distance=self.horizontal_distance())
-        return self._get_obs()
+        """The authors' reset: Picking's arm start, the box on the ground at (0.6, 0.2), a random goal offset."""
+        qpos, qvel = box_start_state(self.init_qpos, self.init_qvel, np.array(BOX_START), self.np_random)
+        self._offset = self._uniform_square(self.np_random, self._offset_centre, self._goal_noise)
+        qpos[_GOAL_QPOS] += self._offset
+        self._set_state(qpos, qvel)
+        self._held_substeps = 0
+        self._landed = False
+        self._initial_distance = float(np.linalg.norm(self.object_position - self.goal_position))
+        return self._finish_reset()
 
     def _get_obs(self) -> np.ndarray:
-        d = self.data
-        to_target = self.target - self.box_position[:2]
-        extra = [self._since_contact, float(self._thrown)]
-        return np.concatenate([d.qpos, self.target, d.qvel, self.finger_centre, to_target, extra])
+        return np.concatenate([self.data.qpos, self.data.qvel, self._reading[1], self._offset])
 
-    def _evaluate(self) -> tuple[float, bool, dict[str, Any]]:
-        touching = self.geom_touches(self._box_geom)
-        landed = self._thrown and touching
-        # Count this step's flight time before deciding; a landing step still had the box airborne most of it.
-        self._since_contact = self._since_contact + self.dt if (landed or not touching) else 0.0
-        if not touching and not self._thrown:
-            self._thrown = bool(np.linalg.norm(self.box_position - self.finger_centre) > self.release_distance)
-        distance = self.horizontal_distance()
-        normalized = distance / self._initial_distance
-        reward = 0.0
-        if landed:
-            reward = self._since_contact + 40.0 * max(0.0, 1.0 - normalized)
-        info = {
-            "is_success": bool(landed and normalized <= self.success_distance),
+    def _get_rew(self, objects: np.ndarray, fingers: np.ndarray) -> tuple[float, dict[str, Any]]:
+        per_substep = holding_reward(objects, fingers)
+        self._held_substeps += int(np.count_nonzero(per_substep))
+        hold = float(per_substep.sum())
+        self._landed = bool(lobbing_landed(self.box_touches_landing(), self._held_substeps))
+        landing = float(landing_reward(objects[-1], self.goal_position, self._initial_distance)) if self._landed else 0.0
+        return hold + landing, {"reward_hold": hold, "reward_landing": landing}
+
+    def _terminated(self, reward: float) -> bool:
+        return self._landed
+
+    def _state_info(self, object_pos: np.ndarray, fingers: np.ndarray) -> dict[str, Any]:
+        distance = float(np.linalg.norm(object_pos[:2] - self.goal_position[:2]))
+        return {
+            **super()._state_info(object_pos, fingers),
             "distance_to_target": distance,
-            "normalized_distance": normalized,
-            "thrown": self._thrown,
-            "landed": landed,
-            "t_air": self._since_contact,
+            "normalized_distance": distance / self._initial_distance,
+            "time_in_hand": self._held_substeps * TIMESTEP,
+            "is_success": distance < ON_TARGET,
         }
-        return reward, landed, info
-
-    def _get_reset_info(self) -> dict[str, Any]:
-        return {"is_success": False, "distance_to_target": self.horizontal_distance(), "normalized_distance": 1.0,
-                "thrown": False, "landed": False, "t_air": 0.0}
-
-    def _unstable_info(self) -> dict[str, Any]:
-        return {"distance_to_target": self._initial_distance, "normalized_distance": 1.0, "thrown": self._thrown,
-                "landed": False, "t_air": 0.0}
-

@@ -1,4 +1,4 @@
-"""Picking: lift a box placed at a random spot on the table (Ghosh et al., ICLR 2018, Appendix B)."""
+"""Picking: lift a box from a random spot on the ground, as the authors ran it (``dnc/envs/picker.py``)."""
 
 from __future__ import annotations
 
@@ -6,125 +6,151 @@ from typing import Any
 
 import mujoco
 import numpy as np
-from dnc_envs.jaco import DEFAULT_FINGER_TORQUE, N_JACO_JOINTS, JacoEnv, check_positive
 
-# Elbow-up pose with the open hand pointing down, grip site 20 cm above the centre of the box square.
-PICK_HOME_QPOS = (3.020, 3.853, 1.680, -0.309, 1.135, 0.924)
+from .jaco import JacoEnv, check_number, check_point, holding_reward
+from .jaco_model import TIMESTEP, add_free_body, add_jaco, add_motors, new_scene
+
+#: the authors' ``picker.xml`` motors: joint 1, joints 2-6, finger tendon
+PICKING_GEARS = (5.0, 10.0, 10.0, 10.0, 10.0, 10.0, 10.0)
+FRAME_SKIP = 5
+#: the box: an 8 cm cube of 0.2 kg
+BOX_HALF_SIZE = 0.04
+BOX_MASS = 0.2
+#: the authors place the box's centre 3 cm high, 1 cm into the ground; the contact pushes it out
+BOX_START_HEIGHT = 0.03
+#: the authors' reset: the shoulder (joint 2) starts at -1 rad, every velocity gets uniform noise this wide
+SHOULDER_START = -1.0
+VELOCITY_NOISE = 0.005
+#: the authors' "PctPicked": an episode picked the box if it was held for more than this (s)
+PICKED_TIME = 0.3
+_SHOULDER_QPOS = 1
+_BOX_QPOS = slice(9, 12)
+_BOX_LINEAR_QVEL = slice(9, 12)
+
+
+def box_start_state(
+    init_qpos: np.ndarray, init_qvel: np.ndarray, box_position: np.ndarray, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """The authors' start of Picking and Lobbing: the model's initial pose with the shoulder at -1 rad,
+    uniform noise of +-0.005 on every velocity, then the box put at ``box_position`` at rest.
+
+    :param init_qpos: the model's initial positions (the box's free joint at indices 9-15)
+    :param init_qvel: the model's initial velocities
+    :param box_position: the box's start centre (m)
+    :param rng: the episode's random generator (draws the velocity noise)
+    :return: the start qpos and qvel (new arrays)
+    """
+    qvel = init_qvel + rng.uniform(-VELOCITY_NOISE, VELOCITY_NOISE, size=init_qvel.shape)
+    qpos = init_qpos.copy()
+    qpos[_SHOULDER_QPOS] = SHOULDER_START
+    qpos[_BOX_QPOS] = box_position
+    qvel[_BOX_LINEAR_QVEL] = 0.0  # the authors zero the box's linear velocity only
+    return qpos, qvel
+
+
+def picking_terminated(step_reward: np.ndarray | float, held_substeps: np.ndarray | int) -> np.ndarray:
+    """The authors' end of a Picking episode: a step without reward after the box had been held (dropped).
+
+    :param step_reward: reward of the control step (...)
+    :param held_substeps: physics steps with the box held so far, this step included (...)
+    """
+    return (np.asarray(step_reward) == 0.0) & (np.asarray(held_substeps) > 0)
 
 
 class PickingEnv(JacoEnv):
-    """Jaco picking task: reward 1 on every step the box is lifted and within ``reach_distance`` of the hand.
+    """Jaco Picking: grasp an 8 cm box placed at random on the ground and hold it as high as possible.
 
-    Observation (34): ``[0:9]`` arm joints 1-6 and fingers 1-3 angles, ``[9:12]`` box position,
-    ``[12:16]`` box quaternion, ``[16:25]`` arm and finger joint velocities, ``[25:28]`` box linear velocity,
-    ``[28:31]`` box angular velocity, ``[31:34]`` end-effector (grip site) position. See
-    ``docs/environments_jaco.rst``.
+    Reward of a control step (5 physics steps of 0.01 s): the sum over its physics steps ``k`` of the box
+    height ``z_k`` where the box is held, i.e. ``z_k >= 0.08`` m, ``|box_k - fingers_k| < 0.1`` m and
+    ``x_k > 0.2`` m, and 0 otherwise (``fingers`` is the finger centre). The episode ends on the first step
+    without reward after the box had been held. ``info["is_success"]``: the box has been held for more than
+    0.3 s (the authors' "PctPicked"). The arm starts with the shoulder at -1 rad and joint 5 at its
+    reference angle -2.8 rad, outside its range, so the limit swings the wrist back at once.
 
-    :param box_size: edge length of the cubic box (m)
-    :param box_mass: mass of the box (kg)
-    :param box_centre: (x, y) centre of the square the box is placed in (m, world frame)
-    :param box_range: side length of that square (m); the paper uses 30 cm
-    :param lift_margin: height above its resting height the box must be raised to count as "in the air" (m)
-    :param reach_distance: largest box to end-effector distance that scores (m); the paper uses 8 cm
-    :param arm_noise: half width of the uniform noise on the arm's home joint angles (rad)
-    :param finger_torque: torque per finger hinge at finger action 1 (N m)
-    :param gravity_compensation: cancel gravity on the arm and hand, as the Jaco's torque mode does
+    Observation (34 entries, float64):
+
+    ========  ============================================================================================
+    index     content
+    ========  ============================================================================================
+    0-5       arm joint angles 1-6 (rad)
+    6-8       finger joint angles 1-3 (rad)
+    9-11      box position x, y, z (m); 9-10 are ``context_features``
+    12-15     box orientation quaternion (w, x, y, z)
+    16-24     joint velocities, same order as 0-8 (rad/s)
+    25-27     box linear velocity (world frame, m/s)
+    28-30     box angular velocity (box frame, rad/s)
+    31-33     finger centre: mean of the three finger links' centres of mass (m), as MuJoCo computed it at
+              the start of the last physics step (the authors' reading)
+    ========  ============================================================================================
+
+    :param box_centre: (x, y) centre of the square the box starts in (m)
+    :param box_noise: half-width of that square (m); the authors' 0.1, a 20 cm square
     :param render_mode: ``None``, ``"human"``, ``"rgb_array"`` or ``"depth_array"``
     :param width: rendered image width (pixels)
     :param height: rendered image height (pixels)
+    :param default_camera_config: free-camera settings; ``None`` for a view of arm and box square
     """
 
     metadata = {"render_modes": ["human", "rgb_array", "depth_array"], "render_fps": 20}
-    # Observation indices of the box x, y (the randomized initial-state values) and the 2x2 grid splits.
+    #: observation indices of the box's start x, y (the authors cluster on the box position; z is constant)
     context_features: tuple[int, ...] = (9, 10)
-    context_grid: tuple[tuple[int, float], tuple[int, float]] = ((9, 0.5), (10, 0.0))
+    #: manual 2 x 2 partition at the centre of the box square
+    context_grid: tuple[tuple[int, float], tuple[int, float]] = ((9, 0.6), (10, 0.2))
 
     def __init__(
         self,
-        box_size: float = 0.05,
-        box_mass: float = 0.1,
-        box_centre: tuple[float, float] = (0.5, 0.0),
-        box_range: float = 0.3,
-        lift_margin: float = 0.03,
-        reach_distance: float = 0.08,
-        arm_noise: float = 0.01,
-        finger_torque: float = DEFAULT_FINGER_TORQUE,
-        gravity_compensation: bool = True,
+        box_centre: tuple[float, float] = (0.6, 0.2),
+        box_noise: float = 0.1,
         render_mode: str | None = None,
         width: int = 480,
         height: int = 480,
+        default_camera_config: dict[str, Any] | None = None,
     ) -> None:
-        check_positive(box_size=box_size, box_mass=box_mass, box_range=box_range, lift_margin=lift_margin,
-                       reach_distance=reach_distance)
-        centre = np.asarray(box_centre, dtype=np.float64)
-        if centre.shape != (2,) or not np.all(np.isfinite(centre)):
-            raise ValueError(f"box_centre must be two finite numbers (x, y), got {box_centre!r}")
-        self.box_size = float(box_size)
-        self.box_mass = float(box_mass)
-        self.box_low = centre - box_range / 2
-        self.box_high = centre + box_range / 2
-        self.lift_margin = float(lift_margin)
-        self.reach_distance = float(reach_distance)
-        self.context_grid = ((9, float(centre[0])), (10, float(centre[1])))
-        kwargs = dict(box_size=box_size, box_mass=box_mass, box_centre=tuple(box_centre), box_range=box_range,
-                      lift_margin=lift_margin, reach_distance=reach_distance, arm_noise=arm_noise,
-                      finger_torque=finger_torque, gravity_compensation=gravity_compensation,
-                      render_mode=render_mode, width=width, height=height)
+        self._box_centre = check_point("box_centre", box_centre)
+        self._box_noise = check_number("box_noise", box_noise)
+        self.context_grid = ((9, float(self._box_centre[0])), (10, float(self._box_centre[1])))
+        camera = default_camera_config or {"distance": 1.7, "azimuth": 135.0, "elevation": -25.0,
+                                           "lookat": np.array([0.35, 0.1, 0.25])}
         super().__init__(
-            obs_dim=34, timestep=0.01, frame_skip=5, home_qpos=PICK_HOME_QPOS, arm_noise=arm_noise,
-            finger_torque=finger_torque, gravity_compensation=gravity_compensation,
-            model_key=(self.box_size, self.box_mass), render_mode=render_mode, width=width, height=height,
-            default_camera_config={"distance": 1.8, "azimuth": 140.0, "elevation": -30.0, "lookat": np.array([0.4, 0.0, 0.1])},
-            ezpickle_kwargs=kwargs,
+            frame_skip=FRAME_SKIP, obs_size=34, object_body="object", model_key=(), render_mode=render_mode,
+            width=width, height=height, default_camera_config=camera,
+            ezpickle_kwargs=dict(box_centre=box_centre, box_noise=box_noise, render_mode=render_mode, width=width,
+                                 height=height, default_camera_config=default_camera_config),
         )
-        self._box_qpos = self.model.jnt_qposadr[mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, "box")]
+        self._held_substeps = 0
 
-    def _add_objects(self, spec: mujoco.MjSpec) -> None:
-        """Add the free box (after the arm, so its 7 qpos follow the 9 Jaco joints)."""
-        body = spec.worldbody.add_body(name="box", pos=[0.5, 0.0, self.box_size / 2])
-        body.add_freejoint(name="box")
-        half = self.box_size / 2
-        body.add_geom(name="box", type=mujoco.mjtGeom.mjGEOM_BOX, size=[half, half, half], mass=self.box_mass,
-                      rgba=[0.85, 0.2, 0.2, 1.0], condim=4)
-
-    @property
-    def rest_height(self) -> float:
-        """Height of the box centre when it rests on the table."""
-        return self.box_size / 2
-
-    @property
-    def box_position(self) -> np.ndarray:
-        """Current box centre (view into qpos)."""
-        return self.data.qpos[self._box_qpos:self._box_qpos + 3]
+    def _build_spec(self) -> mujoco.MjSpec:
+        spec = new_scene("picking")
+        add_jaco(spec)
+        add_free_body(spec, "object", (0.4, 0.1, BOX_START_HEIGHT), type=mujoco.mjtGeom.mjGEOM_BOX,
+                      size=[BOX_HALF_SIZE] * 3, mass=BOX_MASS, rgba=[0.85, 0.25, 0.2, 1.0])
+        add_motors(spec, PICKING_GEARS)
+        return spec
 
     def reset_model(self) -> np.ndarray:
-        """Home pose with small joint noise; box upright at a uniform spot of the square, resting on the table."""
-        qpos = self.init_qpos.copy()
-        qpos[:N_JACO_JOINTS] = self._home_arm_qpos()
-        xy = self.np_random.uniform(self.box_low, self.box_high)
-        qpos[self._box_qpos:self._box_qpos + 7] = [xy[0], xy[1], self.rest_height, 1.0, 0.0, 0.0, 0.0]
-        self._set_state(qpos, np.zeros(self.model.nv))
-        return self._get_obs()
+        """The authors' reset: initial pose with the shoulder at -1 rad, velocity noise, box at a random spot."""
+        box = np.array([*self._uniform_square(self.np_random, self._box_centre, self._box_noise), BOX_START_HEIGHT])
+        self._set_state(*box_start_state(self.init_qpos, self.init_qvel, box, self.np_random))
+        self._held_substeps = 0
+        return self._finish_reset()
 
     def _get_obs(self) -> np.ndarray:
-        return np.concatenate([self.data.qpos, self.data.qvel, self.finger_centre])
+        return np.concatenate([self.data.qpos, self.data.qvel, self._reading[1]])
 
-    def _scores(self) -> tuple[bool, bool, float]:
-        """(lifted, near the hand, box to end-effector distance) for the current state."""
-        box = self.box_position
-        distance = float(np.linalg.norm(box - self.finger_centre))
-        lifted = bool(box[2] > self.rest_height + self.lift_margin)
-        return lifted, distance <= self.reach_distance, distance
+    def _get_rew(self, objects: np.ndarray, fingers: np.ndarray) -> tuple[float, dict[str, Any]]:
+        per_substep = holding_reward(objects, fingers)
+        self._held_substeps += int(np.count_nonzero(per_substep))
+        reward = float(per_substep.sum())
+        return reward, {"reward_hold": reward}
 
-    def _evaluate(self) -> tuple[float, bool, dict[str, Any]]:
-        lifted, near, distance = self._scores()
-        held = lifted and near
-        info = {"is_success": held, "box_lifted": lifted, "distance_to_hand": distance}
-        return float(held), False, info
+    def _terminated(self, reward: float) -> bool:
+        return bool(picking_terminated(reward, self._held_substeps))
 
-    def _get_reset_info(self) -> dict[str, Any]:
-        lifted, near, distance = self._scores()
-        return {"is_success": False, "box_lifted": lifted, "distance_to_hand": distance}
+    @property
+    def time_in_hand(self) -> float:
+        """Time the box has been held this episode (s)."""
+        return self._held_substeps * TIMESTEP
 
-    def _unstable_info(self) -> dict[str, Any]:
-        return {"box_lifted": False, "distance_to_hand": float("inf")}
+    def _state_info(self, object_pos: np.ndarray, fingers: np.ndarray) -> dict[str, Any]:
+        return {**super()._state_info(object_pos, fingers), "time_in_hand": self.time_in_hand,
+                "is_success": self.time_in_hand > PICKED_TIME}

@@ -1,4 +1,5 @@
-"""Tests of the Jaco tasks (Picking, Lobbing, Catching): API, dimensions, randomization, rewards, bad input."""
+"""Tests of the Jaco tasks (Picking, Lobbing, Catching) as the authors ran them: model facts, rewards from
+hand-built states, randomization, episode ends, API, seeding and bad input."""
 
 from __future__ import annotations
 
@@ -8,20 +9,278 @@ import warnings
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 import pytest
 from dnc_envs import TASKS
-from dnc_envs.catching import CatchingEnv
-from dnc_envs.jaco import TABLE_HEIGHT
-from dnc_envs.lobbing import LobbingEnv
-from dnc_envs.picking import PickingEnv
+from dnc_envs.catching import CatchingEnv, catching_reward
+from dnc_envs.jaco import JacoEnv, holding_reward, touches
+from dnc_envs.lobbing import LobbingEnv, landing_reward, lobbing_landed
+from dnc_envs.picking import PickingEnv, picking_terminated
 from gymnasium.utils.env_checker import check_env
 from gymnasium.utils.passive_env_checker import env_render_passive_checker
 
 ENV_CLASSES = {"Picking-v0": PickingEnv, "Lobbing-v0": LobbingEnv, "Catching-v0": CatchingEnv}
-OBS_DIMS = {"Picking-v0": 34, "Lobbing-v0": 40, "Catching-v0": 34}
+OBS_DIMS = {"Picking-v0": 34, "Lobbing-v0": 40, "Catching-v0": 31}
 ZERO = np.zeros(7)
-SOME_TORQUES = np.array([0.3, -0.2, 0.25, 0.5, -0.5, 0.4, 0.8])
+# An arm pose inside every joint range with the hand in free space, 34 cm above the ground.
+FREE_POSE = (0.0, -0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+# A spot beside the finger centre, 9 cm away, where the box touches nothing.
+BESIDE_HAND = np.array([0.0, 0.09, 0.0])
+
+
+def _arm_slice(env: JacoEnv) -> slice:
+    """qpos indices of the arm and fingers (Catching's ball joint comes first)."""
+    return slice(7, 16) if isinstance(env, CatchingEnv) else slice(0, 9)
+
+
+def _object_slice(env: JacoEnv) -> slice:
+    return slice(0, 3) if isinstance(env, CatchingEnv) else slice(9, 12)
+
+
+def _still_object_beside_hand(env: JacoEnv, offset: np.ndarray = BESIDE_HAND) -> np.ndarray:
+    """Switch gravity off and put the arm at rest in ``FREE_POSE`` with the object at rest ``offset`` from the
+    finger centre, touching nothing: the state then stays as it is. Returns the object position."""
+    env.model.opt.gravity[:] = 0.0
+    qpos, qvel = env.data.qpos.copy(), np.zeros(env.model.nv)
+    qpos[_arm_slice(env)] = FREE_POSE
+    env.set_state(qpos, qvel)
+    qpos[_object_slice(env)] = env.finger_centre + offset
+    env.set_state(qpos, qvel)
+    assert env.data.ncon == 0  # the set-up itself: nothing touches, so nothing moves
+    return env.object_position
+
+
+# --- the authors' model ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("cls", "gears"),
+    [(PickingEnv, [5, 10, 10, 10, 10, 10, 10]), (LobbingEnv, [10, 20, 20, 20, 20, 20, 20]),
+     (CatchingEnv, [5, 10, 10, 10, 10, 10, 20])],
+)
+def test_motors_per_task_file(cls, gears: list[float]) -> None:
+    m = cls().model
+    np.testing.assert_array_equal(m.actuator_gear[:, 0], gears)
+    np.testing.assert_array_equal(m.actuator_ctrlrange, np.tile([-1.0, 1.0], (7, 1)))
+    assert m.actuator_trntype[6] == mujoco.mjtTrn.mjTRN_TENDON and m.ntendon == 1
+    np.testing.assert_array_equal(m.wrap_prm[:3], [0.1, 0.1, 0.1])  # each finger hinge enters with 0.1
+    assert m.opt.timestep == 0.01 and m.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
+    np.testing.assert_array_equal(m.opt.gravity, [0.0, 0.0, -9.8])
+
+
+def test_arm_tree_and_joints() -> None:
+    env = PickingEnv()
+    m, d = env.model, env.data
+    arm = [m.joint(f"jaco_joint_{i}").id for i in range(1, 7)]
+    np.testing.assert_allclose(m.jnt_range[arm[0]], [-0.5, 0.5])
+    np.testing.assert_allclose(m.jnt_range[arm[1]], [-1.5, 0.7])
+    np.testing.assert_allclose(m.jnt_range[arm[2:]], np.tile([-0.698132, 0.698132], (4, 1)))
+    assert np.all(m.jnt_limited[:9]) and not m.jnt_limited[9]  # the box's free joint is unlimited
+    np.testing.assert_array_equal(m.dof_damping[:9], 0.5)
+    np.testing.assert_array_equal(m.dof_armature[:9], 0.01)
+    np.testing.assert_array_equal(m.dof_damping[9:], 0.0)
+    # joint 5's reference angle is its initial angle and lies outside its range (the authors' model)
+    assert m.qpos0[4] == -2.8 and m.qpos0[4] < m.jnt_range[arm[4], 0]
+    # link lengths: base on its pedestal at 0.25 m, shoulder 0.1535 m above it, upper arm 0.41 m
+    mujoco.mj_forward(m, d)
+    np.testing.assert_allclose(d.xpos[m.body("jaco_link_base").id], [0.0, 0.0, 0.25])
+    np.testing.assert_allclose(d.xpos[m.body("jaco_link_1").id], [0.0, 0.0, 0.4035])
+    upper = d.xpos[m.body("jaco_link_3").id] - d.xpos[m.body("jaco_link_2").id]
+    assert np.linalg.norm(upper) == pytest.approx(0.41)
+    np.testing.assert_allclose(m.body_mass[m.body("object").id], 0.2)
+    np.testing.assert_allclose(m.geom_size[m.geom("geom_object").id], [0.04, 0.04, 0.04])
+    assert np.all(m.geom_margin == 0.001)
+
+
+def test_arm_geoms_hit_ground_and_objects_but_not_each_other() -> None:
+    m = PickingEnv().model
+    arm = [g for g in range(m.ngeom) if m.body(m.geom_bodyid[g]).name.startswith("jaco") and m.geom_contype[g]]
+    for g in arm:
+        assert m.geom_contype[g] == 1 and m.geom_conaffinity[g] == 0  # never collides with another arm geom
+    assert m.geom_conaffinity[m.geom("ground").id] == 1 and m.geom_conaffinity[m.geom("geom_object").id] == 1
+    lob = LobbingEnv().model  # the authors' lob.xml lets objects pass through the base and pedestal
+    base = lob.body("jaco_link_base").id
+    assert np.all(lob.geom_contype[lob.geom_bodyid == base] == 0)
+
+
+def test_ball_is_first_and_almost_massless() -> None:
+    m = CatchingEnv().model
+    assert m.jnt_qposadr[m.joint("object_joint").id] == 0
+    ball_mass = 1e-5 * 4.0 / 3.0 * np.pi * 0.04**3
+    np.testing.assert_allclose(m.body_mass[m.body("object").id], ball_mass)
+
+
+# --- rewards from hand-built states ---------------------------------------------------------------------------------
+def test_holding_reward_thresholds() -> None:
+    fingers = np.array([0.5, 0.2, 0.3])
+    boxes = np.array([
+        [0.5, 0.2, 0.25],  # held: 5 cm below the finger centre
+        [0.5, 0.2, 0.079],  # too low (fingers moved down with it below)
+        [0.5, 0.2 + 0.101, 0.3],  # 10.1 cm away
+        [0.19, 0.2, 0.3],  # behind x = 0.2
+    ])
+    hand = np.array([fingers, [0.5, 0.2, 0.1], fingers, [0.19, 0.2, 0.35]])
+    np.testing.assert_array_equal(holding_reward(boxes, hand), [0.25, 0.0, 0.0, 0.0])
+
+
+def test_picking_box_held_at_height_h_scores_5h_per_step() -> None:
+    env = PickingEnv()
+    env.reset(seed=0)
+    box = _still_object_beside_hand(env)
+    h = box[2]
+    assert h > 0.08 and box[0] > 0.2
+    for _ in range(3):
+        _, reward, terminated, _, info = env.step(ZERO)
+        assert reward == pytest.approx(5 * h, rel=1e-9) and not terminated
+    assert info["time_in_hand"] == pytest.approx(0.15)
+    assert not info["is_success"]  # held 0.15 s; the authors' "picked" needs more than 0.3 s
+    for _ in range(4):
+        _, _, _, _, info = env.step(ZERO)
+    assert info["is_success"]  # 0.35 s
+
+
+def test_picking_box_on_the_ground_scores_zero_and_never_ends_the_episode() -> None:
+    env = PickingEnv()
+    env.reset(seed=0)
+    for _ in range(10):
+        _, reward, terminated, _, info = env.step(ZERO)
+        assert reward == 0.0 and not terminated
+    assert info["object_position"][2] < 0.05  # resting on the ground (centre 4 cm up)
+
+
+def test_picking_episode_ends_when_the_held_box_is_dropped() -> None:
+    env = PickingEnv()
+    env.reset(seed=0)
+    _still_object_beside_hand(env)
+    _, reward, terminated, _, _ = env.step(ZERO)
+    assert reward > 0 and not terminated
+    qpos = env.data.qpos.copy()
+    qpos[9:12] += [0.0, 0.3, 0.0]  # the box leaves the hand
+    env.set_state(qpos, env.data.qvel.copy())
+    _, reward, terminated, _, _ = env.step(ZERO)
+    assert reward == 0.0 and terminated
+    np.testing.assert_array_equal(picking_terminated(np.array([0.0, 0.0, 0.4]), np.array([0, 3, 3])), [False, True, False])
+
+
+def test_landing_reward_formula() -> None:
+    goal = np.array([1.5, -0.2, 0.044])
+    d0 = 1.0
+    boxes = np.array([[1.58, -0.2, 0.1], [1.5, 0.05, 0.04], [2.7, -0.2, 0.04], [1.5, -0.1 + 1e-9, 0.0]])
+    # within 10 cm: 40; 25 cm: 40 (1 - 0.25); beyond d0: 0; just beyond 10 cm: 40 (1 - 0.1)
+    np.testing.assert_allclose(landing_reward(boxes, goal, d0), [40.0, 30.0, 0.0, 40.0 * 0.9])
+    np.testing.assert_array_equal(lobbing_landed(np.array([True, True, False]), np.array([11, 10, 50])), [True, False, False])
+
+
+def test_lobbing_landing_on_target_after_a_hold_scores_40() -> None:
+    env = LobbingEnv()
+    env.reset(seed=3)
+    box = _still_object_beside_hand(env)
+    for _ in range(3):  # 15 held physics steps, more than the 10 a landing needs
+        _, reward, terminated, _, _ = env.step(ZERO)
+        assert reward == pytest.approx(5 * box[2]) and not terminated
+    # drop the box onto the top of a goal wall, 7.5 cm from the goal's centre
+    goal = env.goal_position
+    wall = env.model.geom("goal_wall1").id
+    qpos = env.data.qpos.copy()
+    qpos[9:16] = [goal[0], goal[1] + 0.075, env.data.geom_xpos[wall, 2] + 0.05 + 0.04 + 0.005, 1.0, 0.0, 0.0, 0.0]
+    env.model.opt.gravity[:] = [0.0, 0.0, -9.8]
+    env.set_state(qpos, np.zeros(env.model.nv))
+    for _ in range(10):
+        _, reward, terminated, _, info = env.step(ZERO)
+        if terminated:
+            break
+        assert reward == 0.0
+    assert terminated and reward == 40.0 and info["reward_landing"] == 40.0
+    assert info["distance_to_target"] == pytest.approx(0.075, abs=0.005) and info["is_success"]
+
+
+def test_lobbing_box_starts_on_the_ground_out_of_the_hand() -> None:
+    env = LobbingEnv()
+    for seed in range(5):
+        obs, info = env.reset(seed=seed)
+        np.testing.assert_array_equal(obs[9:12], [0.6, 0.2, 0.03])
+        assert info["distance_to_hand"] > 0.3
+    for _ in range(20):  # with no grasp a landing cannot count, however the box moves
+        _, reward, terminated, _, info = env.step(ZERO)
+        assert reward == 0.0 and not terminated
+    assert info["object_position"][2] < 0.08  # the sagging arm may tip it, not lift it
+
+
+def test_lobbing_touches_counts_only_listed_partners() -> None:
+    partners = np.array([True, False, True, False])
+    assert touches(np.array([[3, 0], [1, 2]]), 3, partners)
+    assert not touches(np.array([[3, 1], [0, 2]]), 3, partners)
+    assert not touches(np.zeros((0, 2), dtype=int), 3, partners)
+
+
+def test_catching_ball_within_15_cm_scores_1() -> None:
+    env = CatchingEnv()
+    env.reset(seed=0)
+    _still_object_beside_hand(env, np.array([0.0, 0.14, 0.0]))
+    for steps in range(1, 8):
+        _, reward, terminated, _, info = env.step(ZERO)
+        assert reward == 1.0 and not terminated
+        assert info["is_success"] == (steps > 5)  # the authors' "PercentOK": more than 5 steps in hand
+    _still_object_beside_hand(env, np.array([0.0, 0.16, 0.0]))
+    _, reward, _, _, _ = env.step(ZERO)
+    assert reward == 0.0
+    hand = np.array([0.5, 0.0, 0.1])
+    np.testing.assert_array_equal(catching_reward(np.array([[0.5, 0.1, 0.1], [0.5, 0.0, 0.049]]), hand), [1.0, 0.0])
+
+
+# --- reset: the authors' start states and randomization ------------------------------------------------------------
+def _resets(env: JacoEnv, n: int = 200) -> tuple[np.ndarray, list[dict]]:
+    env.reset(seed=0)
+    pairs = [env.reset() for _ in range(n)]
+    return np.array([obs for obs, _ in pairs]), [info for _, info in pairs]
+
+
+def _assert_spread(values: np.ndarray, low: np.ndarray, high: np.ndarray) -> None:
+    """All values inside [low, high], reaching within 10% of both ends."""
+    assert np.all(values >= low) and np.all(values <= high)
+    span = high - low
+    assert np.all(values.min(axis=0) < low + 0.1 * span) and np.all(values.max(axis=0) > high - 0.1 * span)
+
+
+def test_picking_reset() -> None:
+    env = PickingEnv()
+    obs, infos = _resets(env)
+    _assert_spread(obs[:, [9, 10]], np.array([0.5, 0.1]), np.array([0.7, 0.3]))
+    np.testing.assert_array_equal(obs[:, 11], 0.03)
+    np.testing.assert_array_equal(obs[:, 1], -1.0)  # the shoulder
+    np.testing.assert_array_equal(obs[:, 4], -2.8)  # joint 5 at its reference angle
+    qvel = obs[:, 16:31]
+    np.testing.assert_array_equal(qvel[:, 9:12], 0.0)  # the box's linear velocity is zeroed
+    _assert_spread(np.delete(qvel, [9, 10, 11], axis=1), np.full(12, -0.005), np.full(12, 0.005))
+    assert env.context_features == (9, 10) and env.context_grid == ((9, 0.6), (10, 0.2))
+    np.testing.assert_array_equal(infos[0]["object_position"], obs[0, 9:12])
+
+
+def test_lobbing_reset() -> None:
+    env = LobbingEnv()
+    obs, infos = _resets(env)
+    offsets = obs[:, 38:40]
+    _assert_spread(offsets, np.full(2, -0.4), np.full(2, 0.4))
+    np.testing.assert_array_equal(obs[:, 16:18], offsets)  # the goal's slide joints carry the offset (y, x)
+    goal = np.array([env.reset(seed=s)[0][38:40] for s in range(3)])
+    for s in range(3):
+        env.reset(seed=s)
+        np.testing.assert_allclose(env.goal_position[:2], [1.5 + goal[s, 1], -0.2 + goal[s, 0]], atol=1e-3)
+    normalized = np.array([info["normalized_distance"] for info in infos])
+    np.testing.assert_allclose(normalized, 1.0, atol=0.01)  # d0 is 3-D; the reported distance horizontal
+    assert env.context_features == (38, 39)
+
+
+def test_catching_reset() -> None:
+    env = CatchingEnv()
+    obs, _ = _resets(env)
+    _assert_spread(obs[:, 1:3], np.array([-0.1, 1.5]), np.array([0.3, 1.9]))
+    np.testing.assert_array_equal(obs[:, 0], 3.0)
+    np.testing.assert_array_equal(obs[:, 16:19], np.tile([-7.0, 0.0, 0.0], (len(obs), 1)))
+    # the authors' increments: ball quaternion z + 1, joint 4 + 1.5 (to 3.0 rad)
+    np.testing.assert_allclose(obs[0, 3:7], [0.707, 0.0, 0.0, 1.707])
+    np.testing.assert_allclose(obs[:, 7:16], np.tile([0.0, -1.5, 0.0, 3.0, -2.8, 0.0, 0.0, 0.0, 0.0], (len(obs), 1)))
+    np.testing.assert_array_equal(obs[:, 19:], 0.0)
+    assert env.context_features == (1, 2) and env.context_grid == ((1, 0.1), (2, 1.7))
 
 
 # --- API ----------------------------------------------------------------------------------------------------------
@@ -30,49 +289,41 @@ def test_check_env_passes(env_id: str) -> None:
     env = gym.make(env_id, render_mode="rgb_array", width=64, height=48)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        # the "human" mode would open a window, so the render check runs below on the offscreen modes only
-        check_env(env.unwrapped, skip_render_check=True)
+        check_env(env.unwrapped, skip_render_check=True)  # "human" would open a window
         env.reset(seed=0)
         env_render_passive_checker(env.unwrapped)
-    # Gymnasium warns about unbounded Box observations for every MuJoCo env (its own included): not substantive
-    substantive = [str(w.message) for w in caught if "infinity" not in str(w.message)]
-    assert substantive == []
+    # Gymnasium warns about unbounded Box observations for every MuJoCo env (its own included)
+    assert [str(w.message) for w in caught if "infinity" not in str(w.message)] == []
     env.close()
 
 
 @pytest.mark.parametrize("env_id", list(ENV_CLASSES))
-def test_registered_dimensions_and_episode_length(env_id: str) -> None:
+def test_dimensions_info_and_episode_length(env_id: str) -> None:
     env = gym.make(env_id)
-    assert env.observation_space.shape == (OBS_DIMS[env_id],)
-    assert env.action_space.shape == (7,)
+    assert env.observation_space.shape == (OBS_DIMS[env_id],) and env.action_space.shape == (7,)
     np.testing.assert_array_equal(env.action_space.low, -1.0)
     np.testing.assert_array_equal(env.action_space.high, 1.0)
     obs, info = env.reset(seed=0)
     assert obs.shape == (OBS_DIMS[env_id],) and obs.dtype == np.float64
-    assert info["is_success"] is False
-    assert env.spec.max_episode_steps == TASKS[env_id][1]
-    obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    assert env.spec.max_episode_steps == TASKS[env_id][1] == {"Picking-v0": 50, "Lobbing-v0": 50, "Catching-v0": 100}[env_id]
+    raw = env.unwrapped
+    assert info["is_success"] is False and info["physics_unstable"] is False
+    assert info["distance_to_hand"] == np.linalg.norm(info["object_position"] - raw.finger_centre)
+    np.testing.assert_array_equal(info["object_position"], raw.data.subtree_com[raw.model.body("object").id])
+    info = env.step(env.action_space.sample())[4]
     assert isinstance(info["is_success"], bool) and info["physics_unstable"] is False
+    # Picking and Lobbing read the positions at the start of the last physics step (moved by < 1 cm since)
+    assert info["distance_to_hand"] == pytest.approx(np.linalg.norm(info["object_position"] - raw.finger_centre), abs=0.01)
 
 
-def test_actuators_match_the_jaco_force_limits() -> None:
-    model = PickingEnv().model
-    np.testing.assert_allclose(model.actuator_gear[:6, 0], [30.5, 30.5, 30.5, 6.8, 6.8, 6.8])
-    assert model.nu == 7 and model.ntendon == 1
-    # the 7th motor drives the tendon that couples the three finger hinges
-    assert model.actuator_trntype[6] == 3  # mjTRN_TENDON
+def test_observation_finger_centre_is_the_finger_links_mean_com() -> None:
+    env = PickingEnv()
+    obs, _ = env.reset(seed=0)
+    m, d = env.model, env.data
+    coms = [d.xipos[m.body(f"jaco_link_finger_{i}").id] for i in (1, 2, 3)]
+    np.testing.assert_allclose(obs[31:34], np.mean(coms, axis=0))
 
 
-def test_home_pose_inside_joint_limits() -> None:
-    for cls in ENV_CLASSES.values():
-        env = cls()
-        env.reset(seed=1)
-        low, high = env.model.jnt_range[1:3].T
-        q = env.data.qpos[1:3]
-        assert np.all(q > low) and np.all(q < high)
-
-
-# --- seeding ------------------------------------------------------------------------------------------------------
 def _rollout(env: gym.Env, seed: int, steps: int = 15) -> np.ndarray:
     obs, _ = env.reset(seed=seed)
     rng = np.random.default_rng(123)
@@ -90,164 +341,7 @@ def test_same_seed_same_trajectory(env_id: str) -> None:
     env_a, env_b = ENV_CLASSES[env_id](), ENV_CLASSES[env_id]()
     np.testing.assert_array_equal(_rollout(env_a, 7), _rollout(env_b, 7))
     np.testing.assert_array_equal(_rollout(env_a, 7), _rollout(env_a, 7))
-    assert not np.array_equal(_rollout(env_a, 7)[:20], _rollout(env_a, 8)[:20])
-
-
-# --- randomization ------------------------------------------------------------------------------------------------
-def _reset_contexts(env: gym.Env, n: int = 200) -> np.ndarray:
-    env.reset(seed=0)
-    features = list(env.unwrapped.context_features)
-    return np.array([env.reset()[0][features] for _ in range(n)])
-
-
-def _assert_covers(values: np.ndarray, low: np.ndarray, high: np.ndarray) -> None:
-    """All values inside [low, high] and spreading over most of it."""
-    assert np.all(values >= low - 1e-9) and np.all(values <= high + 1e-9)
-    span = high - low
-    assert np.all(values.min(axis=0) < low + 0.1 * span) and np.all(values.max(axis=0) > high - 0.1 * span)
-
-
-def test_picking_box_randomization() -> None:
-    env = PickingEnv(box_centre=(0.45, 0.05), box_range=0.2)
-    ctx = _reset_contexts(env)
-    _assert_covers(ctx, np.array([0.35, -0.05]), np.array([0.55, 0.15]))
-    assert env.context_grid == ((9, 0.45), (10, 0.05))
-    default = PickingEnv()
-    _assert_covers(_reset_contexts(default), np.array([0.35, -0.15]), np.array([0.65, 0.15]))
-    # the box rests on the table at every reset
-    np.testing.assert_allclose(default.reset()[0][11], 0.025)
-
-
-def test_lobbing_target_randomization() -> None:
-    env = LobbingEnv()
-    ctx = _reset_contexts(env)
-    _assert_covers(ctx, np.array([1.0, -0.5]), np.array([2.0, 0.5]))
-    assert env.context_grid == ((16, 1.5), (17, 0.0))
-    # the target lies out of the arm's reach (about 0.9 m from the base)
-    assert np.all(np.hypot(ctx[:, 0], ctx[:, 1]) >= 1.0 - 1e-9)
-
-
-def test_catching_ball_randomization() -> None:
-    env = CatchingEnv()
-    ctx = _reset_contexts(env)  # ball start y, z, velocity y, z
-    _assert_covers(ctx, np.array([-0.075, 0.495, -0.15, 1.35]), np.array([0.075, 0.645, 0.15, 1.65]))
-    (i_y, y_split), (i_z, z_split) = env.context_grid
-    assert (i_y, i_z) == (10, 11) and y_split == pytest.approx(0.0) and z_split == pytest.approx(0.57)
-    obs, _ = env.reset()
-    assert obs[9] == 3.0 and obs[25] == -7.0  # fixed start x and x velocity
-
-
-def test_catching_balls_pass_through_reach() -> None:
-    """Every ball crosses x = 0.4 within 14 cm of the home hand position (the arm covers ~15 cm in 0.3 s)."""
-    env = CatchingEnv()
-    env.reset(seed=0)
-    home = env.finger_centre[1:].copy()
-    for _ in range(200):
-        env.reset()
-        assert np.all(np.abs(env.crossing_point() - home) < 0.14)
-
-
-@pytest.mark.parametrize(
-    ("env", "read"),
-    [
-        (PickingEnv(), lambda e: e.box_position[:2]),
-        (LobbingEnv(), lambda e: e.target),
-        (CatchingEnv(), lambda e: np.r_[e.ball_position[1:], e.data.qvel[e._ball_dof + 1:e._ball_dof + 3]]),
-    ],
-)
-def test_context_features_point_at_randomized_values(env: gym.Env, read) -> None:
-    for seed in range(5):
-        obs, _ = env.reset(seed=seed)
-        np.testing.assert_array_equal(obs[list(env.context_features)], read(env))
-    # and they follow a state we set by hand
-    if isinstance(env, PickingEnv):
-        qpos = env.data.qpos.copy()
-        qpos[9:11] = [0.61, -0.07]
-        env._set_state(qpos, env.data.qvel.copy())
-        np.testing.assert_array_equal(env._get_obs()[list(env.context_features)], [0.61, -0.07])
-
-
-# --- rewards ------------------------------------------------------------------------------------------------------
-def test_picking_reward() -> None:
-    env = PickingEnv()
-    env.reset(seed=0)
-    _, reward, terminated, _, info = env.step(ZERO)
-    assert reward == 0.0 and info["is_success"] is False and not terminated  # box on the table
-    qpos = env.data.qpos.copy()
-    qpos[9:12] = env.finger_centre  # box lifted into the open hand
-    env._set_state(qpos, np.zeros(env.model.nv))
-    _, reward, _, _, info = env.step(ZERO)
-    assert reward == 1.0 and info["is_success"] is True and info["box_lifted"]
-    # lifted but far from the hand does not score
-    qpos[9:12] = [0.3, 0.3, 0.3]
-    env._set_state(qpos, np.zeros(env.model.nv))
-    _, reward, _, _, info = env.step(ZERO)
-    assert reward == 0.0 and info["is_success"] is False
-
-
-def _drop_box(env: LobbingEnv, xy: np.ndarray, height: float = 0.3) -> list:
-    """Put the box ``height`` above the floor at ``xy`` and step until it lands."""
-    qpos = env.data.qpos.copy()
-    qpos[9:16] = [xy[0], xy[1], -TABLE_HEIGHT + 0.025 + height, 1.0, 0.0, 0.0, 0.0]
-    env._set_state(qpos, np.zeros(env.model.nv))
-    steps = []
-    for _ in range(40):
-        _, reward, terminated, _, info = env.step(ZERO)
-        steps.append((reward, terminated, info))
-        if terminated:
-            break
-    return steps
-
-
-def test_lobbing_reward_on_target_landing() -> None:
-    env = LobbingEnv()
-    env.reset(seed=3)
-    steps = _drop_box(env, env.target.copy())
-    *flight, (reward, terminated, info) = steps
-    assert terminated and info["landed"] and info["is_success"]
-    assert all(r == 0.0 and not t for r, t, _ in flight)  # reward only on the landing step
-    t_fall = np.sqrt(2 * 0.3 / 9.81)
-    assert t_fall - 1e-9 <= info["t_air"] <= t_fall + 2 * env.dt
-    assert info["distance_to_target"] < 1e-3
-    assert reward == pytest.approx(40.0 + info["t_air"], abs=1e-3)
-
-
-def test_lobbing_reward_far_landing_is_time_in_air_only() -> None:
-    env = LobbingEnv()
-    env.reset(seed=3)
-    start = env.box_position[:2].copy()
-    away = start + 1.1 * (start - env.target)  # more than the initial distance from the target: d' > 1
-    reward, terminated, info = _drop_box(env, away)[-1]
-    assert terminated and not info["is_success"] and info["normalized_distance"] > 1.0
-    assert reward == pytest.approx(info["t_air"])
-
-
-def test_lobbing_grasp_holds_and_box_in_hand_is_not_thrown() -> None:
-    env = LobbingEnv()
-    env.reset(seed=0)
-    hold = np.zeros(7)
-    hold[6] = 1.0
-    for _ in range(20):
-        _, reward, terminated, _, info = env.step(hold)
-        assert reward == 0.0 and not terminated and not info["thrown"]
-    assert env.box_position[2] > 0.15  # still held above the table
-
-
-def test_catching_reward() -> None:
-    env = CatchingEnv()
-    env.reset(seed=0)
-    qpos = env.data.qpos.copy()
-    qpos[9:12] = env.finger_centre
-    env._set_state(qpos, np.zeros(env.model.nv))
-    _, reward, _, _, info = env.step(ZERO)
-    assert reward == 1.0 and info["is_success"] is True
-    qpos[9:12] = [1.5, 0.0, -TABLE_HEIGHT + env.ball_radius]  # ball on the floor
-    env._set_state(qpos, np.zeros(env.model.nv))
-    _, reward, _, _, info = env.step(ZERO)
-    assert reward == 0.0 and info["is_success"] is False and not info["ball_in_air"]
-    env.reset(seed=0)  # ball in flight, far from the hand
-    _, reward, _, _, info = env.step(ZERO)
-    assert reward == 0.0 and info["ball_in_air"]
+    assert not np.array_equal(_rollout(env_a, 7), _rollout(env_a, 8))
 
 
 # --- bad input ----------------------------------------------------------------------------------------------------
@@ -255,11 +349,10 @@ def test_catching_reward() -> None:
 def test_bad_actions_raise_and_leave_state_untouched(env_id: str) -> None:
     env = ENV_CLASSES[env_id]()
     env.reset(seed=0)
-    env.step(SOME_TORQUES)
+    env.step(np.full(7, 0.3))
     before = (env.data.qpos.copy(), env.data.qvel.copy(), env.data.ctrl.copy(), env.data.time)
-    bad_actions = [np.zeros(6), np.zeros((7, 1)), np.full(7, np.nan), np.r_[np.zeros(6), np.inf], "forward", None]
-    for action in bad_actions:
-        with pytest.raises(ValueError, match="action"):
+    for action in [np.zeros(6), np.zeros((7, 1)), np.full(7, np.nan), np.r_[np.zeros(6), np.inf], "forward", None]:
+        with pytest.raises(ValueError, match="(?i)action|could not convert"):
             env.step(action)
     np.testing.assert_array_equal(env.data.qpos, before[0])
     np.testing.assert_array_equal(env.data.qvel, before[1])
@@ -277,22 +370,15 @@ def test_out_of_range_actions_are_clipped() -> None:
 @pytest.mark.parametrize(
     ("cls", "kwargs", "match"),
     [
-        (PickingEnv, {"box_size": 0.0}, "box_size"),
-        (PickingEnv, {"box_size": -0.05}, "box_size"),
-        (PickingEnv, {"box_range": 0.0}, "box_range"),
-        (PickingEnv, {"reach_distance": -0.08}, "reach_distance"),
+        (PickingEnv, {"box_noise": -0.1}, "box_noise"),
+        (PickingEnv, {"box_noise": float("nan")}, "box_noise"),
         (PickingEnv, {"box_centre": (0.5,)}, "box_centre"),
-        (PickingEnv, {"arm_noise": -0.1}, "arm_noise"),
-        (PickingEnv, {"arm_noise": 3.0}, "joint limits"),
-        (PickingEnv, {"finger_torque": 0.0}, "finger_torque"),
         (PickingEnv, {"render_mode": "video"}, "render_mode"),
-        (LobbingEnv, {"target_range": -1.0}, "target_range"),
-        (LobbingEnv, {"box_mass": 0.0}, "box_mass"),
-        (LobbingEnv, {"success_distance": float("nan")}, "success_distance"),
-        (CatchingEnv, {"start_y_range": (0.1, -0.1)}, "start_y_range"),
-        (CatchingEnv, {"vel_z_range": (1.0, 1.0)}, "vel_z_range"),
-        (CatchingEnv, {"ball_radius": 0.0}, "ball_radius"),
-        (CatchingEnv, {"speed_x": 7.0}, "speed_x"),
+        (PickingEnv, {"width": 0}, "width"),
+        (LobbingEnv, {"goal_noise": "wide"}, "goal_noise"),
+        (LobbingEnv, {"goal_offset_centre": (0.0, np.inf)}, "goal_offset_centre"),
+        (CatchingEnv, {"start_yz": (0.1, 1.7, 0.0)}, "start_yz"),
+        (CatchingEnv, {"start_noise": -1.0}, "start_noise"),
     ],
 )
 def test_bad_constructor_arguments(cls, kwargs: dict, match: str) -> None:
@@ -301,30 +387,23 @@ def test_bad_constructor_arguments(cls, kwargs: dict, match: str) -> None:
 
 
 @pytest.mark.parametrize("env_id", list(ENV_CLASSES))
-def test_physics_blow_up_ends_episode_with_finite_observation(env_id: str) -> None:
+def test_physics_blow_up_ends_episode_with_finite_figures(env_id: str) -> None:
     env = ENV_CLASSES[env_id]()
-    env.reset(seed=0)
-    env.data.qvel[2] = np.nan  # MuJoCo would silently reset the state; the env must report it instead
-    obs, reward, terminated, truncated, info = env.step(ZERO)
+    obs0, _ = env.reset(seed=0)
+    env.data.qvel[8] = np.nan  # MuJoCo would silently reset the state; the env must report it instead
+    obs, reward, terminated, _, info = env.step(ZERO)
     assert terminated and info["physics_unstable"] is True and info["is_success"] is False
-    assert np.all(np.isfinite(obs)) and reward == 0.0
-    env.reset(seed=0)
-    env.data.qvel[:6] = 1e12  # an enormous but finite velocity
-    obs, _, terminated, _, info = env.step(ZERO)
-    assert np.all(np.isfinite(obs))
-    if not terminated:  # if MuJoCo survived it the state must still be finite
-        assert np.all(np.isfinite(env.data.qpos))
+    np.testing.assert_array_equal(obs, obs0)  # the last finite observation, repeated
+    assert reward == 0.0 and np.isfinite(info["distance_to_hand"])
     env.reset(seed=0)
     _, _, terminated, _, info = env.step(ZERO)
     assert not terminated and info["physics_unstable"] is False  # a reset clears the condition
 
 
-# --- rendering ----------------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("env_id", list(ENV_CLASSES))
 def test_rgb_rendering(env_id: str) -> None:
     env = ENV_CLASSES[env_id](render_mode="rgb_array", width=80, height=60)
     env.reset(seed=0)
     image = env.render()
-    assert image.shape == (60, 80, 3) and image.dtype == np.uint8
-    assert image.std() > 5  # not a blank frame
+    assert image.shape == (60, 80, 3) and image.dtype == np.uint8 and image.std() > 5
     env.close()
