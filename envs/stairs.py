@@ -49,7 +49,9 @@ STAIRS_CAMERA_CONFIG: dict[str, Any] = {
     "azimuth": 90.0,
 }
 
-_LOOKUP_OFFSETS = np.concatenate(([0.0], TERRAIN_OFFSETS))  # the torso's own x, then the samples
+#: x offsets (relative to the torso) of every terrain lookup of a step: under the torso, the health
+#: reference behind it, then the 25 observed samples
+TERRAIN_LOOKUP = np.concatenate(([0.0, -HEALTH_LOOKBACK], TERRAIN_OFFSETS))
 _PROPRIO_SIZE = 17  # torso height above terrain, 7 angles, 9 clipped velocities
 _HEIGHTS_START = _PROPRIO_SIZE
 _OBS_SIZE = _PROPRIO_SIZE + len(TERRAIN_OFFSETS)
@@ -77,24 +79,36 @@ def terrain_height(x: np.ndarray | float, edges: np.ndarray, edge_values: np.nda
     return edge_values[np.searchsorted(edges, x, side="right")]
 
 
-def stairs_observation(qpos: np.ndarray, qvel: np.ndarray, edges: np.ndarray, edge_values: np.ndarray) -> np.ndarray:
+def terrain_lookup(qpos: np.ndarray, edges: np.ndarray, edge_values: np.ndarray) -> np.ndarray:
     """
-    The 42-entry observation from state arrays (any leading batch axes) on one stair layout.
+    Terrain heights a step needs, at the torso's x plus each of :data:`TERRAIN_LOOKUP` (any leading batch axes).
+
+    :param qpos: walker joint positions (..., 9); ``qpos[..., 0]`` is the torso's x
+    :param edges: layout edges, see :func:`terrain_height`
+    :param edge_values: layout heights, see :func:`terrain_height`
+    :return: (..., 27): under the torso, ``HEALTH_LOOKBACK`` behind it, then the 25 samples (m)
+    """
+    return terrain_height(qpos[..., :1] + TERRAIN_LOOKUP, edges, edge_values)
+
+
+def stairs_observation(qpos: np.ndarray, qvel: np.ndarray, terrain: np.ndarray) -> np.ndarray:
+    """
+    The 42-entry observation from state arrays (any leading batch axes).
 
     :param qpos: walker joint positions (..., 9): rootx, rootz, rooty (pitch), then the 6 joint angles
     :param qvel: walker joint velocities (..., 9)
-    :param edges: layout edges, see :func:`terrain_height`
-    :param edge_values: layout heights, see :func:`terrain_height`
+    :param terrain: the step's terrain lookups (..., 27), see :func:`terrain_lookup`
     :return: torso height above the terrain under it, pitch and joint angles, clipped velocities, and the
         25 terrain samples relative to the terrain under the torso (..., 42)
     """
-    heights = terrain_height(qpos[..., :1] + _LOOKUP_OFFSETS, edges, edge_values)
-    ground = heights[..., :1]
-    return np.concatenate(
-        (qpos[..., 1:2] - ground, qpos[..., 2:9], np.clip(qvel[..., :9], -VELOCITY_CLIP, VELOCITY_CLIP),
-         heights[..., 1:] - ground),
-        axis=-1,
-    )
+    obs = np.empty((*qpos.shape[:-1], _OBS_SIZE))
+    obs[..., 0] = qpos[..., 1] - terrain[..., 0]
+    obs[..., 1:8] = qpos[..., 2:9]
+    # Walker2d-v5's velocity clip, written as two in-place bounds (np.clip costs more per call)
+    np.maximum(qvel[..., :9], -VELOCITY_CLIP, out=obs[..., 8:17])
+    np.minimum(obs[..., 8:17], VELOCITY_CLIP, out=obs[..., 8:17])
+    np.subtract(terrain[..., 2:], terrain[..., :1], out=obs[..., _HEIGHTS_START:])
+    return obs
 
 
 def stairs_reward_terms(
@@ -103,7 +117,7 @@ def stairs_reward_terms(
     forward_reward_weight: float,
     ctrl_cost_weight: float,
     alive_bonus: float,
-) -> dict[str, np.ndarray]:
+) -> dict[str, np.ndarray | float]:
     """
     The reward terms (any leading batch axes); the reward is their sum.
 
@@ -112,19 +126,18 @@ def stairs_reward_terms(
     :param forward_reward_weight: weight of ``v_x``
     :param ctrl_cost_weight: weight of ``sum(a^2)`` (0.5 * 1e-2, the authors' reading of "0.01 ||a||")
     :param alive_bonus: constant paid every step
-    :return: ``reward_forward``, ``reward_ctrl`` (<= 0) and ``reward_alive``
+    :return: ``reward_forward``, ``reward_ctrl`` (<= 0) and ``reward_alive`` (the constant, broadcast in a sum)
     """
-    ctrl = -ctrl_cost_weight * np.sum(np.square(action), axis=-1)
     return {
-        "reward_forward": forward_reward_weight * np.asarray(x_velocity),
-        "reward_ctrl": ctrl,
-        "reward_alive": np.full_like(ctrl, alive_bonus),
+        "reward_forward": forward_reward_weight * x_velocity,
+        "reward_ctrl": -ctrl_cost_weight * np.einsum("...i,...i->...", action, action),
+        "reward_alive": alive_bonus,
     }
 
 
 def stairs_healthy(
     qpos: np.ndarray,
-    reference_ground: np.ndarray | float,
+    terrain: np.ndarray,
     healthy_z_range: tuple[float, float],
     healthy_angle_range: tuple[float, float],
 ) -> np.ndarray:
@@ -132,13 +145,13 @@ def stairs_healthy(
     Walker2d's health check measured from the terrain instead of the floor (any leading batch axes).
 
     :param qpos: walker joint positions (..., 9)
-    :param reference_ground: terrain height the torso height is measured from (...), the terrain
-        ``HEALTH_LOOKBACK`` behind the torso
+    :param terrain: the step's terrain lookups (..., 27), see :func:`terrain_lookup`; the torso height is
+        measured from the terrain ``HEALTH_LOOKBACK`` behind the torso
     :param healthy_z_range: open interval of allowed torso heights above that ground (m)
     :param healthy_angle_range: open interval of allowed torso pitch (rad)
     :return: True where the walker has not fallen
     """
-    z_rel = qpos[..., 1] - reference_ground
+    z_rel = qpos[..., 1] - terrain[..., 1]
     angle = qpos[..., 2]
     return (
         (healthy_z_range[0] < z_rel) & (z_rel < healthy_z_range[1])
@@ -445,18 +458,26 @@ class StairsEnv(MujocoEnv, utils.EzPickle):
 
     def stairs_climbed(self) -> int:
         """Number of stairs whose front edge both feet (capsule centres) have passed."""
-        rear_foot_x = self.data.geom_xpos[self._foot_geoms, 0].min()
+        xpos = self.data.geom_xpos
+        rear_foot_x = min(xpos[self._foot_geoms[0], 0], xpos[self._foot_geoms[1], 0])
         return int(min(stairs_climbed(rear_foot_x, self._stair_starts), self._n_stairs))
 
     @property
     def is_healthy(self) -> bool:
         """Torso height above the terrain 0.3 m behind the torso and torso pitch within their ranges."""
-        ground = self.terrain_height(self.data.qpos[0] - HEALTH_LOOKBACK)
-        return bool(stairs_healthy(self.data.qpos, ground, self._healthy_z_range, self._healthy_angle_range))
+        return self._healthy(self._terrain())
+
+    def _terrain(self) -> np.ndarray:
+        return terrain_lookup(self.data.qpos, self._edges, self._edge_values)
+
+    def _healthy(self, terrain: np.ndarray) -> bool:
+        return bool(stairs_healthy(self.data.qpos, terrain, self._healthy_z_range, self._healthy_angle_range))
 
     # ------------------------------------------------------------------------------- obs / reward
-    def _get_obs(self) -> np.ndarray:
-        return stairs_observation(self.data.qpos, self.data.qvel, self._edges, self._edge_values)
+    def _get_obs(self, terrain: np.ndarray | None = None) -> np.ndarray:
+        """:param terrain: the current terrain lookups, if already computed this step"""
+        terrain = self._terrain() if terrain is None else terrain
+        return stairs_observation(self.data.qpos, self.data.qvel, terrain)
 
     def _get_rew(self, x_velocity: float, action: np.ndarray) -> tuple[float, dict[str, float]]:
         """
@@ -486,8 +507,9 @@ class StairsEnv(MujocoEnv, utils.EzPickle):
             return self._last_obs.copy(), 0.0, True, False, {**self._last_info, "is_success": False, "physics_unstable": True}
         x_velocity = (self.data.qpos[0] - x_before) / self.dt
         reward, reward_info = self._get_rew(x_velocity, ctrl)
-        obs = self._get_obs()
-        terminated = not self.is_healthy
+        terrain = self._terrain()  # one lookup serves the observation and the health check
+        obs = self._get_obs(terrain)
+        terminated = not self._healthy(terrain)
         info = {**self._state_info(), "x_velocity": float(x_velocity), **reward_info, "physics_unstable": False}
         self._last_obs, self._last_info = obs, info
         if self.render_mode == "human":

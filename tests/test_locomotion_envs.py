@@ -457,27 +457,37 @@ def test_stairs_health_follows_stair_height_and_success():
     assert not terminated and info["stairs_climbed"] == 4 and not info["is_success"]
 
 
+def test_stairs_health_function():
+    qpos = np.zeros(9)
+    terrain = np.zeros(27)
+    terrain[0], terrain[1] = 0.7, 0.5  # under the torso, and 0.3 m behind it: the reference
+    for z, ok in ((1.29, False), (1.31, True), (2.49, True), (2.51, False)):
+        qpos[1] = z
+        assert bool(stairs_healthy(qpos, terrain, (0.8, 2.0), (-1.0, 1.0))) is ok, z
+    qpos[1] = 1.75
+    for angle, ok in ((-1.01, False), (-0.99, True), (0.99, True), (1.01, False)):
+        qpos[2] = angle
+        assert bool(stairs_healthy(qpos, terrain, (0.8, 2.0), (-1.0, 1.0))) is ok, angle
+    qpos[2] = 0.0
+    batch = stairs_healthy(np.stack([qpos, qpos]), np.stack([terrain, terrain + 1.0]), (0.8, 2.0), (-1.0, 1.0))
+    np.testing.assert_array_equal(batch, [True, False])
+
+
 def test_stairs_health_reference_is_the_terrain_behind_the_torso():
     env = make("Stairs-v0")
     env.reset(seed=5)
     edge = env.stair_starts[4]
     low, high = env.terrain_height(edge - 0.01), env.terrain_height(edge + 0.01)
     qpos = env.init_qpos.copy()
-    # torso 0.2 m past the edge: the terrain 0.3 m behind it is the lower stair
+    # torso 0.2 m past the edge, 0.85 m above the lower stair: healthy, as the reference 0.3 m behind
+    # the torso is the lower stair, although the torso is less than 0.8 m above the stair under it
     qpos[0], qpos[1] = edge + 0.2, low + 0.85
-    assert env.terrain_height(qpos[0] - 0.3) == low and qpos[1] - high < 0.8
-    assert stairs_healthy(qpos, env.terrain_height(qpos[0] - 0.3), (0.8, 2.0), (-1.0, 1.0))
-    qpos[0] = edge + 0.31  # now the reference is the higher stair, 0.85 - rise above it
-    assert not stairs_healthy(qpos, env.terrain_height(qpos[0] - 0.3), (0.8, 2.0), (-1.0, 1.0))
-    # the environment measures from that same reference
-    env.set_state(qpos, np.zeros(env.model.nv))
-    assert not env.is_healthy
-    qpos[0] = edge + 0.2
+    assert qpos[1] - high < 0.8
     env.set_state(qpos, np.zeros(env.model.nv))
     assert env.is_healthy
-    for angle, ok in ((-1.01, False), (-0.99, True), (0.99, True), (1.01, False)):
-        qpos[0], qpos[1], qpos[2] = 0.0, 1.25, angle
-        assert bool(stairs_healthy(qpos, 0.0, (0.8, 2.0), (-1.0, 1.0))) is ok
+    qpos[0] = edge + 0.31  # now the reference is the higher stair
+    env.set_state(qpos, np.zeros(env.model.nv))
+    assert not env.is_healthy
 
 
 def _walker_in_the_air(env: StairsEnv, x: float, vx: float) -> None:
