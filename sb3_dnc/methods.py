@@ -1,39 +1,65 @@
 """The paper's comparison methods (Section 5) by the names the training commands use.
 
-Each DnC variant is a subclass of :class:`DnC` whose only difference is the default of ``variant``, so tools
-that look algorithms up by name (rl-zoo3's ``ALGOS``, the benchmark grid) can create and load them.
+Each DnC variant is a subclass of :class:`DnC` that declares its variant, so tools that look algorithms up by
+name (rl-zoo3's ``ALGOS``, the benchmark grid) create and load it, and read what it is from the class. The TRPO
+baseline is sb3-contrib's ``TRPO``, given the paper's step size.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 from sb3_contrib import TRPO
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_dnc.dnc import DnC
-from sb3_dnc.dnc.variants import get_variant
+from sb3_dnc.dnc.penalized_trpo import averaged_action_dims
 
 
-def variant_algorithm(name: str, variant: str) -> type[DnC]:
+class CentralizedDnC(DnC):
+    """Centralized DnC: each local policy is penalized by its KL to the central policy (see :class:`sb3_dnc.DnC`)."""
+
+    default_variant = "centralized"
+
+
+class Distral(DnC):
+    """Distral: the central-KL penalty, distillation every iteration and no reset (see :class:`sb3_dnc.DnC`)."""
+
+    default_variant = "distral"
+
+
+class UnconstrainedDnC(DnC):
+    """Unconstrained DnC: no penalty, periodic distillation and reset (see :class:`sb3_dnc.DnC`)."""
+
+    default_variant = "unconstrained"
+
+
+class DnCNoDistillation(DnC):
+    """DnC without distillation: the pairwise penalty only; the central policy is never trained."""
+
+    default_variant = "no_distillation"
+
+
+class PaperTRPO(TRPO):
     """
-    A subclass of DnC whose default ``variant`` is the given one.
+    sb3-contrib's TRPO, unchanged, with the step size given as the paper's D_KL.
 
-    :param name: class name
-    :param variant: one of :data:`sb3_dnc.dnc.variants.VARIANTS`
-    :return: the class
+    The paper (rllab's TRPO) bounds the KL of the full action distribution, summed over the action dimensions
+    and averaged over states; sb3-contrib's ``target_kl`` averages over the action dimensions too. This class
+    passes ``target_kl = D_KL / |A|`` to it, the same constraint in its convention, so the baseline steps as
+    far as the paper's TRPO and as DnC's local learners. ``model.target_kl`` is then sb3-contrib's value.
+
+    :param policy: the policy model, as for ``TRPO``
+    :param env: the environment, as for ``TRPO``
+    :param target_kl: the paper's step size D_KL
+    :param kwargs: the other arguments of ``TRPO``
     """
-    get_variant(variant)
 
-    def __init__(self, *args, variant: str = variant, **kwargs) -> None:
-        DnC.__init__(self, *args, variant=variant, **kwargs)
+    def __init__(self, policy: Any, env: Any, target_kl: float = 0.01, **kwargs: Any) -> None:
+        super().__init__(policy, env, target_kl=target_kl, **kwargs)
+        if self.action_space is not None:  # None while loading: the saved (converted) value is restored then
+            self.target_kl = target_kl / averaged_action_dims(self.action_space)
 
-    doc = f"DnC with ``variant={variant!r}`` by default (see :class:`sb3_dnc.DnC`)."
-    return type(name, (DnC,), {"__init__": __init__, "__module__": __name__, "__qualname__": name, "__doc__": doc})
-
-
-CentralizedDnC = variant_algorithm("CentralizedDnC", "centralized")
-Distral = variant_algorithm("Distral", "distral")
-UnconstrainedDnC = variant_algorithm("UnconstrainedDnC", "unconstrained")
-DnCNoDistillation = variant_algorithm("DnCNoDistillation", "no_distillation")
 
 METHODS: dict[str, type[BaseAlgorithm]] = {
     "dnc": DnC,
@@ -41,5 +67,5 @@ METHODS: dict[str, type[BaseAlgorithm]] = {
     "distral": Distral,
     "unconstrained_dnc": UnconstrainedDnC,
     "dnc_no_distillation": DnCNoDistillation,
-    "trpo": TRPO,
+    "trpo": PaperTRPO,
 }

@@ -10,7 +10,6 @@ from __future__ import annotations
 import sys
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +20,7 @@ from rl_zoo3.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
 from sb3_contrib.trpo.policies import MlpPolicy, MultiInputPolicy
 from stable_baselines3.common.policies import ActorCriticPolicy
 
+from sb3_dnc.dnc.shipped import hyperparams_file
 from sb3_dnc.hyperparams_opt import DNC_SAMPLERS, convert_dnc_params
 from sb3_dnc.methods import METHODS
 
@@ -53,7 +53,7 @@ def hyperparams_path(algo: str) -> Path:
     """
     if algo not in METHODS:
         raise ValueError(f"No project hyperparameters for {algo!r}; expected one of {sorted(METHODS)}")
-    return Path(str(resources.files("sb3_dnc") / "hyperparams" / f"{algo}.yml"))
+    return hyperparams_file(algo)
 
 
 @contextmanager

@@ -68,3 +68,43 @@ class ConstantStartEnv(PointGoalEnv):
         obs, info = super().reset(seed=seed, options=options)
         self.goal = np.array([1.0, 0.0])
         return self._obs(), info
+
+
+class GoalFixedAfterResets(PointGoalEnv):
+    """
+    The goal is uniform on the circle for the first ``free_resets`` resets, then always at (1, 0): the other
+    contexts become unreachable. Counts its resets in ``n_resets``.
+
+    :param free_resets: resets with a random goal
+    """
+
+    def __init__(self, free_resets: int = 100, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.free_resets = free_resets
+        self.n_resets = 0
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        obs, info = super().reset(seed=seed, options=options)
+        self.n_resets += 1
+        if self.n_resets > self.free_resets:
+            self.goal = np.array([1.0, 0.0])
+        return self._obs(), info
+
+
+class NaNInThirdQuadrantEnv(PointGoalEnv):
+    """
+    Returns a NaN position at step ``nan_step`` of every episode whose goal lies in the quadrant x < 0, y < 0
+    (context 0 of the tests' ``goal_quadrant`` partition).
+
+    :param nan_step: the step of the episode whose observation is NaN
+    """
+
+    def __init__(self, nan_step: int = 5, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.nan_step = nan_step
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = super().step(action)
+        if self.t == self.nan_step and self.goal[0] < 0 and self.goal[1] < 0:
+            obs[0] = np.nan
+        return obs, reward, terminated, truncated, info

@@ -1,28 +1,33 @@
 """The DnC algorithm as an SB3 algorithm: construction, variants, environments, save/load, callbacks, logs."""
 
+import copy
+
 import numpy as np
 import pytest
 import torch as th
+import yaml
 from gymnasium import spaces
 from sb3_contrib.trpo.policies import MlpPolicy, MultiInputPolicy
-from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from sb3_dnc import DnC
+from sb3_dnc.dnc import shipped
 from sb3_dnc.dnc.distillation import actor_parameters
-from sb3_dnc.methods import METHODS
-from tests.point_env import ConstantStartEnv, PointGoalEnv
+from sb3_dnc.methods import METHODS, CentralizedDnC, Distral, DnCNoDistillation, UnconstrainedDnC
+from tests.point_env import ConstantStartEnv, GoalFixedAfterResets, NaNInThirdQuadrantEnv, PointGoalEnv
 
 FAST = dict(n_steps=32, n_partition_samples=400, n_critic_updates=1, distillation_epochs=2, distillation_batch_size=64)
 
 
-def point_env(n_envs=4, seed=0, vec_env_cls=DummyVecEnv, **env_kwargs):
-    kwargs = dict(start_method="fork") if vec_env_cls is SubprocVecEnv else None
+def point_env(n_envs=4, seed=0, vec_env_cls=DummyVecEnv, env_class=PointGoalEnv, **env_kwargs):
+    # "forkserver" is safe without an `if __name__ == "__main__"` guard; the env comes from an importable module
+    kwargs = dict(start_method="forkserver") if vec_env_cls is SubprocVecEnv else None
     return make_vec_env(
-        PointGoalEnv, n_envs=n_envs, seed=seed, vec_env_cls=vec_env_cls, vec_env_kwargs=kwargs, env_kwargs=env_kwargs
+        env_class, n_envs=n_envs, seed=seed, vec_env_cls=vec_env_cls, vec_env_kwargs=kwargs, env_kwargs=env_kwargs
     )
 
 
@@ -91,10 +96,13 @@ def test_unknown_variant_lists_the_valid_ones():
 
 
 def test_variant_classes_of_the_method_table():
-    for name in ("centralized_dnc", "distral", "unconstrained_dnc", "dnc_no_distillation"):
-        model = METHODS[name]("MlpPolicy", point_env(), **FAST)
-        assert model.variant == {"centralized_dnc": "centralized", "unconstrained_dnc": "unconstrained",
-                                 "dnc_no_distillation": "no_distillation"}.get(name, name)
+    expected = {"dnc": (DnC, "dnc"), "centralized_dnc": (CentralizedDnC, "centralized"),
+                "distral": (Distral, "distral"), "unconstrained_dnc": (UnconstrainedDnC, "unconstrained"),
+                "dnc_no_distillation": (DnCNoDistillation, "no_distillation")}
+    for name, (cls, variant) in expected.items():
+        assert METHODS[name] is cls and cls.default_variant == variant
+        model = cls("MlpPolicy", point_env(), **FAST)
+        assert model.variant == variant and model.variant_settings.method == name
 
 
 def test_distillation_lowers_kl_and_reset_keeps_critics():
@@ -134,8 +142,7 @@ def test_every_episode_in_the_buffers_starts_in_its_context():
         np.testing.assert_array_equal(goal_quadrant(observations), context)
 
 
-@pytest.mark.parametrize("vec_env_cls", [DummyVecEnv, SubprocVecEnv])
-@pytest.mark.parametrize("normalize", [False, True])
+@pytest.mark.parametrize("vec_env_cls, normalize", [(DummyVecEnv, False), (DummyVecEnv, True), (SubprocVecEnv, True)])
 def test_vec_env_kinds(vec_env_cls, normalize):
     env = point_env(vec_env_cls=vec_env_cls, horizon=5)
     if normalize:
@@ -281,7 +288,8 @@ def test_unsupported_spaces():
             super().__init__()
             self.observation_space = spaces.Discrete(3)
 
-    with pytest.raises(ValueError, match="Box and Discrete action spaces"):
+    supported = r"only supports \(<class 'gymnasium.spaces.box.Box'>, <class 'gymnasium.spaces.discrete.Discrete'>\)"
+    with pytest.raises(AssertionError, match=supported):
         DnC("MlpPolicy", make_vec_env(MultiBinaryActions, n_envs=1), n_contexts=1, **FAST)
     with pytest.raises(ValueError, match="Box and Dict observation spaces"):
         DnC("MlpPolicy", make_vec_env(DiscreteObservations, n_envs=1), n_contexts=1, **FAST)
@@ -327,3 +335,144 @@ def test_gymnasium_env_with_a_spec_as_only_argument():
     assert model.env.num_envs == 2 and model.policy_class is MlpPolicy
     model.learn(2 * FAST["n_steps"])
     assert model.num_timesteps == 2 * FAST["n_steps"]
+
+
+# ------------------------------------------------------------------ defects of issue 12
+
+
+@pytest.mark.parametrize("env_id, features", [("Pendulum-v1", None), (PointGoalEnv, (2, 3))])
+def test_subprocess_envs_with_and_without_declared_context_features(env_id, features):
+    # Pendulum declares no context_features: asking for them must not kill the worker processes
+    env = VecNormalize(make_vec_env(env_id, n_envs=2, seed=0, vec_env_cls=SubprocVecEnv,
+                                    vec_env_kwargs=dict(start_method="forkserver")))
+    model = DnC("MlpPolicy", env, n_contexts=2, **FAST, seed=0)
+    assert model.partition.features == features
+    model.learn(2 * 2 * FAST["n_steps"])
+    assert model.num_timesteps == 2 * 2 * FAST["n_steps"]
+    env.close()
+
+
+def test_an_unreachable_context_fails_after_max_context_resets():
+    # every reset after the partition's 100 samples per env puts the goal at (1, 0), in context 2
+    env = point_env(env_class=GoalFixedAfterResets, free_resets=100)
+    model = DnC("MlpPolicy", env, partition=goal_quadrant, max_context_resets=7, **FAST, seed=0)
+    assert env.get_attr("n_resets") == [100] * 4  # the partition's samples: 400 over 4 envs
+    with pytest.raises(RuntimeError, match="in context 0 after 7 resets of slot 0"):
+        model.learn(4 * FAST["n_steps"])
+    assert env.get_attr("n_resets", indices=[0]) == [100 + 1 + 7]  # the VecEnv's reset, then 7 redraws
+
+
+def test_max_context_resets_must_be_positive():
+    with pytest.raises(ValueError, match="max_context_resets must be >= 1, got 0"):
+        DnC("MlpPolicy", point_env(), max_context_resets=0, **FAST)
+
+
+def test_learn_without_a_budget_uses_the_tasks_shipped_budget(monkeypatch, tmp_path):
+    # the shipped budget of Picking is Appendix A's: 4 contexts x 30,000 samples x 1,000 iterations
+    assert shipped.shipped_timesteps("dnc", "Picking-v0") == 4 * 30_000 * 1000
+    assert shipped.shipped_timesteps("distral", "Catching-v0") == 4 * 30_000 * 750
+    # a tiny budget in place of the shipped file: learn() trains exactly for it
+    tiny = tmp_path / "dnc.yml"
+    tiny.write_text(yaml.safe_dump({"Picking-v0": {"n_timesteps": 2 * 4 * 8}, "default": {"n_timesteps": 1}}))
+    monkeypatch.setattr(shipped, "hyperparams_file", lambda method: tiny)
+    model = DnC("Picking-v0", n_steps=8, n_partition_samples=100, n_critic_updates=1, distillation_epochs=1, seed=0)
+    model.learn()
+    assert model.num_timesteps == 2 * 4 * 8
+
+
+def test_learn_without_a_budget_on_another_env_asks_for_total_timesteps():
+    model = DnC("Pendulum-v1", n_contexts=2, **FAST)
+    with pytest.raises(ValueError, match=r"learn\(\) needs total_timesteps for Pendulum-v1.*Picking-v0"):
+        model.learn()
+
+
+@pytest.mark.parametrize("normalize", [False, True])
+def test_a_nan_observation_names_context_slot_and_step_and_leaves_the_weights(normalize):
+    env = point_env(env_class=NaNInThirdQuadrantEnv, nan_step=5)
+    if normalize:
+        env = VecNormalize(env)
+    model = DnC("MlpPolicy", env, partition=goal_quadrant, **FAST, seed=0)
+    before = [p.detach().clone() for p in model.policy.parameters()]
+    locals_before = [copy.deepcopy(local.state_dict()) for local in model.local_policies]
+    with pytest.raises(ValueError, match="non-finite observation .* in context 0, slot 0, at step 5 of the VecEnv"):
+        model.learn(4 * FAST["n_steps"])
+    assert all(th.equal(a, b) for a, b in zip(before, model.policy.parameters()))
+    for state, local in zip(locals_before, model.local_policies):
+        assert all(th.equal(value, local.state_dict()[name]) for name, value in state.items())
+    if normalize:
+        assert np.isfinite(model.get_vec_normalize_env().obs_rms.mean).all()  # the NaN never reached the statistics
+
+
+# ------------------------------------------------------------------ the paper's step size and the authors' schedule
+
+
+def full_gaussian_kl(p, q, states) -> float:
+    """E_s KL(p(.|s) || q(.|s)) of two diagonal Gaussian policies, summed over action dimensions, by hand."""
+    with th.no_grad():
+        mu_p, mu_q = p.get_distribution(states).distribution.mean, q.get_distribution(states).distribution.mean
+        s_p, s_q = p.log_std.exp(), q.log_std.exp()
+        return (th.log(s_q / s_p) + (s_p**2 + (mu_p - mu_q) ** 2) / (2 * s_q**2) - 0.5).sum(-1).mean().item()
+
+
+class LocalsBeforeUpdate(BaseCallback):
+    """Copies of the local policies at the end of every rollout, just before the update."""
+
+    def __init__(self):
+        super().__init__()
+        self.copies = []
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        self.copies.append(copy.deepcopy(self.model.local_policies))
+
+
+def test_target_kl_bounds_the_full_kl_of_each_local_step():
+    model = DnC("MlpPolicy", point_env(), target_kl=0.01, distillation_period=1000, n_steps=200,
+                n_partition_samples=400, n_critic_updates=1, seed=0)
+    before = LocalsBeforeUpdate()
+    model.learn(4 * 200, callback=before)
+    for context, (old, new) in enumerate(zip(before.copies[0], model.local_policies)):
+        states = th.as_tensor(model.learners[context].rollout_buffer.observations.reshape(-1, 4))
+        kl = full_gaussian_kl(new, old, states)  # D_KL(pi_new || pi_old) on the context's states
+        assert 0.001 < kl <= 0.01, (context, kl)
+
+
+def test_authors_schedule_trains_the_central_policy_every_iteration_and_resets_every_r(monkeypatch):
+    model = DnC("MlpPolicy", point_env(), distillation_schedule="authors", distillation_period=3, **FAST, seed=0)
+    log_std_before_reset = []
+    full_distill = model.distill
+
+    def distill():  # the local log-stds as the local updates left them, just before the full distillation
+        log_std_before_reset.append([local.log_std.detach().clone() for local in model.local_policies])
+        return full_distill()
+
+    monkeypatch.setattr(model, "distill", distill)
+    iteration = 4 * FAST["n_steps"]
+    for done in range(1, 7):
+        central = [p.detach().clone() for p in actor_parameters(model.policy)]
+        model.learn(iteration, reset_num_timesteps=False)
+        assert any(not th.equal(a, b) for a, b in zip(central, actor_parameters(model.policy))), done
+        mean_networks_reset = all(
+            th.equal(a, b) for local in model.local_policies
+            for (name, a), b in zip(local.named_parameters(), model.policy.parameters()) if name not in ("log_std",)
+            and "value" not in name
+        )
+        assert mean_networks_reset == (done % 3 == 0), done
+    assert model.n_distillations == 2 and len(log_std_before_reset) == 2
+    for kept, local in zip(log_std_before_reset[-1], model.local_policies):
+        assert th.equal(kept, local.log_std)  # the reset kept the local log-std
+        assert not th.equal(kept, model.policy.log_std)
+
+
+def test_paper_schedule_leaves_the_central_policy_between_distillations():
+    model = DnC("MlpPolicy", point_env(), distillation_period=3, **FAST, seed=0)
+    central = [p.detach().clone() for p in actor_parameters(model.policy)]
+    model.learn(2 * 4 * FAST["n_steps"])
+    assert all(th.equal(a, b) for a, b in zip(central, actor_parameters(model.policy)))
+
+
+def test_unknown_distillation_schedule_lists_the_valid_ones():
+    with pytest.raises(ValueError, match=r"Unknown distillation schedule 'author'; expected one of \['authors', 'paper'\]"):
+        DnC("MlpPolicy", point_env(), distillation_schedule="author")

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import copy
-import inspect
 import os
 import tempfile
 import time
@@ -97,7 +96,7 @@ class TrialSettings:
 
 def uses_penalty(method: str) -> bool:
     """Whether a method has a KL penalty to sweep (DnC variants other than the unconstrained one)."""
-    return is_dnc(method) and get_variant(_default_variant(METHODS[method])).penalty != "none"
+    return is_dnc(method) and get_variant(METHODS[method].default_variant).penalty is not None
 
 
 def is_dnc(method: str) -> bool:
@@ -105,10 +104,6 @@ def is_dnc(method: str) -> bool:
     if method not in METHODS:
         raise ValueError(f"Unknown method {method!r}; expected one of {sorted(METHODS)}")
     return issubclass(METHODS[method], DnC)
-
-
-def _default_variant(cls: type[DnC]) -> str:
-    return inspect.signature(cls.__init__).parameters["variant"].default
 
 
 def make_env(spec: TaskSpec, n_envs: int, seed: int, schedule: Budget) -> VecEnv:

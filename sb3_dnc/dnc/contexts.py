@@ -19,6 +19,8 @@ from sklearn.preprocessing import StandardScaler
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
+from sb3_dnc.dnc.observations import all_finite, index_observations, stack_observations
+
 Observations = np.ndarray | dict[str, np.ndarray]
 # None (whole flattened observation), observation indices, Dict keys, or a callable observations -> features
 FeatureSpec = None | Sequence[int] | Sequence[str] | Callable[[Observations], np.ndarray]
@@ -202,6 +204,69 @@ class FunctionPartition(ContextPartition):
         return np.asarray(self.assign(observations), dtype=int).reshape(-1)
 
 
+# None (k-means), "grid" (the env's declared grid), a partition, or a callable from observations to context ids
+PartitionSpec = None | str | ContextPartition | Callable[[Observations], np.ndarray]
+
+
+def build_partition(
+    spec: PartitionSpec,
+    venv: VecEnv,
+    n_contexts: int,
+    context_features: FeatureSpec | str = "auto",
+    n_samples: int = 10_000,
+    seed: int | None = None,
+) -> ContextPartition:
+    """
+    The partition a spec names, fitted (with rho) on initial states sampled from the environment.
+
+    :param spec: None for k-means on ``context_features``; "grid" for the manual grid the env declares
+        (``context_grid``); a :class:`ContextPartition`; or a callable from observations to context ids
+    :param venv: the environment, possibly wrapped and restricted (the raw VecEnv below is sampled)
+    :param n_contexts: the number of contexts the partition must have
+    :param context_features: what k-means clusters on: "auto" (the env's declared ``context_features`` if it
+        has them, else the whole observation), or a :data:`FeatureSpec`
+    :param n_samples: initial states sampled to fit the partition and estimate rho
+    :param seed: seed of k-means and of the sampled resets
+    :return: the fitted partition
+    """
+    raw_env = unrestricted(venv)
+    observation_space = raw_env.observation_space
+    if spec is None:
+        if isinstance(context_features, str) and context_features == "auto":
+            context_features = declared_attribute(raw_env, "context_features")
+        partition = KMeansPartition(observation_space, n_contexts, context_features, seed)
+    elif isinstance(spec, str) and spec == "grid":
+        axes = declared_attribute(raw_env, "context_grid")
+        if axes is None:
+            raise ValueError("partition='grid' needs the env to declare `context_grid`, which it does not")
+        partition = GridPartition(observation_space, axes)
+    elif isinstance(spec, ContextPartition):
+        partition = spec
+    elif callable(spec):
+        partition = FunctionPartition(observation_space, n_contexts, spec)
+    else:
+        raise ValueError(f"partition must be None, 'grid', a ContextPartition or a callable, got {spec!r}")
+    if partition.n_contexts != n_contexts:
+        raise ValueError(f"The partition has {partition.n_contexts} contexts but n_contexts={n_contexts}")
+    return partition.fit(sample_initial_observations(raw_env, n_samples, seed))
+
+
+def declared_attribute(venv: VecEnv, name: str) -> Any:
+    """
+    An attribute the task declares on its environments (``context_features``, ``context_grid``), or None.
+
+    Asked with ``has_attr`` first: under ``SubprocVecEnv`` a ``get_attr`` of a missing attribute kills the
+    worker process.
+
+    :param venv: the environment
+    :param name: the attribute's name
+    :return: its value in the first environment, or None where the environments do not declare it
+    """
+    if not venv.has_attr(name):
+        return None
+    return venv.get_attr(name, indices=[0])[0]
+
+
 def sample_initial_observations(venv: VecEnv, n_samples: int, seed: int | None = None) -> Observations:
     """
     Draw ``n_samples`` initial observations by resetting the VecEnv's sub-environments.
@@ -221,14 +286,14 @@ def sample_initial_observations(venv: VecEnv, n_samples: int, seed: int | None =
             observations.append(observation)
     while len(observations) < n_samples:
         observations.extend(obs for obs, _ in venv.env_method("reset"))
-    return stack_observations(observations[:n_samples])
-
-
-def stack_observations(observations: list[Any]) -> Observations:
-    """Stack single observations (arrays or dicts of arrays) into a batch."""
-    if isinstance(observations[0], dict):
-        return {key: np.stack([obs[key] for obs in observations]) for key in observations[0]}
-    return np.stack(observations)
+    batch = stack_observations(observations[:n_samples])
+    finite = all_finite(batch)
+    if not finite.all():
+        raise ValueError(
+            f"{int((~finite).sum())} of the {n_samples} sampled initial observations are not finite (NaN or "
+            "infinity); expected finite observations from the environment's reset"
+        )
+    return batch
 
 
 class ContextRestrictedVecEnv(VecEnv):
@@ -238,6 +303,10 @@ class ContextRestrictedVecEnv(VecEnv):
     After every reset of a slot, whether by :meth:`reset` or by the VecEnv's automatic reset at the end of an
     episode, the slot's initial observation is classified; while it lies in another context the slot's
     environment is reset again (rejection sampling), at most ``max_resets`` times.
+
+    It also stops at the first non-finite observation or reward with an error naming the context, the slot
+    and the step, before anything above it (``VecNormalize``'s statistics, the rollout buffers, the policies)
+    sees the value. SB3's ``VecCheckNan`` would detect it too, but cannot say which slot (so which context).
 
     It delegates everything else to the VecEnv it restricts. It is deliberately not a ``VecEnvWrapper``: it
     sits below ``VecNormalize`` (contexts are defined on raw observations), and SB3's
@@ -253,10 +322,23 @@ class ContextRestrictedVecEnv(VecEnv):
     def __init__(
         self, venv: VecEnv, partition: ContextPartition, slot_contexts: Sequence[int], max_resets: int = 1000
     ) -> None:
-        if len(slot_contexts) != venv.num_envs:
-            raise ValueError(f"Expected one context per slot ({venv.num_envs}), got {len(slot_contexts)}")
         self.venv = venv
         super().__init__(venv.num_envs, venv.observation_space, venv.action_space)
+        self.restrict(partition, slot_contexts, max_resets)
+        self.n_steps = 0  # VecEnv steps taken, for the error messages
+
+    def restrict(self, partition: ContextPartition, slot_contexts: Sequence[int], max_resets: int) -> None:
+        """
+        Set the partition, the context of each slot and the bound on rejection-sampling resets.
+
+        :param partition: the context partition
+        :param slot_contexts: context id of each slot
+        :param max_resets: bound on the rejection-sampling tries for one initial state (>= 1)
+        """
+        if len(slot_contexts) != self.num_envs:
+            raise ValueError(f"Expected one context per slot ({self.num_envs}), got {len(slot_contexts)}")
+        if max_resets < 1:
+            raise ValueError(f"max_context_resets must be >= 1, got {max_resets!r}")
         self.partition = partition
         self.slot_contexts = np.asarray(slot_contexts, dtype=int)
         self.max_resets = max_resets
@@ -264,6 +346,7 @@ class ContextRestrictedVecEnv(VecEnv):
     def reset(self) -> VecEnvObs:
         observations = self.venv.reset()
         self.reset_infos = self.venv.reset_infos
+        self._check_finite(observations, "the reset")
         return self._restrict(observations, np.ones(self.num_envs, dtype=bool))
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -271,14 +354,37 @@ class ContextRestrictedVecEnv(VecEnv):
 
     def step_wait(self) -> VecEnvStepReturn:
         observations, rewards, dones, infos = self.venv.step_wait()
+        self.n_steps += 1
+        when = f"step {self.n_steps}"
+        self._check_finite(observations, when, rewards=rewards)
+        for slot in np.flatnonzero(dones):
+            if "terminal_observation" in infos[slot]:
+                self._check_finite(stack_observations([infos[slot]["terminal_observation"]]), when, slots=[slot])
         return self._restrict(observations, dones), rewards, dones, infos
+
+    def _check_finite(
+        self, observations: VecEnvObs, when: str, rewards: np.ndarray | None = None, slots: Sequence[int] | None = None
+    ) -> None:
+        """Raise at the first non-finite observation or reward; ``slots`` is the slot of each row (default: all)."""
+        bad_observations = ~all_finite(observations)
+        bad_rewards = ~np.isfinite(rewards) if rewards is not None else np.zeros_like(bad_observations)
+        if not (bad_observations | bad_rewards).any():
+            return
+        row = int(np.flatnonzero(bad_observations | bad_rewards)[0])
+        slot = int(np.arange(self.num_envs)[row] if slots is None else slots[row])
+        what = "observation" if bad_observations[row] else "reward"
+        raise ValueError(
+            f"The environment returned a non-finite {what} (NaN or infinity) in context {self.slot_contexts[slot]}, "
+            f"slot {slot}, at {when} of the VecEnv; training stopped before the value reached the policies. "
+            "Expected finite observations and rewards: check the environment's dynamics and its reset"
+        )
 
     def _restrict(self, observations: VecEnvObs, started: np.ndarray) -> VecEnvObs:
         """Redraw the initial observation of every slot in ``started`` until it lies in the slot's context."""
         slots = np.flatnonzero(started)
         if slots.size == 0:
             return observations
-        wrong = slots[self.partition(_take(observations, slots)) != self.slot_contexts[slots]]
+        wrong = slots[self.partition(index_observations(observations, slots)) != self.slot_contexts[slots]]
         for slot in wrong:
             _put(observations, slot, self._draw_in_context(int(slot)))
         return observations
@@ -287,12 +393,14 @@ class ContextRestrictedVecEnv(VecEnv):
         context = self.slot_contexts[slot]
         for _ in range(self.max_resets):
             ((observation, _),) = self.venv.env_method("reset", indices=[slot])
-            if self.partition(stack_observations([observation]))[0] == context:
+            batch = stack_observations([observation])
+            self._check_finite(batch, f"a rejection-sampling reset of slot {slot}", slots=[slot])
+            if self.partition(batch)[0] == context:
                 return observation
         raise RuntimeError(
             f"Could not draw an initial state in context {context} after {self.max_resets} resets of slot {slot} "
             f"(estimated rho={self.partition.weights[context]:.4g}); the cell is (nearly) unreachable: use fewer "
-            "contexts or another partition"
+            "contexts or another partition (or raise max_context_resets)"
         )
 
     # everything else is the restricted VecEnv's
@@ -332,12 +440,6 @@ class ContextRestrictedVecEnv(VecEnv):
         return getattr(self.venv, name)
 
 
-def _take(observations: VecEnvObs, slots: np.ndarray) -> Observations:
-    if isinstance(observations, dict):
-        return {key: value[slots] for key, value in observations.items()}
-    return observations[slots]
-
-
 def _put(observations: VecEnvObs, slot: int, observation: Any) -> None:
     if isinstance(observations, dict):
         for key, value in observations.items():
@@ -346,7 +448,9 @@ def _put(observations: VecEnvObs, slot: int, observation: Any) -> None:
         observations[slot] = observation
 
 
-def restrict_to_contexts(venv: VecEnv, partition: ContextPartition, slot_contexts: Sequence[int]) -> VecEnv:
+def restrict_to_contexts(
+    venv: VecEnv, partition: ContextPartition, slot_contexts: Sequence[int], max_resets: int = 1000
+) -> VecEnv:
     """
     Restrict the innermost VecEnv of a wrapper chain to contexts, keeping the wrappers above it.
 
@@ -356,15 +460,16 @@ def restrict_to_contexts(venv: VecEnv, partition: ContextPartition, slot_context
     :param venv: vectorized environment, possibly wrapped
     :param partition: the context partition
     :param slot_contexts: context id of each slot
+    :param max_resets: bound on the rejection-sampling tries for one initial state
     :return: the environment to use (the same wrapper chain)
     """
     if isinstance(venv, ContextRestrictedVecEnv):
-        venv.partition, venv.slot_contexts = partition, np.asarray(slot_contexts, dtype=int)
+        venv.restrict(partition, slot_contexts, max_resets)
         return venv
     if isinstance(venv, VecEnvWrapper):
-        venv.venv = restrict_to_contexts(venv.venv, partition, slot_contexts)
+        venv.venv = restrict_to_contexts(venv.venv, partition, slot_contexts, max_resets)
         return venv
-    return ContextRestrictedVecEnv(venv, partition, slot_contexts)
+    return ContextRestrictedVecEnv(venv, partition, slot_contexts, max_resets)
 
 
 def unrestricted(venv: VecEnv) -> VecEnv:

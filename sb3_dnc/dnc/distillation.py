@@ -5,16 +5,16 @@ from __future__ import annotations
 import warnings
 from collections import deque
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import PyTorchObs
-from torch.distributions import Categorical, Normal
-from torch.distributions import Distribution as TorchDistribution
 
-from sb3_dnc.dnc.penalty import action_distribution, kl_per_state, mean_kl
+from sb3_dnc.dnc.observations import concat_observations, index_observations
+from sb3_dnc.dnc.penalty import action_distribution, concat_distributions, distribution_rows, kl_per_state
 
 DISTILLATION_LOSSES = ("kl", "nll")
 
@@ -24,25 +24,51 @@ def actor_parameters(policy: ActorCriticPolicy) -> list[th.nn.Parameter]:
     return [param for name, param in policy.named_parameters() if "value" not in name]
 
 
-def reset_actor(local: ActorCriticPolicy, central: ActorCriticPolicy) -> None:
-    """Set a local actor (mean network and log-std) to the central one; the local critic is kept."""
+def reset_actor(local: ActorCriticPolicy, central: ActorCriticPolicy, log_std: bool = True) -> None:
+    """
+    Set a local actor to the central one; the local critic is kept.
+
+    :param local: the local policy
+    :param central: the central policy
+    :param log_std: copy the log-std too (else the local keeps its own, as in the authors' code)
+    """
     with th.no_grad():
-        for target, source in zip(actor_parameters(local), actor_parameters(central), strict=True):
-            target.copy_(source)
+        for (name, target), source in zip(_named_actor_parameters(local), actor_parameters(central), strict=True):
+            if log_std or name != "log_std":
+                target.copy_(source)
 
 
-def concat_observations(parts: Sequence[PyTorchObs]) -> PyTorchObs:
-    """Concatenate batches of observations (tensors or dicts of tensors) along the batch axis."""
-    if isinstance(parts[0], dict):
-        return {key: th.cat([part[key] for part in parts]) for key in parts[0]}
-    return th.cat(list(parts))
+def _named_actor_parameters(policy: ActorCriticPolicy) -> list[tuple[str, th.nn.Parameter]]:
+    return [(name, param) for name, param in policy.named_parameters() if "value" not in name]
 
 
-def index_observations(observations: PyTorchObs, rows: th.Tensor) -> PyTorchObs:
-    """Rows of a batch of observations (tensors or dicts of tensors)."""
-    if isinstance(observations, dict):
-        return {key: value[rows] for key, value in observations.items()}
-    return observations[rows]
+@dataclass(frozen=True)
+class DistillationSchedule:
+    """
+    How the central policy is trained between the full distillations, and what a reset copies.
+
+    :param epochs_every_iteration: distillation epochs on the current iteration's states after every iteration
+        without a full distillation (0: none)
+    :param reset_log_std: whether a reset copies the central log-std into the local policies
+    """
+
+    epochs_every_iteration: int
+    reset_log_std: bool
+
+
+SCHEDULES: dict[str, DistillationSchedule] = {
+    # Algorithm 1 of the paper: distil every R iterations, then set pi_i = pi_c
+    "paper": DistillationSchedule(epochs_every_iteration=0, reset_log_std=True),
+    # the authors' code (dnc/algos/npo.py): one epoch every iteration, and the reset skips the log-std
+    "authors": DistillationSchedule(epochs_every_iteration=1, reset_log_std=False),
+}
+
+
+def get_schedule(name: str) -> DistillationSchedule:
+    """A distillation schedule by name, or a ValueError listing the valid names."""
+    if name not in SCHEDULES:
+        raise ValueError(f"Unknown distillation schedule {name!r}; expected one of {sorted(SCHEDULES)}")
+    return SCHEDULES[name]
 
 
 class Distiller:
@@ -91,39 +117,48 @@ class Distiller:
         """Record the latest batch of a context; batches older than ``history`` iterations are dropped."""
         self.samples.setdefault(context, deque(maxlen=self.history)).append((observations, actions))
 
-    def distill(self, locals_: Sequence[ActorCriticPolicy], weights: np.ndarray) -> dict[str, float]:
+    def distill(
+        self,
+        locals_: Sequence[ActorCriticPolicy],
+        weights: np.ndarray,
+        n_epochs: int | None = None,
+        n_recent: int | None = None,
+    ) -> dict[str, float]:
         """
         Minimise L_center over the recorded states; a non-finite minibatch loss is skipped, not applied.
 
         :param locals_: the local policies pi_i (targets)
         :param weights: context weights rho
+        :param n_epochs: passes over the states (default: the distiller's ``n_epochs``)
+        :param n_recent: use the states of the ``n_recent`` most recent iterations only (default: all recorded)
         :return: ``loss_before``, ``loss_after`` and, per context i, ``kl_to_central_i`` = E_{D_i} KL(pi_i || pi_c)
         """
-        observations, actions, context, sample_weight = self._dataset(len(locals_), weights)
+        observations, actions, context, sample_weight = self._dataset(len(locals_), weights, n_recent)
         with th.no_grad():  # the targets pi_i(.|s) are fixed during the distillation
-            targets = self._targets(locals_, observations, context)
+            targets = concat_distributions(
+                [action_distribution(local, index_observations(observations, context == i)) for i, local in enumerate(locals_)]
+            )
         data = (observations, actions, targets, sample_weight)
-        everything = th.arange(len(actions))
+        everything = slice(None)
         stats = {"loss_before": self._mean_loss(data, everything)}
         self.central.set_training_mode(True)
-        for _ in range(self.n_epochs):
+        for _ in range(self.n_epochs if n_epochs is None else n_epochs):
             for rows in th.randperm(len(actions)).split(self.batch_size):
                 self._step(data, rows)
         self.central.set_training_mode(False)
         stats["loss_after"] = self._mean_loss(data, everything)
         with th.no_grad():
-            for i, local in enumerate(locals_):
-                own = index_observations(observations, th.nonzero(context == i).flatten())
-                kl = mean_kl(action_distribution(local, own), action_distribution(self.central, own))
-                stats[f"kl_to_central_{i}"] = kl.item()
+            kl = kl_per_state(targets, self.central.get_distribution(observations).distribution)
+        for i in range(len(locals_)):
+            stats[f"kl_to_central_{i}"] = kl[context == i].mean().item()
         return stats
 
-    def _dataset(self, n_contexts: int, weights: np.ndarray):
-        """All recorded states, actions, context ids and per-sample weights rho_i / |D_i|, context by context."""
+    def _dataset(self, n_contexts: int, weights: np.ndarray, n_recent: int | None):
+        """The recorded states, actions, context ids and per-sample weights rho_i / |D_i|, context by context."""
         missing = [i for i in range(n_contexts) if i not in self.samples]
         if missing:
             raise RuntimeError(f"No states recorded for context(s) {missing}; collect a rollout before distilling")
-        per_context = [list(self.samples[i]) for i in range(n_contexts)]
+        per_context = [list(self.samples[i])[-(n_recent or self.history):] for i in range(n_contexts)]
         observations = concat_observations([obs for batches in per_context for obs, _ in batches])
         actions = th.cat([acts for batches in per_context for _, acts in batches])
         sizes = th.tensor([sum(len(acts) for _, acts in batches) for batches in per_context])
@@ -133,30 +168,19 @@ class Distiller:
             actions = actions.long().flatten()
         return observations, actions, context, sample_weight
 
-    @staticmethod
-    def _targets(locals_, observations: PyTorchObs, context: th.Tensor) -> TorchDistribution:
-        """pi_i(.|s) of every recorded state s of context i, as one distribution over all rows."""
-        parts = [
-            local.get_distribution(index_observations(observations, th.nonzero(context == i).flatten())).distribution
-            for i, local in enumerate(locals_)
-        ]
-        if isinstance(parts[0], Normal):
-            return Normal(th.cat([p.loc for p in parts]), th.cat([p.scale for p in parts]), validate_args=False)
-        return Categorical(logits=th.cat([p.logits for p in parts]), validate_args=False)
-
-    def _weighted_loss(self, data, rows: th.Tensor) -> th.Tensor:
+    def _weighted_loss(self, data, rows: th.Tensor | slice) -> th.Tensor:
         """The rho-weighted distillation loss of a minibatch (one forward of the central policy)."""
         observations, actions, targets, sample_weight = data
         central = self.central.get_distribution(index_observations(observations, rows)).distribution
         if self.loss == "kl":
-            losses = kl_per_state(_rows(targets, rows), central)
+            losses = kl_per_state(distribution_rows(targets, rows), central)
         else:
             log_prob = central.log_prob(actions[rows])
             losses = -(log_prob.sum(-1) if log_prob.dim() > 1 else log_prob)
         weight = sample_weight[rows]
         return (losses * weight).sum() / weight.sum()
 
-    def _mean_loss(self, data, rows: th.Tensor) -> float:
+    def _mean_loss(self, data, rows: th.Tensor | slice) -> float:
         with th.no_grad():
             return self._weighted_loss(data, rows).item()
 
@@ -169,9 +193,3 @@ class Distiller:
         loss.backward()
         self.optimizer.step()
 
-
-def _rows(distribution: TorchDistribution, rows: th.Tensor) -> TorchDistribution:
-    """The rows of a batch of Normal or Categorical distributions."""
-    if isinstance(distribution, Normal):
-        return Normal(distribution.loc[rows], distribution.scale[rows], validate_args=False)
-    return Categorical(logits=distribution.logits[rows], validate_args=False)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Callable
 from functools import partial
 from typing import Any, ClassVar, TypeVar
@@ -16,33 +15,26 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, PyTorchObs, Schedule
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, PyTorchObs, RolloutBufferSamples, Schedule
 from stable_baselines3.common.utils import obs_as_tensor, safe_mean
 from stable_baselines3.common.vec_env import VecEnv
 from torch import nn
 
 from sb3_dnc.dnc.context_logger import ContextLogger
-from sb3_dnc.dnc.contexts import (
-    ContextPartition,
-    FeatureSpec,
-    FunctionPartition,
-    GridPartition,
-    KMeansPartition,
-    restrict_to_contexts,
-    sample_initial_observations,
-    unrestricted,
-)
-from sb3_dnc.dnc.distillation import Distiller, reset_actor
+from sb3_dnc.dnc.contexts import ContextPartition, FeatureSpec, PartitionSpec, build_partition, restrict_to_contexts
+from sb3_dnc.dnc.distillation import Distiller, get_schedule, reset_actor
 from sb3_dnc.dnc.ensemble import LocalEnsemble
-from sb3_dnc.dnc.penalized_trpo import PenalizedTRPO, PenaltyCallback
-from sb3_dnc.dnc.penalty import CentralKLPenalty, PairwiseKLPenalty, pairwise_kl_matrix
+from sb3_dnc.dnc.local_learner import LocalLearner
+from sb3_dnc.dnc.observations import index_observations
+from sb3_dnc.dnc.penalized_trpo import PenalizedTRPO
+from sb3_dnc.dnc.penalty import Iteration, pairwise_kl_matrix
+from sb3_dnc.dnc.shipped import shipped_timesteps, task_id
 from sb3_dnc.dnc.stacked import RolloutOutputs, StackedPolicies, forward_each
-from sb3_dnc.dnc.variants import get_variant
+from sb3_dnc.dnc.variants import Variant, get_variant
 
 SelfDnC = TypeVar("SelfDnC", bound="DnC")
 
 PAPER_NET_ARCH = [150, 100, 50]  # Appendix A: mean network with hidden layers 150, 100, 50
-PartitionSpec = None | str | ContextPartition | Callable[[Any], np.ndarray]
 
 
 class DnC(OnPolicyAlgorithm):
@@ -57,7 +49,8 @@ class DnC(OnPolicyAlgorithm):
     and the local actors are reset to it. ``predict`` acts with the central policy, which needs no context.
 
     ``DnC("Picking-v0")`` (an env id, or an Env, as the only positional argument) is the same as
-    ``DnC("MlpPolicy", "Picking-v0")``.
+    ``DnC("MlpPolicy", "Picking-v0")``, and ``learn()`` without a budget trains a project task for its shipped
+    budget (``n_timesteps`` of ``sb3_dnc/hyperparams/dnc.yml``).
 
     :param policy: the policy model (MlpPolicy, MultiInputPolicy, CnnPolicy), or the env when given alone
     :param env: the environment: an id or an Env with a spec (DnC makes ``n_contexts * n_envs_per_context``
@@ -66,7 +59,11 @@ class DnC(OnPolicyAlgorithm):
     :param n_contexts: number of contexts (local policies)
     :param penalty: the penalty coefficient alpha (>= 0)
     :param distillation_period: R, iterations between distillations (and resets) of the local policies
-    :param variant: "dnc", "centralized", "distral", "unconstrained" or "no_distillation" (paper, Section 5)
+    :param variant: "dnc", "centralized", "distral", "unconstrained" or "no_distillation" (paper, Section 5);
+        None: the class's ``default_variant``
+    :param distillation_schedule: "paper" (Algorithm 1: the central policy is trained every R iterations only,
+        and the reset copies it whole) or "authors" (the authors' code: also one distillation epoch on the
+        current iteration's states after every other iteration, and the reset keeps each local log-std)
     :param partition: None for k-means on ``context_features``; "grid" for the manual 2 x 2 grid the env declares
         (``context_grid``); a :class:`ContextPartition`; or a callable from observations to context ids
     :param context_features: what k-means clusters on: "auto" (the env's declared ``context_features`` if it has
@@ -74,15 +71,18 @@ class DnC(OnPolicyAlgorithm):
         or a callable on observations
     :param n_partition_samples: initial states sampled to fit the partition and estimate rho
     :param n_envs_per_context: slots per context when DnC makes the VecEnv
-    :param max_context_resets: bound on rejection-sampling resets for one initial state in a context
+    :param max_context_resets: bound on rejection-sampling resets for one initial state in a context; past it
+        a ``RuntimeError`` names the context
     :param learning_rate: learning rate of the local critics (Adam), can be a schedule
     :param n_steps: steps per slot per iteration (a context's batch is ``n_steps * n_envs_per_context``)
     :param batch_size: minibatch size of the critic updates
     :param gamma: discount factor
     :param gae_lambda: GAE lambda
-    :param target_kl: the TRPO step size D_KL of every local policy, on its own states
+    :param target_kl: the TRPO step size of every local policy, the paper's D_KL: the KL of the full action
+        distribution (summed over the action dimensions), averaged over the context's states. sb3-contrib's
+        ``TRPO`` takes ``target_kl = D_KL / |A|`` for the same step
     :param cg_max_steps: conjugate-gradient iterations
-    :param cg_damping: damping of the Fisher-vector products
+    :param cg_damping: damping of the Fisher-vector products, in sb3-contrib's per-action-dimension scale
     :param line_search_shrinking_factor: backtracking factor of the line search
     :param line_search_max_iter: line-search iterations
     :param n_critic_updates: critic epochs per iteration
@@ -90,8 +90,8 @@ class DnC(OnPolicyAlgorithm):
     :param sub_sampling_factor: sub-sample each context's batch in the TRPO step
     :param distillation_lr: Adam learning rate of the distillation
     :param distillation_batch_size: minibatch size of the distillation
-    :param distillation_epochs: epochs over the recorded states per distillation
-    :param distillation_history: how many recent iterations of states per context the distillation uses
+    :param distillation_epochs: epochs over the recorded states per (full) distillation
+    :param distillation_history: how many recent iterations of states per context the full distillation uses
     :param distillation_loss: "kl" (analytic KL(pi_i || pi_c)) or "nll" (negative log-likelihood of actions)
     :param stats_window_size: episodes averaged in the rollout statistics
     :param tensorboard_log: TensorBoard log folder (None: no TensorBoard)
@@ -107,6 +107,10 @@ class DnC(OnPolicyAlgorithm):
         "CnnPolicy": CnnPolicy,
         "MultiInputPolicy": MultiInputPolicy,
     }
+    #: the variant this class trains when ``variant`` is not given (each method of sb3_dnc.methods declares its own)
+    default_variant: ClassVar[str] = "dnc"
+    #: the learner of each context
+    learner_class: ClassVar[type[LocalLearner]] = PenalizedTRPO
     policy: ActorCriticPolicy
 
     def __init__(
@@ -116,7 +120,8 @@ class DnC(OnPolicyAlgorithm):
         n_contexts: int = 4,
         penalty: float = 0.1,
         distillation_period: int = 100,
-        variant: str = "dnc",
+        variant: str | None = None,
+        distillation_schedule: str = "paper",
         partition: PartitionSpec = None,
         context_features: FeatureSpec | str = "auto",
         n_partition_samples: int = 10_000,
@@ -148,8 +153,10 @@ class DnC(OnPolicyAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
-        _check_hyperparameters(n_contexts, penalty, distillation_period, n_envs_per_context, n_partition_samples)
+        variant = self.default_variant if variant is None else variant
         get_variant(variant)
+        get_schedule(distillation_schedule)
+        _check_hyperparameters(n_contexts, penalty, distillation_period, n_envs_per_context, n_partition_samples)
         if env is None and not _is_policy(policy, self.policy_aliases):
             policy, env = None, policy  # DnC(env): the policy follows the observation space
         env = _make_context_env(env, n_contexts * n_envs_per_context, seed) if env is not None else None
@@ -176,11 +183,13 @@ class DnC(OnPolicyAlgorithm):
             device=device,
             seed=seed,
             _init_setup_model=False,
+            supported_action_spaces=(spaces.Box, spaces.Discrete),
         )
         self.n_contexts = n_contexts
         self.penalty = penalty
         self.distillation_period = distillation_period
         self.variant = variant
+        self.distillation_schedule = distillation_schedule
         self.partition_spec = partition
         self.context_features = context_features
         self.n_partition_samples = n_partition_samples
@@ -207,15 +216,22 @@ class DnC(OnPolicyAlgorithm):
                 self._check_slots(self.env)
             self._setup_model()
 
+    @property
+    def variant_settings(self) -> Variant:
+        """The settings of the variant this model trains (penalty, distillation, reset)."""
+        return get_variant(self.variant)
+
     # ------------------------------------------------------------------ set-up
 
     def _setup_model(self) -> None:
         self._setup_lr_schedule()
         self.set_random_seed(self.seed)
-        self._check_spaces()
+        if not isinstance(self.observation_space, spaces.Box | spaces.Dict):
+            raise ValueError(f"DnC supports Box and Dict observation spaces, got {self.observation_space}")
         if self.env is not None:
             if self.partition is None:
-                self.partition = self._fit_partition(self.env)
+                self.partition = build_partition(self.partition_spec, self.env, self.n_contexts, self.context_features,
+                                                 self.n_partition_samples, self.seed)
             if self.env.num_envs % self.n_contexts == 0:  # else (a loaded model given an env to predict): no learning
                 self._restrict(self.env)
         elif self.partition is None:
@@ -238,12 +254,6 @@ class DnC(OnPolicyAlgorithm):
         )
         self.rollout_buffer = None  # type: ignore[assignment]  # each learner holds its context's buffer
 
-    def _check_spaces(self) -> None:
-        if not isinstance(self.observation_space, spaces.Box | spaces.Dict):
-            raise ValueError(f"DnC supports Box and Dict observation spaces, got {self.observation_space}")
-        if not isinstance(self.action_space, spaces.Box | spaces.Discrete):
-            raise ValueError(f"DnC supports Box and Discrete action spaces, got {self.action_space}")
-
     def _check_slots(self, env: VecEnv) -> None:
         if env.num_envs % self.n_contexts != 0:
             raise ValueError(
@@ -255,50 +265,15 @@ class DnC(OnPolicyAlgorithm):
         """Tie the env's slots to the contexts, in consecutive blocks of ``n_envs_per_context``."""
         self._check_slots(env)
         self.n_envs_per_context = env.num_envs // self.n_contexts
-        self.env = restrict_to_contexts(env, self.partition, self._slot_contexts(env.num_envs))
+        slot_contexts = np.arange(env.num_envs) // self.n_envs_per_context
+        self.env = restrict_to_contexts(env, self.partition, slot_contexts, self.max_context_resets)
 
-    def _slot_contexts(self, num_envs: int) -> np.ndarray:
-        return np.arange(num_envs) // (num_envs // self.n_contexts)
-
-    def _fit_partition(self, env: VecEnv) -> ContextPartition:
-        """Build the partition from ``partition_spec`` and fit it (and rho) on sampled initial states."""
-        raw_env = unrestricted(env)
-        spec = self.partition_spec
-        if spec is None:
-            partition = KMeansPartition(self.observation_space, self.n_contexts, self._features(raw_env), self.seed)
-        elif isinstance(spec, str):
-            if spec != "grid":
-                raise ValueError(f"Unknown partition {spec!r}; expected None, 'grid', a ContextPartition or a callable")
-            partition = GridPartition(self.observation_space, self._declared(raw_env, "context_grid"))
-        elif isinstance(spec, ContextPartition):
-            partition = spec
-        elif callable(spec):
-            partition = FunctionPartition(self.observation_space, self.n_contexts, spec)
-        else:
-            raise ValueError(f"partition must be None, 'grid', a ContextPartition or a callable, got {spec!r}")
-        if partition.n_contexts != self.n_contexts:
-            raise ValueError(f"The partition has {partition.n_contexts} contexts but n_contexts={self.n_contexts}")
-        return partition.fit(sample_initial_observations(raw_env, self.n_partition_samples, self.seed))
-
-    def _features(self, raw_env: VecEnv) -> FeatureSpec:
-        if isinstance(self.context_features, str) and self.context_features == "auto":
-            return self._declared(raw_env, "context_features", required=False)
-        return self.context_features
-
-    @staticmethod
-    def _declared(raw_env: VecEnv, name: str, required: bool = True) -> Any:
-        """An attribute the task declares on its unwrapped env (``context_features``, ``context_grid``)."""
-        try:
-            return raw_env.get_attr(name, indices=[0])[0]
-        except AttributeError:
-            if required:
-                raise ValueError(f"partition='grid' needs the env to declare `{name}`, which it does not") from None
-            return None
-
-    def _make_learner(self) -> PenalizedTRPO:
-        learner = PenalizedTRPO(
+    def _make_learner(self) -> LocalLearner:
+        return self.learner_class.for_context(
             self.policy_class,
-            env=None,
+            self.observation_space,
+            self.action_space,
+            self.n_envs_per_context,
             learning_rate=self.learning_rate,
             n_steps=self.n_steps,
             batch_size=self.batch_size,
@@ -315,14 +290,7 @@ class DnC(OnPolicyAlgorithm):
             stats_window_size=self._stats_window_size,
             policy_kwargs=self.policy_kwargs,
             device=self.device,
-            _init_setup_model=False,
         )
-        learner.observation_space, learner.action_space = self.observation_space, self.action_space
-        learner.n_envs = self.n_envs_per_context
-        learner._setup_model()
-        learner.ep_info_buffer = deque(maxlen=self._stats_window_size)
-        learner.ep_success_buffer = deque(maxlen=self._stats_window_size)
-        return learner
 
     def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
         super().set_env(env, force_reset)
@@ -336,8 +304,7 @@ class DnC(OnPolicyAlgorithm):
         for i, learner in enumerate(self.learners):
             learner.set_logger(ContextLogger(self.logger, f"context_{i}"))
             if reset_num_timesteps:
-                learner.ep_info_buffer.clear()
-                learner.ep_success_buffer.clear()
+                learner.clear_episodes()
         return result
 
     # ---------------------------------------------------------------- rollouts
@@ -371,12 +338,11 @@ class DnC(OnPolicyAlgorithm):
                 return False
             self._update_info_buffer(infos, dones)
             for context, (learner, s) in enumerate(zip(self.learners, slices)):
-                learner._update_info_buffer(infos[s], dones[s])
-                context_rewards = self._bootstrap_truncated(learner, rewards[s], dones[s], infos[s])
+                learner.record_episodes(infos[s], dones[s])
                 learner.rollout_buffer.add(
-                    _slice(self._last_obs, s),
+                    index_observations(self._last_obs, s),
                     actions[s],
-                    context_rewards,
+                    self._bootstrap_truncated(learner, rewards[s], dones[s], infos[s]),
                     self._last_episode_starts[s],
                     values[context],
                     log_probs[context],
@@ -384,7 +350,7 @@ class DnC(OnPolicyAlgorithm):
             self._last_obs, self._last_episode_starts = new_obs, dones
         with th.no_grad():
             for learner, s in zip(self.learners, slices):
-                last_values = learner.policy.predict_values(obs_as_tensor(_slice(new_obs, s), self.device))
+                last_values = learner.policy.predict_values(obs_as_tensor(index_observations(new_obs, s), self.device))
                 learner.rollout_buffer.compute_returns_and_advantage(last_values=last_values, dones=dones[s])
         callback.update_locals(locals())
         callback.on_rollout_end()
@@ -397,7 +363,7 @@ class DnC(OnPolicyAlgorithm):
         if stacked is not None:
             return stacked
         slices = self._context_slices()
-        return lambda obs: forward_each(policies, [_slice(obs, s) for s in slices])
+        return lambda obs: forward_each(policies, [index_observations(obs, s) for s in slices])
 
     def _env_actions(self, actions: np.ndarray) -> np.ndarray:
         if not isinstance(self.action_space, spaces.Box):
@@ -406,7 +372,7 @@ class DnC(OnPolicyAlgorithm):
             return self.policy.unscale_action(actions)
         return np.clip(actions, self.action_space.low, self.action_space.high)
 
-    def _bootstrap_truncated(self, learner: PenalizedTRPO, rewards: np.ndarray, dones: np.ndarray, infos) -> np.ndarray:
+    def _bootstrap_truncated(self, learner: LocalLearner, rewards: np.ndarray, dones: np.ndarray, infos) -> np.ndarray:
         """Add gamma * V(terminal state) to the reward of episodes cut by a time limit (as SB3 does)."""
         rewards = rewards.copy()
         for idx in np.flatnonzero(dones):
@@ -420,51 +386,54 @@ class DnC(OnPolicyAlgorithm):
     # ------------------------------------------------------------------ update
 
     def train(self) -> None:
-        """Update the local policies one after another, then distil (and reset) when due."""
-        batches = [next(learner.rollout_buffer.get(batch_size=None)) for learner in self.learners]
-        states = [batch.observations for batch in batches]
-        for i, learner in enumerate(self.learners):
-            learner._current_progress_remaining = self._current_progress_remaining
-            learner.penalty_fn = self._penalty_callback(i, states)
-            learner.train()
-            learner.penalty_fn = None
+        """Update the local policies one after another, then train the central policy as the schedule says."""
+        variant = self.variant_settings
+        rollouts = [next(learner.rollout_buffer.get(batch_size=None)) for learner in self.learners]
+        states = [rollout.observations for rollout in rollouts]
+        iteration = Iteration(self.local_policies, self.policy, states, self.partition.weights)
+        for i, (learner, rollout) in enumerate(zip(self.learners, rollouts)):
+            # built now: the penalty's targets include the local policies already updated in this iteration
+            penalty = variant.penalty_for(i, iteration, self.penalty)
+            learner.train(rollout, penalty=penalty, progress_remaining=self._current_progress_remaining)
         self._n_updates += 1
         self._record_divergences(states)
-        schedule = get_variant(self.variant).distillation
-        if schedule != "never":
-            for i, batch in enumerate(batches):
-                self.distiller.add(i, batch.observations, batch.actions)
-        if schedule == "every_iteration" or (schedule == "periodic" and self._n_updates % self.distillation_period == 0):
-            self.distill()
+        if variant.distils:
+            self._train_central(variant, rollouts)
 
-    def _penalty_callback(self, context: int, states: list[PyTorchObs]) -> PenaltyCallback | None:
-        kind = get_variant(self.variant).penalty
-        if kind == "none" or self.penalty == 0:
-            return None
-        if kind == "pairwise":
-            return PairwiseKLPenalty(context, self.local_policies, states, self.partition.weights, self.penalty)
-        return CentralKLPenalty(context, self.policy, states[context], self.partition.weights[context], self.penalty)
+    def _train_central(self, variant: Variant, rollouts: list[RolloutBufferSamples]) -> None:
+        for i, rollout in enumerate(rollouts):
+            self.distiller.add(i, rollout.observations, rollout.actions)
+        epochs_every_iteration = get_schedule(self.distillation_schedule).epochs_every_iteration
+        if variant.distils_at(self._n_updates, self.distillation_period):
+            self.distill()
+        elif epochs_every_iteration > 0:
+            self._record_distillation(self.distiller.distill(list(self.local_policies), self.partition.weights,
+                                                             n_epochs=epochs_every_iteration, n_recent=1))
 
     def distill(self) -> dict[str, float]:
         """
-        Distil the local policies into the central one on the recorded states; reset the local actors to
-        it if the variant does so.
+        Distil the local policies into the central one on the recorded states (``distillation_epochs``), then
+        reset the local actors to it if the variant does so.
 
         :return: the distillation statistics (also logged)
         """
         stats = self.distiller.distill(list(self.local_policies), self.partition.weights)
         self.n_distillations += 1
-        if get_variant(self.variant).reset_locals:
+        if self.variant_settings.reset_locals:
+            log_std = get_schedule(self.distillation_schedule).reset_log_std
             for local in self.local_policies:
-                reset_actor(local, self.policy)
+                reset_actor(local, self.policy, log_std=log_std)
+        self._record_distillation(stats)
+        self.logger.record("distillation/count", self.n_distillations)
+        return stats
+
+    def _record_distillation(self, stats: dict[str, float]) -> None:
         kl_to_central = [stats[f"kl_to_central_{i}"] for i in range(self.n_contexts)]
         self.logger.record("distillation/loss_before", stats["loss_before"])
         self.logger.record("distillation/loss_after", stats["loss_after"])
         self.logger.record("distillation/kl_to_central_mean", float(np.mean(kl_to_central)))
-        self.logger.record("distillation/count", self.n_distillations)
         for i, kl in enumerate(kl_to_central):
             self.logger.record(f"context_{i}/kl_to_central", kl)
-        return stats
 
     def _record_divergences(self, states: list[PyTorchObs]) -> None:
         if self.n_contexts < 2:
@@ -486,13 +455,29 @@ class DnC(OnPolicyAlgorithm):
 
     def learn(
         self: SelfDnC,
-        total_timesteps: int,
+        total_timesteps: int | None = None,
         callback: MaybeCallback = None,
         log_interval: int = 1,
         tb_log_name: str = "DnC",
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfDnC:
+        """
+        Train, as SB3's ``learn``.
+
+        :param total_timesteps: environment steps to train for; None: the task's shipped budget (``n_timesteps``
+            of its entry in ``sb3_dnc/hyperparams/<method>.yml``), for the project's tasks only
+        :param callback: callback(s) called at every step
+        :param log_interval: iterations between logs
+        :param tb_log_name: name of the TensorBoard run
+        :param reset_num_timesteps: start the timestep count (and the episode statistics) anew
+        :param progress_bar: show a progress bar
+        :return: the trained model
+        """
+        if total_timesteps is None:
+            if self.env is None:
+                raise ValueError("learn() needs an environment: DnC.load(path, env=...) or set_env(env) first")
+            total_timesteps = shipped_timesteps(self.variant_settings.method, task_id(self.env))
         return super().learn(
             total_timesteps=total_timesteps,
             callback=callback,
@@ -544,9 +529,3 @@ def _make_context_env(env: GymEnv | str, n_envs: int, seed: int | None) -> GymEn
     if isinstance(env, gym.Env) and env.spec is not None:
         return make_vec_env(partial(gym.make, env.spec), n_envs=n_envs, seed=seed)
     return env
-
-
-def _slice(observations: Any, s: slice) -> Any:
-    if isinstance(observations, dict):
-        return {key: value[s] for key, value in observations.items()}
-    return observations[s]

@@ -9,6 +9,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_dnc.dnc.contexts import ContextPartition
+from sb3_dnc.dnc.observations import index_observations, n_observations
 
 
 class LocalEnsemble:
@@ -45,21 +46,21 @@ class LocalEnsemble:
         :return: actions and the contexts (the next ``state``)
         """
         _, vectorized = self.policies[0].obs_to_tensor(observation)
-        if not vectorized:
-            batched = {k: v[None] for k, v in observation.items()} if isinstance(observation, dict) else observation[None]
-            actions, state = self.predict(batched, state, episode_start, deterministic)
+        if not vectorized:  # a single observation: as a batch of one
+            actions, state = self.predict(index_observations(observation, None), state, episode_start, deterministic)
             return actions[0], state
-        n = len(next(iter(observation.values())) if isinstance(observation, dict) else observation)
+        n = n_observations(observation)
         contexts = np.full(n, -1) if state is None else np.array(state, dtype=int)
         starting = np.ones(n, dtype=bool) if episode_start is None else np.asarray(episode_start, dtype=bool)
         starting |= contexts < 0
         if starting.any():
             raw = self._raw(observation)
-            contexts[starting] = self.partition(_rows(raw, starting))
+            contexts[starting] = self.partition(index_observations(raw, starting))
         actions = None
         for context in np.unique(contexts):
             rows = contexts == context
-            context_actions, _ = self.policies[context].predict(_rows(observation, rows), deterministic=deterministic)
+            context_actions, _ = self.policies[context].predict(index_observations(observation, rows),
+                                                                deterministic=deterministic)
             if actions is None:
                 actions = np.zeros((n, *context_actions.shape[1:]), dtype=context_actions.dtype)
             actions[rows] = context_actions
@@ -70,8 +71,3 @@ class LocalEnsemble:
             return observation
         return self.vec_normalize.unnormalize_obs(observation)
 
-
-def _rows(observation, rows: np.ndarray):
-    if isinstance(observation, dict):
-        return {key: value[rows] for key, value in observation.items()}
-    return observation[rows]

@@ -4,22 +4,40 @@ from __future__ import annotations
 
 import copy
 import warnings
-from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
+from typing import Any
 
 import torch as th
 from gymnasium import spaces
 from sb3_contrib import TRPO
 from sb3_contrib.common.utils import conjugate_gradient_solver
-from stable_baselines3.common.distributions import Distribution, kl_divergence
-from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.buffers import DictRolloutBuffer, RolloutBuffer
+from stable_baselines3.common.distributions import Distribution
+from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.type_aliases import PyTorchObs, RolloutBufferSamples
 from stable_baselines3.common.utils import explained_variance
 from torch.nn import functional as F
 from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
-PenaltyCallback = Callable[[ActorCriticPolicy], th.Tensor]
+from sb3_dnc.dnc.local_learner import LocalLearner, PenaltyCallback
+from sb3_dnc.dnc.observations import index_observations
+from sb3_dnc.dnc.penalty import mean_kl
+
+SUPPORTED_ACTION_SPACES = (spaces.Box, spaces.Discrete)
+SUPPORTED_BUFFERS = (None, RolloutBuffer, DictRolloutBuffer)
+
+
+def averaged_action_dims(action_space: spaces.Space) -> int:
+    """
+    The number of action dimensions sb3-contrib's TRPO averages its KL over: those of a diagonal Gaussian
+    (Box) or of independent Bernoullis (MultiBinary); a categorical's KL (Discrete, MultiDiscrete) is already
+    that of the whole distribution.
+
+    :param action_space: the action space
+    :return: |A| for Box and MultiBinary, 1 otherwise
+    """
+    return get_action_dim(action_space) if isinstance(action_space, spaces.Box | spaces.MultiBinary) else 1
 
 
 @dataclass
@@ -40,63 +58,71 @@ class Objective:
     value: th.Tensor  # surrogate - penalty
     surrogate: th.Tensor
     penalty: th.Tensor
-    kl: th.Tensor  # trust-region KL(pi || pi_old) on the learner's own states
+    kl: th.Tensor  # trust-region D_KL(pi || pi_old) on the learner's own states, summed over action dimensions
 
     def is_finite(self) -> bool:
         return bool(th.isfinite(self.value) and th.isfinite(self.kl))
 
 
-class PenalizedTRPO(TRPO):
+class PenalizedTRPO(LocalLearner, TRPO):
     """
-    TRPO whose objective is the surrogate minus a penalty callback (paper, Eq. 5).
+    TRPO whose objective is the surrogate minus a penalty callback (paper, Eq. 5), as a DnC local learner.
 
     :meth:`objective` is the one place the objective is formed; the conjugate-gradient direction and the
     line search both use it, and the line search accepts a step only if the *penalized* objective improves and
     the trust-region KL stays below ``target_kl``. A non-finite objective, penalty or step is rejected with a
-    warning and the parameters stay as they were. All constructor arguments are those of
-    :class:`sb3_contrib.TRPO`, plus:
+    warning and the parameters stay as they were.
 
-    :param penalty_fn: callable ``policy -> penalty`` (differentiable) or None for plain TRPO; DnC sets it
-        before every update
+    ``target_kl`` is the paper's step size D_KL: the KL of the full action distribution (summed over the action
+    dimensions), averaged over the states. sb3-contrib's ``TRPO`` averages over the action dimensions too, so
+    without a penalty this learner takes exactly the step of ``TRPO(target_kl=target_kl / |A|)`` with the same
+    ``cg_damping`` (the conjugate gradient runs in sb3-contrib's per-dimension scale, where the damping means
+    what it means there).
+
+    All constructor arguments are those of :class:`sb3_contrib.TRPO`. Not carried over: gSDE (``use_sde``),
+    rollout buffer classes other than SB3's ``RolloutBuffer`` and ``DictRolloutBuffer``, and action spaces
+    other than ``Box`` and ``Discrete`` (``MultiDiscrete``, ``MultiBinary``); each raises a ``ValueError``.
     """
 
-    def __init__(self, *args, penalty_fn: PenaltyCallback | None = None, **kwargs) -> None:
-        self.penalty_fn = penalty_fn
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        _check_unsupported(kwargs)
         super().__init__(*args, **kwargs)
 
-    def objective(self, batch: ActorBatch) -> Objective:
+    def _setup_model(self) -> None:
+        if not isinstance(self.action_space, SUPPORTED_ACTION_SPACES):
+            raise ValueError(
+                f"PenalizedTRPO supports Box and Discrete action spaces, got {self.action_space} "
+                "(sb3-contrib's TRPO also takes MultiDiscrete and MultiBinary; the penalized learner does not)"
+            )
+        super()._setup_model()
+
+    def objective(self, batch: ActorBatch, penalty: PenaltyCallback | None = None) -> Objective:
         """
         The penalized surrogate ``E_{D_i}[A * pi/pi_old] - penalty(pi)``, with the trust-region KL.
 
         :param batch: the update's rollout data
+        :param penalty: the penalty callback (None: none)
         :return: objective value and parts
         """
         distribution = copy.copy(self.policy.get_distribution(batch.observations))
         ratio = th.exp(distribution.log_prob(batch.actions) - batch.old_log_prob)
         surrogate = (batch.advantages * ratio).mean()
-        # sb3-contrib's trust-region measure (KL averaged over states and action dimensions), so target_kl
-        # means the same for the local learners as for the TRPO baseline
-        kl = kl_divergence(distribution, batch.old_distribution).mean()
-        penalty = self.penalty_fn(self.policy) if self.penalty_fn is not None else th.zeros_like(surrogate)
-        return Objective(surrogate - penalty, surrogate, penalty, kl)
+        kl = mean_kl(distribution, batch.old_distribution)  # the paper's D_KL: summed over action dimensions
+        value = penalty(self.policy) if penalty is not None else th.zeros_like(surrogate)
+        return Objective(surrogate - value, surrogate, value, kl)
 
-    def train(self) -> None:
+    def _update(self, rollout: RolloutBufferSamples, penalty: PenaltyCallback | None) -> None:
         """One TRPO update of the actor with the penalized objective, then the critic updates."""
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
-        rollout = next(self.rollout_buffer.get(batch_size=None))
-        objective, accepted = self._update_actor(self._actor_batch(rollout))
+        objective, accepted = self._update_actor(self._actor_batch(rollout), penalty)
         value_loss = self._update_critic()
         self._n_updates += 1
         self._record(objective, accepted, value_loss)
 
     def _actor_batch(self, rollout: RolloutBufferSamples) -> ActorBatch:
         step = self.sub_sampling_factor
-        observations = rollout.observations
-        if isinstance(observations, dict):
-            observations = {key: value[::step] for key, value in observations.items()}
-        else:
-            observations = observations[::step]
+        observations = index_observations(rollout.observations, slice(None, None, step))
         actions = rollout.actions[::step]
         if isinstance(self.action_space, spaces.Discrete):
             actions = actions.long().flatten()
@@ -107,18 +133,20 @@ class PenalizedTRPO(TRPO):
             old_distribution = copy.copy(self.policy.get_distribution(observations))
         return ActorBatch(observations, actions, advantages, rollout.old_log_prob[::step], old_distribution)
 
-    def _update_actor(self, batch: ActorBatch) -> tuple[Objective, bool]:
+    def _update_actor(self, batch: ActorBatch, penalty: PenaltyCallback | None) -> tuple[Objective, bool]:
         """Natural-gradient direction of the penalized objective, then a backtracking line search on it."""
-        start = self.objective(batch)
+        start = self.objective(batch, penalty)
         if not start.is_finite():
             self._warn_nonfinite("objective or penalty")
             return start, False
         self.policy.optimizer.zero_grad()
-        params, objective_grad, kl_grad, _ = self._compute_actor_grad(start.kl, start.value)
+        # sb3-contrib's scale: the KL averaged over action dimensions too, and the step size with it
+        dims = averaged_action_dims(self.action_space)
+        params, objective_grad, kl_grad, _ = self._compute_actor_grad(start.kl / dims, start.value)
         fisher_product = partial(self.hessian_vector_product, params, kl_grad)
         direction = conjugate_gradient_solver(fisher_product, objective_grad, max_iter=self.cg_max_steps)
         curvature = th.dot(direction, fisher_product(direction, retain_graph=False))
-        max_step = th.sqrt(2 * self.target_kl / curvature)
+        max_step = th.sqrt(2 * (self.target_kl / dims) / curvature)
         if not (th.isfinite(max_step) and th.isfinite(direction).all()):
             self._warn_nonfinite("search direction")
             return start, False
@@ -128,7 +156,7 @@ class PenalizedTRPO(TRPO):
             coefficient = 1.0
             for _ in range(self.line_search_max_iter):
                 vector_to_parameters(original + coefficient * max_step * direction, params)
-                candidate = self.objective(batch)
+                candidate = self.objective(batch, penalty)
                 if candidate.is_finite() and candidate.kl < self.target_kl and candidate.value > start.value:
                     return candidate, True
                 coefficient *= self.line_search_shrinking_factor
@@ -170,3 +198,13 @@ class PenalizedTRPO(TRPO):
         if hasattr(self.policy, "log_std"):
             self.logger.record("train/std", th.exp(self.policy.log_std).mean().item())
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+
+
+def _check_unsupported(kwargs: dict[str, Any]) -> None:
+    """Refuse the sb3-contrib TRPO options the penalized learner does not carry over."""
+    if kwargs.get("use_sde", False):
+        raise ValueError("PenalizedTRPO does not support gSDE (use_sde=True): its penalties and DnC's batched "
+                         "rollouts assume state-independent Gaussian noise; expected use_sde=False")
+    if kwargs.get("rollout_buffer_class") not in SUPPORTED_BUFFERS:
+        raise ValueError(f"PenalizedTRPO supports SB3's RolloutBuffer and DictRolloutBuffer (chosen by default), "
+                         f"got rollout_buffer_class={kwargs['rollout_buffer_class']!r}")

@@ -9,13 +9,17 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import torch as th
-from stable_baselines3.common.distributions import Distribution, kl_divergence, sum_independent_dims
+from stable_baselines3.common.distributions import Distribution, sum_independent_dims
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import PyTorchObs
+from torch.distributions import Categorical, Normal
 from torch.distributions import Distribution as TorchDistribution
+
+from sb3_dnc.dnc.observations import concat_observations, n_observations
 
 
 def action_distribution(policy: ActorCriticPolicy, observations: PyTorchObs) -> Distribution:
@@ -36,16 +40,57 @@ def kl_per_state(p: Distribution | TorchDistribution, q: Distribution | TorchDis
     """
     KL(p(.|s) || q(.|s)) of each state of a batch, analytic, shape (n,); SB3 or torch distributions.
 
-    SB3's ``kl_divergence`` returns a diagonal Gaussian's KL per action dimension; the KL of the
-    distribution is their sum.
+    torch's ``kl_divergence`` of a diagonal Gaussian is per action dimension; the KL of the distribution is
+    their sum.
     """
-    kl = th.distributions.kl_divergence(p, q) if isinstance(p, TorchDistribution) else kl_divergence(p, q)
+    kl = th.distributions.kl_divergence(_torch_distribution(p), _torch_distribution(q))
     return sum_independent_dims(kl) if kl.dim() > 1 else kl
+
+
+def _torch_distribution(distribution: Distribution | TorchDistribution) -> TorchDistribution:
+    return distribution.distribution if isinstance(distribution, Distribution) else distribution
 
 
 def mean_kl(p: Distribution, q: Distribution) -> th.Tensor:
     """E_s KL(p(.|s) || q(.|s)) over a batch."""
     return kl_per_state(p, q).mean()
+
+
+@dataclass(frozen=True)
+class Iteration:
+    """
+    What the penalties of one DnC iteration are built from.
+
+    :param local_policies: the local policies, as they are when a penalty is built
+    :param central: the central policy
+    :param observations: per context, the states of this iteration's batch
+    :param weights: the context weights rho
+    """
+
+    local_policies: Sequence[ActorCriticPolicy]
+    central: ActorCriticPolicy
+    observations: Sequence[PyTorchObs]
+    weights: np.ndarray
+
+
+def distribution_rows(distribution: TorchDistribution, rows: slice | th.Tensor) -> TorchDistribution:
+    """The rows of a batch of Normal or Categorical distributions (torch), as a distribution of their own."""
+    if isinstance(distribution, Normal):
+        return Normal(distribution.loc[rows], distribution.scale[rows], validate_args=False)
+    return Categorical(logits=distribution.logits[rows], validate_args=False)
+
+
+def concat_distributions(parts: Sequence[Distribution | TorchDistribution]) -> TorchDistribution:
+    """Batches of Normal or Categorical distributions (SB3 or torch) joined into one batch (torch)."""
+    parts = [_torch_distribution(part) for part in parts]
+    if isinstance(parts[0], Normal):
+        return Normal(th.cat([p.loc for p in parts]), th.cat([p.scale for p in parts]), validate_args=False)
+    return Categorical(logits=th.cat([p.logits for p in parts]), validate_args=False)
+
+
+def means_by_part(values: th.Tensor, sizes: Sequence[int]) -> th.Tensor:
+    """The mean of each consecutive part of ``values`` (parts of the given sizes)."""
+    return th.stack([part.mean() for part in values.split(list(sizes))])
 
 
 class PairwiseKLPenalty:
@@ -55,6 +100,7 @@ class PairwiseKLPenalty:
         alpha * rho_i * sum_{j != i} rho_j * ( E_{s ~ D_i} KL(pi_i || pi_j) + E_{s ~ D_j} KL(pi_j || pi_i) )
 
     The first term constrains pi_i on its own context, the second makes pi_i mimic pi_j on context j.
+    Each call evaluates pi_i in one forward over its own and the other contexts' states.
 
     :param context: index i of the penalized local policy
     :param policies: all local policies (pi_j for j != i are fixed targets)
@@ -71,25 +117,34 @@ class PairwiseKLPenalty:
         weights: np.ndarray,
         alpha: float,
     ) -> None:
-        self.context = context
-        self.others = [j for j in range(len(policies)) if j != context]
-        self.observations = observations
-        self.weights = [float(w) for w in weights]
-        self.alpha = alpha
+        others = [j for j in range(len(policies)) if j != context]
+        self.n_own = n_observations(observations[context])
+        self.their_sizes = [n_observations(observations[j]) for j in others]
+        # D_i then every D_j: pi_i is evaluated on all of them at once
+        self.observations = concat_observations([observations[context], *(observations[j] for j in others)])
+        self.their_weights = th.as_tensor([float(weights[j]) for j in others])
+        self.scale = alpha * float(weights[context])
         with th.no_grad():
             # pi_j on D_i (own context) and pi_j on D_j (theirs), fixed during the update of pi_i
-            self.targets_on_own = {j: action_distribution(policies[j], observations[context]) for j in self.others}
-            self.targets_on_theirs = {j: action_distribution(policies[j], observations[j]) for j in self.others}
+            self.targets_on_own = [action_distribution(policies[j], observations[context]) for j in others]
+            self.targets_on_theirs = concat_distributions(
+                [action_distribution(policies[j], observations[j]) for j in others]
+            )
+
+    @classmethod
+    def for_context(cls, context: int, iteration: Iteration, alpha: float) -> PairwiseKLPenalty | None:
+        """The penalty of local policy ``context`` in an iteration; None for a single context (no others)."""
+        if len(iteration.local_policies) < 2:
+            return None
+        return cls(context, iteration.local_policies, iteration.observations, iteration.weights, alpha)
 
     def __call__(self, policy: ActorCriticPolicy) -> th.Tensor:
-        own = action_distribution(policy, self.observations[self.context])
-        total = th.zeros((), device=policy.device)
-        for j in self.others:
-            on_theirs = action_distribution(policy, self.observations[j])
-            own_context = mean_kl(own, self.targets_on_own[j])
-            other_context = mean_kl(self.targets_on_theirs[j], on_theirs)
-            total = total + self.weights[j] * (own_context + other_context)
-        return self.alpha * self.weights[self.context] * total
+        distribution = policy.get_distribution(self.observations).distribution
+        own = distribution_rows(distribution, slice(0, self.n_own))
+        on_theirs = distribution_rows(distribution, slice(self.n_own, None))
+        own_context = th.stack([kl_per_state(own, target).mean() for target in self.targets_on_own])
+        other_context = means_by_part(kl_per_state(self.targets_on_theirs, on_theirs), self.their_sizes)
+        return self.scale * (self.their_weights * (own_context + other_context)).sum()
 
 
 class CentralKLPenalty:
@@ -116,6 +171,11 @@ class CentralKLPenalty:
         with th.no_grad():
             self.target = action_distribution(central, observations)
 
+    @classmethod
+    def for_context(cls, context: int, iteration: Iteration, alpha: float) -> CentralKLPenalty:
+        """The penalty of local policy ``context`` in an iteration (the other local policies are not involved)."""
+        return cls(context, iteration.central, iteration.observations[context], iteration.weights[context], alpha)
+
     def __call__(self, policy: ActorCriticPolicy) -> th.Tensor:
         return self.scale * mean_kl(action_distribution(policy, self.observations), self.target)
 
@@ -129,11 +189,16 @@ def pairwise_kl_matrix(policies: Sequence[ActorCriticPolicy], observations: Sequ
     :return: (n, n) array with a zero diagonal
     """
     n = len(policies)
+    ends = np.cumsum([n_observations(obs) for obs in observations]).tolist()
+    parts = [slice(start, end) for start, end in zip([0, *ends[:-1]], ends)]
+    states = concat_observations(list(observations))
     matrix = np.zeros((n, n))
     with th.no_grad():
-        for i in range(n):
-            own = action_distribution(policies[i], observations[i])
+        # every policy on every context's states, one forward each
+        distributions = [policy.get_distribution(states).distribution for policy in policies]
+        for i, part in enumerate(parts):
+            own = distribution_rows(distributions[i], part)
             for j in range(n):
                 if j != i:
-                    matrix[i, j] = mean_kl(own, action_distribution(policies[j], observations[i])).item()
+                    matrix[i, j] = kl_per_state(own, distribution_rows(distributions[j], part)).mean().item()
     return matrix

@@ -1,0 +1,100 @@
+"""What DnC needs of the learner of one context: the interface every local learner implements."""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.type_aliases import RolloutBufferSamples
+
+# A penalty callback: the learner's current policy -> a differentiable scalar subtracted from its objective
+PenaltyCallback = Callable[[ActorCriticPolicy], th.Tensor]
+
+SelfLocalLearner = TypeVar("SelfLocalLearner", bound="LocalLearner")
+
+
+class LocalLearner(OnPolicyAlgorithm):
+    """
+    An on-policy algorithm that can learn one context of DnC: it owns a policy, its optimizer and a rollout
+    buffer, but no environment. DnC collects every context's rollouts in one pass over its VecEnv, fills the
+    learners' buffers, fetches each batch once and hands it to :meth:`train` with the context's penalty.
+
+    A learner also works on its own, as the algorithm it extends (``learn`` on an env, then ``train()`` with
+    no arguments fetches its own buffer and uses no penalty). Subclasses implement ``_update``.
+    """
+
+    policy: ActorCriticPolicy
+    rollout_buffer: RolloutBuffer
+
+    @classmethod
+    def for_context(
+        cls: type[SelfLocalLearner],
+        policy: str | type[ActorCriticPolicy],
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        n_envs: int,
+        **kwargs: Any,
+    ) -> SelfLocalLearner:
+        """
+        A learner without an environment, for the slots of one context.
+
+        :param policy: the policy class (or its alias)
+        :param observation_space: the observation space of the task
+        :param action_space: the action space of the task
+        :param n_envs: the number of slots of the context (the rollout buffer's ``n_envs``)
+        :param kwargs: the algorithm's other constructor arguments
+        :return: the learner, with its policy, optimizer and rollout buffer built
+        """
+        learner = cls(policy, env=None, _init_setup_model=False, **kwargs)
+        learner.observation_space, learner.action_space, learner.n_envs = observation_space, action_space, n_envs
+        learner._setup_model()
+        # without an env, nothing else creates the episode statistics (SB3 does it in _setup_learn)
+        learner.ep_info_buffer = deque(maxlen=learner._stats_window_size)
+        learner.ep_success_buffer = deque(maxlen=learner._stats_window_size)
+        return learner
+
+    def train(
+        self,
+        rollout: RolloutBufferSamples | None = None,
+        penalty: PenaltyCallback | None = None,
+        progress_remaining: float | None = None,
+    ) -> None:
+        """
+        One update on the learner's rollout buffer.
+
+        :param rollout: the whole buffer as one batch (``next(rollout_buffer.get(None))``) if the caller fetched
+            it already; None: fetch it here
+        :param penalty: a differentiable penalty subtracted from the policy objective (None: none)
+        :param progress_remaining: the training progress (1 to 0) for the learning-rate schedules; None: the
+            learner's own (set by its ``learn``)
+        """
+        if progress_remaining is not None:
+            self._current_progress_remaining = progress_remaining
+        if rollout is None:
+            rollout = next(self.rollout_buffer.get(batch_size=None))
+        self._update(rollout, penalty)
+
+    def _update(self, rollout: RolloutBufferSamples, penalty: PenaltyCallback | None) -> None:
+        """The algorithm's update on a batch of its buffer, with the penalty in its policy objective."""
+        raise NotImplementedError
+
+    def record_episodes(self, infos: list[dict[str, Any]], dones: np.ndarray) -> None:
+        """
+        Record the episode returns, lengths and successes of the learner's slots (SB3's episode statistics).
+
+        :param infos: the step's infos of the learner's slots
+        :param dones: the step's dones of the learner's slots
+        """
+        self._update_info_buffer(infos, dones)
+
+    def clear_episodes(self) -> None:
+        """Forget the recorded episodes (a new ``learn`` without continuing the timestep count)."""
+        self.ep_info_buffer.clear()
+        self.ep_success_buffer.clear()
