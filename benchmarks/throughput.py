@@ -4,7 +4,9 @@ Runs are alternated in one process session (TRPO, DnC, TRPO, DnC, ...) so that m
 alike. Each run times ``learn`` over a fixed number of iterations after construction (DnC's one-off
 partition sampling is reported on its own line). The DnC run distils once per ``--distillation-period``
 iterations with the default distillation settings, so set the period to the number of iterations to
-include one distillation per run. The last line is the requirement's figure.
+include one full distillation per run; with the authors' schedule (the shipped configuration's) the central
+policy also takes one distillation epoch every other iteration. The distillation's share of DnC's time is
+printed on its own line; the last line is the requirement's figure.
 
     python benchmarks/throughput.py --env Ant-v5 --n-envs 8 --n-steps 512 --iterations 10 --rounds 3
 """
@@ -13,6 +15,8 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import torch as th
@@ -24,21 +28,40 @@ from sb3_dnc import DnC
 NET = dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]))
 
 
+class Stopwatch:
+    """Wraps a callable and adds up the seconds spent in it."""
+
+    def __init__(self, function: Callable[..., Any]) -> None:
+        self.function = function
+        self.seconds = 0.0
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        start = time.perf_counter()
+        try:
+            return self.function(*args, **kwargs)
+        finally:
+            self.seconds += time.perf_counter() - start
+
+
 def time_learn(model, total_timesteps: int) -> float:
+    """Seconds of ``model.learn(total_timesteps)``."""
     start = time.perf_counter()
     model.learn(total_timesteps)
-    return total_timesteps / (time.perf_counter() - start)
+    return time.perf_counter() - start
 
 
 def trpo_run(args, seed: int) -> float:
+    """Samples per second of sb3-contrib TRPO."""
     env = make_vec_env(args.env, n_envs=args.n_envs, seed=seed)
     model = TRPO("MlpPolicy", env, n_steps=args.n_steps, policy_kwargs=NET, seed=seed)
-    speed = time_learn(model, args.iterations * args.n_steps * args.n_envs)
+    samples = args.iterations * args.n_steps * args.n_envs
+    speed = samples / time_learn(model, samples)
     env.close()
     return speed
 
 
-def dnc_run(args, seed: int) -> tuple[float, float]:
+def dnc_run(args, seed: int) -> tuple[float, float, float]:
+    """Samples per second of DnC, the share of its learn time spent distilling, and its set-up seconds."""
     env = make_vec_env(args.env, n_envs=args.n_envs, seed=seed)
     start = time.perf_counter()
     model = DnC(
@@ -48,14 +71,18 @@ def dnc_run(args, seed: int) -> tuple[float, float]:
         n_steps=args.n_steps,
         penalty=args.penalty,
         distillation_period=args.distillation_period,
+        distillation_schedule=args.distillation_schedule,
         policy_kwargs=NET,
         seed=seed,
     )
     setup = time.perf_counter() - start
-    speed = time_learn(model, args.iterations * args.n_steps * args.n_envs)
+    distillation = Stopwatch(model.distiller.distill)  # every distillation, full or one epoch, goes through it
+    model.distiller.distill = distillation
+    samples = args.iterations * args.n_steps * args.n_envs
+    seconds = time_learn(model, samples)
     assert model.n_distillations == args.iterations // args.distillation_period
     env.close()
-    return speed, setup
+    return samples / seconds, distillation.seconds / seconds, setup
 
 
 def main() -> None:
@@ -65,6 +92,7 @@ def main() -> None:
     parser.add_argument("--n-steps", type=int, default=512, help="steps per slot per iteration")
     parser.add_argument("--iterations", type=int, default=10)
     parser.add_argument("--distillation-period", type=int, default=10)
+    parser.add_argument("--distillation-schedule", default="authors", choices=["authors", "paper"])
     parser.add_argument("--penalty", type=float, default=0.1)
     parser.add_argument("--rounds", type=int, default=3)
     args = parser.parse_args()
@@ -73,17 +101,21 @@ def main() -> None:
 
     batch = args.n_steps * args.n_envs
     print(f"env {args.env}, n_envs {args.n_envs}, batch {batch} per iteration (DnC: {batch // 4} per context), "
-          f"{args.iterations} iterations per run, DnC distils every {args.distillation_period}")
-    trpo, dnc, setups = [], [], []
+          f"{args.iterations} iterations per run, DnC distils every {args.distillation_period} "
+          f"({args.distillation_schedule} schedule)")
+    trpo, dnc, shares, setups = [], [], [], []
     for round_ in range(args.rounds):
         trpo.append(trpo_run(args, seed=round_))
-        speed, setup = dnc_run(args, seed=round_)
+        speed, share, setup = dnc_run(args, seed=round_)
         dnc.append(speed)
+        shares.append(share)
         setups.append(setup)
-        print(f"round {round_}: TRPO {trpo[-1]:.0f} samples/s, DnC {dnc[-1]:.0f} samples/s, ratio {dnc[-1] / trpo[-1]:.3f}")
+        print(f"round {round_}: TRPO {trpo[-1]:.0f} samples/s, DnC {dnc[-1]:.0f} samples/s, ratio {dnc[-1] / trpo[-1]:.3f}, "
+              f"distillation {100 * share:.1f}% of DnC's time")
     print(f"TRPO samples_per_s: {np.median(trpo):.0f} (median of {args.rounds})")
     print(f"DnC samples_per_s: {np.median(dnc):.0f} (median of {args.rounds})")
     print(f"DnC one-off set-up (partition from 10,000 initial states): {np.median(setups):.1f} s")
+    print(f"DnC distillation share of learn time: {100 * np.median(shares):.1f}% (median of {args.rounds})")
     print(f"ratio DnC/TRPO samples_per_s: {np.median(dnc) / np.median(trpo):.3f}")
 
 

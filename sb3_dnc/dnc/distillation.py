@@ -12,6 +12,7 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import PyTorchObs
+from torch.distributions import Distribution as TorchDistribution
 
 from sb3_dnc.dnc.observations import concat_observations, index_observations
 from sb3_dnc.dnc.penalty import action_distribution, concat_distributions, distribution_rows, kl_per_state
@@ -95,7 +96,7 @@ class Distiller:
         learning_rate: float = 1e-3,
         batch_size: int = 1000,
         n_epochs: int = 30,
-        history: int = 5,
+        history: int = 1,
         loss: str = "kl",
     ) -> None:
         if loss not in DISTILLATION_LOSSES:
@@ -146,9 +147,10 @@ class Distiller:
             for rows in th.randperm(len(actions)).split(self.batch_size):
                 self._step(data, rows)
         self.central.set_training_mode(False)
-        stats["loss_after"] = self._mean_loss(data, everything)
-        with th.no_grad():
-            kl = kl_per_state(targets, self.central.get_distribution(observations).distribution)
+        with th.no_grad():  # one forward of the central policy for both statistics
+            central = self.central.get_distribution(observations).distribution
+            stats["loss_after"] = self._weighted_loss(data, everything, central).item()
+            kl = kl_per_state(targets, central)
         for i in range(len(locals_)):
             stats[f"kl_to_central_{i}"] = kl[context == i].mean().item()
         return stats
@@ -168,10 +170,11 @@ class Distiller:
             actions = actions.long().flatten()
         return observations, actions, context, sample_weight
 
-    def _weighted_loss(self, data, rows: th.Tensor | slice) -> th.Tensor:
-        """The rho-weighted distillation loss of a minibatch (one forward of the central policy)."""
+    def _weighted_loss(self, data, rows: th.Tensor | slice, central: TorchDistribution | None = None) -> th.Tensor:
+        """The rho-weighted distillation loss of some rows, from pi_c on them (default: one forward here)."""
         observations, actions, targets, sample_weight = data
-        central = self.central.get_distribution(index_observations(observations, rows)).distribution
+        if central is None:
+            central = self.central.get_distribution(index_observations(observations, rows)).distribution
         if self.loss == "kl":
             losses = kl_per_state(distribution_rows(targets, rows), central)
         else:

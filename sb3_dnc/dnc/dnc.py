@@ -92,6 +92,7 @@ class DnC(OnPolicyAlgorithm):
     :param distillation_batch_size: minibatch size of the distillation
     :param distillation_epochs: epochs over the recorded states per (full) distillation
     :param distillation_history: how many recent iterations of states per context the full distillation uses
+        (1: the states of the last iteration, the paper's T_i and what the authors' code distils on)
     :param distillation_loss: "kl" (analytic KL(pi_i || pi_c)) or "nll" (negative log-likelihood of actions)
     :param stats_window_size: episodes averaged in the rollout statistics
     :param tensorboard_log: TensorBoard log folder (None: no TensorBoard)
@@ -143,7 +144,7 @@ class DnC(OnPolicyAlgorithm):
         distillation_lr: float = 1e-3,
         distillation_batch_size: int = 1000,
         distillation_epochs: int = 30,
-        distillation_history: int = 5,
+        distillation_history: int = 1,
         distillation_loss: str = "kl",
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
