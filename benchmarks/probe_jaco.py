@@ -17,9 +17,10 @@ its actions from ``numpy.random.default_rng(i)``) on
 with two action distributions: uniform in [-1, 1] (a random policy) and unit Gaussians clipped to
 [-1, 1] (what a fresh SB3 policy with ``log_std = 0`` and a near-zero mean does: the untrained policy).
 It prints, per task, model and distribution, the fraction of episodes with any reward, the fraction in
-which the finger centre came within 10 cm of the box or ball at some control step, the mean return (with
-its standard error) and the success rate (``info["is_success"]`` at the last step; for the authors' model
-the same definition from their diagnostics). A last table compares the convex hulls' bounding boxes of
+which the finger centre came within 10 cm of the box or ball at some control step, the mean over episodes
+of that closest distance and the mean return (both with their standard errors), and the success rate
+(``info["is_success"]`` at the last step; for the authors' model the same definition from their
+diagnostics). A last table compares the convex hulls' bounding boxes of
 our collision meshes with the authors' meshes, link by link. The figures are in
 ``docs/environments_jaco.rst``.
 """
@@ -207,8 +208,10 @@ class Summary:
     def row(self) -> str:
         n = len(self.returns)
         sem = self.returns.std(ddof=1) / np.sqrt(n) if n > 1 else 0.0
+        closest_sem = self.closest.std(ddof=1) / np.sqrt(n) if n > 1 else 0.0
         return (f"{np.mean(self.returns > 0):8.1%} {np.mean(self.closest < CLOSE):8.1%} "
-                f"{self.returns.mean():8.2f} +- {sem:5.2f} {np.mean(self.success):8.1%}")
+                f"{self.closest.mean():6.3f} +- {closest_sem:5.3f} "
+                f"{self.returns.mean():8.3f} +- {sem:5.3f} {np.mean(self.success):8.1%}")
 
 
 class OursTask:
@@ -270,16 +273,40 @@ def _mesh_bbox(model: mujoco.MjModel, body: int) -> np.ndarray | None:
     return np.stack([points.min(axis=0), points.max(axis=0)])
 
 
+PICTURE_TIMES = {"Picking-v0": 0.5, "Lobbing-v0": 0.5, "Catching-v0": 0.34}  # s: the sag; the ball at the hand
+
+
+def render_pictures(folder: str) -> None:
+    """Save ``<task>.png`` per task: the reset state and the state some time later (``PICTURE_TIMES``) under
+    zero actions, side by side."""
+    from PIL import Image
+
+    for env_id, seconds in PICTURE_TIMES.items():
+        env = gym.make(env_id, render_mode="rgb_array", width=480, height=400)
+        env.reset(seed=1)
+        frames = [env.render()]
+        for _ in range(round(seconds / env.unwrapped.dt)):
+            env.step(np.zeros(7))
+        frames.append(env.render())
+        Image.fromarray(np.concatenate(frames, axis=1)).save(os.path.join(folder, f"{env_id[:-3].lower()}.png"))
+        env.close()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--tasks", nargs="+", default=list(AUTHORS_FILES), choices=list(AUTHORS_FILES))
     parser.add_argument("--authors-repo", default=AUTHORS_REPO, help="git directory of github dibyaghosh/dnc")
+    parser.add_argument("--pictures", metavar="DIR", help="only save the docs' pictures of the tasks into DIR")
     args = parser.parse_args()
+    if args.pictures:
+        render_pictures(args.pictures)
+        return
     with tempfile.TemporaryDirectory() as folder:
         assets = extract_authors_assets(args.authors_repo, folder)
         print(f"{args.episodes} seeded episodes per row; 'close': finger centre within {CLOSE} m of the object\n")
-        print(f"{'task':12s} {'model':8s} {'actions':9s} {'rewarded':>8s} {'close':>8s} {'mean return':>16s} {'success':>8s}")
+        print(f"{'task':12s} {'model':8s} {'actions':9s} {'rewarded':>8s} {'close':>8s} {'closest (m)':>15s} "
+              f"{'mean return':>16s} {'success':>8s}")
         for env_id in args.tasks:
             horizon = gym.spec(env_id).max_episode_steps
             task = AUTHORS_TASKS[env_id](mujoco.MjModel.from_xml_path(os.path.join(assets, AUTHORS_FILES[env_id])))

@@ -154,9 +154,9 @@ def new_scene(name: str, ground_half_size: float = 4.0) -> mujoco.MjSpec:
     spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
                      rgb1=[0.75, 0.82, 0.9], rgb2=[0.35, 0.4, 0.5], width=256, height=256)
     spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
-                     rgb1=[0.55, 0.57, 0.6], rgb2=[0.45, 0.47, 0.5], width=256, height=256)
+                     rgb1=[0.72, 0.74, 0.76], rgb2=[0.6, 0.62, 0.65], width=256, height=256)
     spec.add_material(name="ground", textures=["", "grid"], texrepeat=[16, 16], reflectance=0.05)
-    spec.worldbody.add_light(pos=[1.0, 1.0, 3.0], dir=[-0.3, -0.3, -1.0], diffuse=[0.8, 0.8, 0.8])
+    spec.worldbody.add_light(pos=[1.0, 1.0, 3.0], dir=[-0.3, -0.3, -1.0], diffuse=[0.9, 0.9, 0.9])
     spec.worldbody.add_light(pos=[-1.0, -1.5, 2.5], dir=[0.3, 0.5, -1.0], diffuse=[0.3, 0.3, 0.3])
     add_geom(spec.worldbody, name="ground", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[ground_half_size, ground_half_size, 1.0],
              material="ground", conaffinity=1)
