@@ -71,12 +71,12 @@ def terrain_height(x: np.ndarray | float, edges: np.ndarray, edge_values: np.nda
     Height of the terrain surface (floor, stair top or landing) at world x, from the stair layout.
 
     :param x: world x coordinate(s) in metres, any shape
-    :param edges: increasing x of every stair's front edge, then the landing's far end
+    :param edges: increasing x of every stair's front edge, then the landing's far end (an array)
     :param edge_values: terrain height left of the first edge, between consecutive edges and past the last
         (one more entry than ``edges``)
     :return: terrain height(s) in metres, the shape of ``x``
     """
-    return edge_values[np.searchsorted(edges, x, side="right")]
+    return edge_values[edges.searchsorted(x, side="right")]
 
 
 def terrain_lookup(qpos: np.ndarray, edges: np.ndarray, edge_values: np.ndarray) -> np.ndarray:
@@ -101,14 +101,10 @@ def stairs_observation(qpos: np.ndarray, qvel: np.ndarray, terrain: np.ndarray) 
     :return: torso height above the terrain under it, pitch and joint angles, clipped velocities, and the
         25 terrain samples relative to the terrain under the torso (..., 42)
     """
-    obs = np.empty((*qpos.shape[:-1], _OBS_SIZE))
-    obs[..., 0] = qpos[..., 1] - terrain[..., 0]
-    obs[..., 1:8] = qpos[..., 2:9]
-    # Walker2d-v5's velocity clip, written as two in-place bounds (np.clip costs more per call)
-    np.maximum(qvel[..., :9], -VELOCITY_CLIP, out=obs[..., 8:17])
-    np.minimum(obs[..., 8:17], VELOCITY_CLIP, out=obs[..., 8:17])
-    np.subtract(terrain[..., 2:], terrain[..., :1], out=obs[..., _HEIGHTS_START:])
-    return obs
+    ground = terrain[..., :1]
+    # Walker2d-v5's velocity clip, as two bounds (np.clip costs more per call)
+    velocity = np.minimum(np.maximum(qvel[..., :9], -VELOCITY_CLIP), VELOCITY_CLIP)
+    return np.concatenate((qpos[..., 1:2] - ground, qpos[..., 2:9], velocity, terrain[..., 2:] - ground), axis=-1)
 
 
 def stairs_reward_terms(
@@ -162,10 +158,10 @@ def stairs_healthy(
 def stairs_climbed(rear_foot_x: np.ndarray | float, stair_starts: np.ndarray) -> np.ndarray:
     """
     :param rear_foot_x: x of the rear foot (the lesser of the two foot capsule centres)
-    :param stair_starts: x of every stair's front edge
+    :param stair_starts: x of every stair's front edge (an array)
     :return: number of stairs whose front edge the rear foot has passed
     """
-    return np.searchsorted(stair_starts, rear_foot_x, side="right")
+    return stair_starts.searchsorted(rear_foot_x, side="right")
 
 
 def _context_indices(
@@ -302,7 +298,7 @@ class StairsEnv(MujocoEnv, utils.EzPickle):
             self._height_range, self._length_range, self._reset_noise_scale + 1e-3
         )
         self._init_stair_handles()
-        self._foot_geoms = np.array([self.model.geom("foot_geom").id, self.model.geom("foot_left_geom").id])
+        self._foot_geoms = (self.model.geom("foot_geom").id, self.model.geom("foot_left_geom").id)
         self._monitor = InstabilityMonitor(self.data)
         self._check_action = ActionChecker(self.action_space)
         self._x_start = 0.0
