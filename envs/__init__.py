@@ -12,7 +12,7 @@ TASKS: dict[str, tuple[str, int]] = {
     "Picking-v0": ("dnc_envs.picking:PickingEnv", 50),
     "Lobbing-v0": ("dnc_envs.lobbing:LobbingEnv", 50),
     "Catching-v0": ("dnc_envs.catching:CatchingEnv", 100),
-    "AntPosition-v0": ("dnc_envs.ant_position:AntPositionEnv", 500),
+    "AntPosition-v0": ("dnc_envs.ant_position:AntPositionEnv", 200),
     "Stairs-v0": ("dnc_envs.stairs:StairsEnv", 1000),
 }
 
