@@ -290,11 +290,6 @@ class AntPositionEnv(MujocoEnv, utils.EzPickle):
         """Goal position (x, y) in metres for the current episode (a copy)."""
         return self._goal.copy()
 
-    @property
-    def ant_com(self) -> np.ndarray:
-        """Centre of mass of the whole ant (the torso's subtree), metres (a copy)."""
-        return self.data.subtree_com[self._torso].copy()
-
     def distance_to_goal(self) -> float:
         """Planar distance from the ant's centre of mass to the goal in metres."""
         return float(np.linalg.norm(self.data.subtree_com[self._torso, :2] - self._goal))
