@@ -217,7 +217,7 @@ class JacoEnv(MujocoEnv, EzPickle):
             shape or a NaN/inf entry raises ``ValueError`` before anything reaches the simulation
         :return: observation, reward, terminated, truncated (always False: the TimeLimit wrapper truncates), info
         """
-        self.data.ctrl[:] = self._check_action(action)
+        self.data.ctrl[:] = self._control(action)
         objects, fingers = self._simulate()
         if self._monitor.check():
             # the state is meaningless after a blow-up: repeat the last finite figures, flag the failure
@@ -230,6 +230,14 @@ class JacoEnv(MujocoEnv, EzPickle):
         if self.render_mode == "human":
             self.render()
         return obs.copy(), reward, terminated, False, info
+
+    def _control(self, action: Any) -> np.ndarray:
+        """The action as motor controls: float64, clipped to [-1, 1]; ``ValueError`` if it is not 7 finite numbers."""
+        try:
+            numbers = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"Expected an action of 7 numbers in [-1, 1], got {action!r}.") from err
+        return self._check_action(numbers)
 
     def _get_rew(self, objects: np.ndarray, fingers: np.ndarray) -> tuple[float, dict[str, Any]]:
         """Reward of the control step and its terms, from the readings of :meth:`_simulate` (override)."""

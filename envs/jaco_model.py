@@ -36,7 +36,6 @@ FINGER_TENDON_COEF = 0.1
 ARM_JOINTS = tuple(f"jaco_joint_{i}" for i in range(1, 7))
 FINGER_JOINTS = tuple(f"jaco_joint_finger_{i}" for i in range(1, 4))
 FINGER_BODIES = tuple(f"jaco_link_finger_{i}" for i in range(1, 4))
-N_JACO_JOINTS = len(ARM_JOINTS) + len(FINGER_JOINTS)
 ACTION_DIM = len(ARM_JOINTS) + 1
 
 _DARK = (0.07, 0.07, 0.1, 1.0)

@@ -4,6 +4,7 @@ hand-built states, randomization, episode ends, API, seeding and bad input."""
 from __future__ import annotations
 
 import os
+import pickle
 import warnings
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -352,12 +353,20 @@ def test_bad_actions_raise_and_leave_state_untouched(env_id: str) -> None:
     env.step(np.full(7, 0.3))
     before = (env.data.qpos.copy(), env.data.qvel.copy(), env.data.ctrl.copy(), env.data.time)
     for action in [np.zeros(6), np.zeros((7, 1)), np.full(7, np.nan), np.r_[np.zeros(6), np.inf], "forward", None]:
-        with pytest.raises(ValueError, match="(?i)action|could not convert"):
+        with pytest.raises(ValueError, match="(?i)action"):
             env.step(action)
     np.testing.assert_array_equal(env.data.qpos, before[0])
     np.testing.assert_array_equal(env.data.qvel, before[1])
     np.testing.assert_array_equal(env.data.ctrl, before[2])
     assert env.data.time == before[3]
+
+
+@pytest.mark.parametrize("env_id", list(ENV_CLASSES))
+def test_pickled_env_continues_the_same_task(env_id: str) -> None:
+    env = ENV_CLASSES[env_id](render_mode="rgb_array", width=64, height=48)
+    copy = pickle.loads(pickle.dumps(env))
+    assert (copy.render_mode, copy.width, copy.height) == ("rgb_array", 64, 48)
+    np.testing.assert_array_equal(_rollout(copy, 3), _rollout(env, 3))
 
 
 def test_out_of_range_actions_are_clipped() -> None:
