@@ -97,7 +97,7 @@ class CatchingEnv(JacoEnv):
         camera = default_camera_config or {"distance": 3.6, "azimuth": 95.0, "elevation": -10.0,
                                            "lookat": np.array([1.4, 0.0, 0.8])}
         super().__init__(
-            frame_skip=FRAME_SKIP, obs_size=31, object_body="object", model_key=(), render_mode=render_mode,
+            frame_skip=FRAME_SKIP, obs_size=31, object_body="object", render_mode=render_mode,
             width=width, height=height, default_camera_config=camera,
             ezpickle_kwargs=dict(start_yz=start_yz, start_noise=start_noise, render_mode=render_mode, width=width,
                                  height=height, default_camera_config=default_camera_config),

@@ -75,14 +75,14 @@ def touches(contact_pairs: np.ndarray, geom: int, partners: np.ndarray) -> bool:
     return bool(np.any(((first == geom) & partners[second]) | ((second == geom) & partners[first])))
 
 
-# Compiled models keyed by (task class, construction arguments); each env gets its own deep copy.
-_MODEL_CACHE: dict[tuple, mujoco.MjModel] = {}
+# Compiled models keyed by task class (no constructor argument changes a model); each env gets its own copy.
+_MODEL_CACHE: dict[type, mujoco.MjModel] = {}
 
 
-def cached_model(key: tuple, build: Callable[[], mujoco.MjSpec]) -> mujoco.MjModel:
+def cached_model(key: type, build: Callable[[], mujoco.MjSpec]) -> mujoco.MjModel:
     """Compile ``build()`` once per ``key`` and return a private copy of the compiled model.
 
-    :param key: hashable description of everything that changes the model
+    :param key: the task class
     :param build: returns the spec to compile on a cache miss
     :return: a fresh :class:`mujoco.MjModel` the caller may modify
     """
@@ -123,7 +123,6 @@ class JacoEnv(MujocoEnv, EzPickle):
     :param frame_skip: physics steps (0.01 s each) per control step
     :param obs_size: length of the observation vector
     :param object_body: name of the body whose centre of mass is the task's object (box or ball)
-    :param model_key: hashable values that, with the class, identify the compiled model
     :param render_mode: ``None``, ``"human"``, ``"rgb_array"`` or ``"depth_array"``
     :param width: rendered image width (pixels)
     :param height: rendered image height (pixels)
@@ -138,7 +137,6 @@ class JacoEnv(MujocoEnv, EzPickle):
         frame_skip: int,
         obs_size: int,
         object_body: str,
-        model_key: tuple,
         render_mode: str | None,
         width: int,
         height: int,
@@ -151,7 +149,6 @@ class JacoEnv(MujocoEnv, EzPickle):
             if not (isinstance(size, int | np.integer) and size > 0):
                 raise ValueError(f"{name} must be a positive integer (pixels), got {size!r}")
         EzPickle.__init__(self, **ezpickle_kwargs)
-        self._model_key = (type(self).__name__, *model_key)
         obs_space = spaces.Box(-np.inf, np.inf, shape=(obs_size,), dtype=np.float64)
         # the model is built in code; the path given to MujocoEnv is the folder its meshes are read from
         MujocoEnv.__init__(
@@ -170,7 +167,7 @@ class JacoEnv(MujocoEnv, EzPickle):
     # --- model -------------------------------------------------------------------------------------------------
     def _initialize_simulation(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
         """Compile (or copy from the module cache) the task's scene instead of loading a file."""
-        model = cached_model(self._model_key, self._build_spec)
+        model = cached_model(type(self), self._build_spec)
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
         return model, mujoco.MjData(model)

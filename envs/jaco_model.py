@@ -171,9 +171,9 @@ def add_geom(body: mujoco.MjsBody, contype: int = 1, conaffinity: int = 0, **att
     return body.add_geom(contype=contype, conaffinity=conaffinity, margin=GEOM_MARGIN, **attributes)
 
 
-def add_hinge(body: mujoco.MjsBody, name: str, axis: Sequence[float], range_: Sequence[float], ref: float = 0.0,
+def add_limited_joint(body: mujoco.MjsBody, name: str, axis: Sequence[float], range_: Sequence[float], ref: float = 0.0,
               **attributes) -> mujoco.MjsJoint:
-    """Add a limited hinge (or, with ``type=``, another joint) with the authors' damping and armature."""
+    """Add a limited joint (a hinge unless ``type=`` says otherwise) with the authors' damping and armature."""
     attributes.setdefault("damping", JOINT_DAMPING)
     return body.add_joint(name=name, axis=list(axis), range=list(range_), ref=ref, limited=mujoco.mjtLimited.mjLIMITED_TRUE,
                           armature=JOINT_ARMATURE, **attributes)
@@ -214,7 +214,7 @@ def add_jaco(spec: mujoco.MjSpec, base_collides: bool = True) -> None:
         body.iquat = list(link.inertial.quat)
         body.inertia = list(link.inertial.diaginertia)
         if link.joint is not None:
-            add_hinge(body, link.joint, link.axis, link.range, ref=link.ref)
+            add_limited_joint(body, link.joint, link.axis, link.range, ref=link.ref)
         _add_link_geoms(body, link, base_collides)
     tendon = spec.add_tendon(name="finger")
     for joint in FINGER_JOINTS:

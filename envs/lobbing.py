@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 
 from .jaco import JacoEnv, check_number, check_point, holding_reward, touches
-from .jaco_model import TIMESTEP, add_free_body, add_geom, add_hinge, add_jaco, add_motors, new_scene
+from .jaco_model import TIMESTEP, add_free_body, add_geom, add_jaco, add_limited_joint, add_motors, new_scene
 from .picking import BOX_HALF_SIZE, BOX_MASS, BOX_START_HEIGHT, box_start_state
 
 #: the authors' ``lob.xml`` motors (twice Picking's): joint 1, joints 2-6, finger tendon
@@ -124,7 +124,7 @@ class LobbingEnv(JacoEnv):
         camera = default_camera_config or {"distance": 2.9, "azimuth": 150.0, "elevation": -28.0,
                                            "lookat": np.array([0.8, -0.1, 0.2])}
         super().__init__(
-            frame_skip=FRAME_SKIP, obs_size=40, object_body="object", model_key=(), render_mode=render_mode,
+            frame_skip=FRAME_SKIP, obs_size=40, object_body="object", render_mode=render_mode,
             width=width, height=height, default_camera_config=camera,
             ezpickle_kwargs=dict(goal_offset_centre=goal_offset_centre, goal_noise=goal_noise, render_mode=render_mode,
                                  width=width, height=height, default_camera_config=default_camera_config),
@@ -151,7 +151,7 @@ class LobbingEnv(JacoEnv):
         for x, y in _GOAL_POSTS:
             add_geom(goal, type=_CAPSULE, fromto=[x, y, 0.0075, x, y, 0.1], size=[0.005, 0.0, 0.0], rgba=list(_WHITE))
         for axis, name in (((0.0, 1.0, 0.0), "goal_slidey"), ((1.0, 0.0, 0.0), "goal_slidex")):
-            add_hinge(goal, name, axis, (-10.3213, 10.3), type=mujoco.mjtJoint.mjJNT_SLIDE, damping=1.0)
+            add_limited_joint(goal, name, axis, (-10.3213, 10.3), type=mujoco.mjtJoint.mjJNT_SLIDE, damping=1.0)
         add_motors(spec, LOBBING_GEARS)
         return spec
 

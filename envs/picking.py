@@ -112,7 +112,7 @@ class PickingEnv(JacoEnv):
         camera = default_camera_config or {"distance": 1.7, "azimuth": 135.0, "elevation": -25.0,
                                            "lookat": np.array([0.35, 0.1, 0.25])}
         super().__init__(
-            frame_skip=FRAME_SKIP, obs_size=34, object_body="object", model_key=(), render_mode=render_mode,
+            frame_skip=FRAME_SKIP, obs_size=34, object_body="object", render_mode=render_mode,
             width=width, height=height, default_camera_config=camera,
             ezpickle_kwargs=dict(box_centre=box_centre, box_noise=box_noise, render_mode=render_mode, width=width,
                                  height=height, default_camera_config=default_camera_config),
