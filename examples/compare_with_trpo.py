@@ -5,8 +5,11 @@
     python examples/compare_with_trpo.py --timesteps 2048 --n-steps 256 --eval-episodes 1   # a smoke test
 
 As in the paper (Appendix A), TRPO gets ``n_contexts`` times the per-context batch of DnC for each update,
-so both see the same number of samples per iteration and in total. Both are evaluated on a fresh,
-unrestricted env (DnC with its central policy) after every iteration once ``--eval-every`` steps passed.
+so both see the same number of samples per iteration and in total, and both take the paper's TRPO step:
+``--target-kl`` is the paper's D_KL (the KL summed over action dimensions), which DnC's local learners bound
+directly and sb3-contrib's TRPO receives as ``D_KL / |A|`` (``sb3_dnc.methods.PaperTRPO``). Both are evaluated
+on a fresh, unrestricted env (DnC with its central policy, which the authors' schedule distils from the local
+policies every iteration) after every iteration once ``--eval-every`` steps passed.
 """
 
 from __future__ import annotations
@@ -21,13 +24,13 @@ matplotlib.use("Agg")  # headless: write the figure to a file
 import matplotlib.pyplot as plt
 import numpy as np
 import torch as th
-from sb3_contrib import TRPO
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 
 from sb3_dnc import DnC  # importing sb3_dnc also registers the tasks (dnc_envs)
+from sb3_dnc.methods import PaperTRPO
 
 NET_ARCH = dict(pi=[150, 100, 50], vf=[150, 100, 50])  # Appendix A, for both methods
 
@@ -74,7 +77,8 @@ def parse_args() -> argparse.Namespace:
     parser.add_argument("--timesteps", type=int, default=40_960, help="samples for each method")
     parser.add_argument("--n-contexts", type=int, default=4, help="DnC contexts")
     parser.add_argument("--n-steps", type=int, default=1024, help="DnC steps per context per iteration")
-    parser.add_argument("--target-kl", type=float, default=0.01, help="TRPO step size of both methods")
+    parser.add_argument("--target-kl", type=float, default=0.01,
+                        help="TRPO step size of both methods, the paper's D_KL (summed over action dimensions)")
     parser.add_argument("--penalty", type=float, default=None, help="DnC penalty alpha (default: DnC's)")
     parser.add_argument("--eval-every", type=int, default=8192, help="timesteps between evaluations")
     parser.add_argument("--eval-episodes", type=int, default=3, help="episodes per evaluation")
@@ -88,9 +92,11 @@ def make_models(args: argparse.Namespace) -> dict[str, BaseAlgorithm]:
     """DnC with n_steps per context, and TRPO with n_contexts * n_steps per update (equal samples)."""
     dnc_kwargs = {} if args.penalty is None else {"penalty": args.penalty}
     dnc = DnC(args.env, n_contexts=args.n_contexts, n_steps=args.n_steps, target_kl=args.target_kl,
-              distillation_period=5, n_partition_samples=args.partition_samples, seed=args.seed, **dnc_kwargs)
-    trpo = TRPO("MlpPolicy", args.env, n_steps=args.n_contexts * args.n_steps, target_kl=args.target_kl,
-                policy_kwargs=dict(net_arch=NET_ARCH), seed=args.seed)
+              distillation_period=5, distillation_schedule="authors", n_partition_samples=args.partition_samples,
+              seed=args.seed, **dnc_kwargs)
+    # sb3-contrib's TRPO, given target_kl = D_KL / |A| (its KL is averaged over the action dimensions)
+    trpo = PaperTRPO("MlpPolicy", args.env, n_steps=args.n_contexts * args.n_steps, target_kl=args.target_kl,
+                     policy_kwargs=dict(net_arch=NET_ARCH), seed=args.seed)
     return {"DnC": dnc, "TRPO": trpo}
 
 

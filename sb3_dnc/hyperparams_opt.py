@@ -1,7 +1,9 @@
 """Optuna samplers for DnC and its variants, in rl-zoo3's sampler signature.
 
 What is tuned follows the paper (Appendix A and C): the penalty alpha on a log scale, the distillation period
-R, the TRPO step size D_KL (``target_kl``, the paper's grid) and the number of contexts (2, 4 or 8). The
+R, the TRPO step size D_KL (``target_kl``, the paper's grid, summed over the action dimensions as the paper's)
+and the number of contexts (2, 4 or 8). ``trpo`` keeps rl-zoo3's own sampler; the method hands its sampled
+``target_kl``, read as the paper's D_KL, to sb3-contrib's TRPO divided by |A| (``sb3_dnc.methods.PaperTRPO``). The
 number of environments is fixed by the hyperparameter file and DnC needs it to be a multiple of
 ``n_contexts``, so only the context counts that divide ``n_envs`` are offered (all three when ``n_envs`` is a
 multiple of 8, as in the shipped files). With a fixed ``n_envs * n_steps`` the samples per iteration stay

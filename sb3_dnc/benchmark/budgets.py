@@ -29,7 +29,8 @@ class Budget:
     :param steps_per_context: B, samples per local policy per iteration with ``REFERENCE_CONTEXTS`` contexts
     :param iterations: policy iterations
     :param distillation_period: R, iterations between distillations
-    :param target_kl: the TRPO step size D_KL ("learning rate" in Appendix A)
+    :param target_kl: the TRPO step size D_KL ("learning rate" in Appendix A): the KL of the full action
+        distribution, summed over the action dimensions (rllab's convention), averaged over states
     :param eval_every: iterations between evaluations of the central policy (or ensemble)
     :param n_eval_episodes: episodes per evaluation, on the full task distribution
     :param n_partition_samples: initial states sampled to fit the k-means partition

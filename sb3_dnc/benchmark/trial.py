@@ -36,6 +36,8 @@ EVAL_SEED_OFFSET = 10_000  # evaluation episodes are seeded apart from the train
 MARKER_FILE = "invocations.txt"  # one line per start of the trainable in a trial dir (for resume checks)
 CHECKPOINT_MODEL = "model.zip"
 CHECKPOINT_VECNORMALIZE = "vecnormalize.pkl"
+# the central policy as the authors trained it: also one distillation epoch every iteration (never R iterations stale)
+DISTILLATION_SCHEDULE = "authors"
 
 
 @dataclass(frozen=True)
@@ -142,7 +144,10 @@ def build_model(settings: TrialSettings, tensorboard_log: str | None) -> BaseAlg
     The algorithm of a trial at its budget; every method simulates ``schedule.samples_per_iteration`` per iteration.
 
     DnC variants split them evenly over their contexts (with 2 contexts each local gets twice the samples of
-    the 4-context reference); TRPO gets all of them in one batch from ``REFERENCE_CONTEXTS`` env copies.
+    the 4-context reference) and train the central policy on the authors' schedule (one distillation epoch
+    on every iteration's states), so every evaluation scores a central policy distilled from the local
+    policies of that iteration. TRPO gets all the samples in one batch from ``REFERENCE_CONTEXTS`` env copies.
+    Every method is given the paper's step size D_KL (``METHODS["trpo"]`` hands sb3-contrib ``D_KL / |A|``).
 
     :param settings: the trial
     :param tensorboard_log: TensorBoard folder (None: none)
@@ -157,8 +162,8 @@ def build_model(settings: TrialSettings, tensorboard_log: str | None) -> BaseAlg
             raise ValueError(f"{total} samples per iteration do not split over {settings.n_contexts} contexts")
         return METHODS[settings.method](
             "MlpPolicy", env, n_contexts=settings.n_contexts, penalty=settings.penalty, partition=settings.partition,
-            distillation_period=schedule.distillation_period, n_steps=total // settings.n_contexts,
-            n_partition_samples=schedule.n_partition_samples, **common,
+            distillation_period=schedule.distillation_period, distillation_schedule=DISTILLATION_SCHEDULE,
+            n_steps=total // settings.n_contexts, n_partition_samples=schedule.n_partition_samples, **common,
         )
     policy_kwargs = dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]))  # Appendix A, as DnC's default
     return METHODS[settings.method]("MlpPolicy", env, n_steps=total // REFERENCE_CONTEXTS,
@@ -210,6 +215,9 @@ def make_eval_env(settings: TrialSettings) -> VecEnv:
 def evaluate(model: BaseAlgorithm, eval_env: VecEnv, settings: TrialSettings) -> dict[str, float]:
     """
     Evaluate the central policy (or the oracle ensemble) deterministically on the full task distribution.
+
+    The central policy is the one of the model's last iteration: :func:`build_model`'s schedule distils the
+    current local policies into it every iteration.
 
     :param model: the trained model
     :param eval_env: the evaluation env from :func:`make_eval_env`

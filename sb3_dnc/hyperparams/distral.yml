@@ -4,6 +4,10 @@
 # n_envs = n_contexts * k slots with k = 2, so n_steps * k = B; n_timesteps = contexts * B * iterations.
 # Not in the paper (chosen here, see docs/training.rst): penalty alpha (small sweep), critic minibatch and
 # epochs, gamma, gae_lambda, observation and reward normalization (VecNormalize, `normalize: true`).
+# target_kl is the paper's D_KL: the KL of the full action distribution, summed over the action dimensions
+# (rllab's TRPO), averaged over the states of a context; the local learners bound exactly that.
+# Distral distils every iteration (distillation_epochs: 1 per iteration, as the authors' code) and never
+# resets, so distillation_schedule changes nothing for it.
 
 # B = 30000 per context, 1000 iterations, R = 100, D_KL = 0.01
 Picking-v0:

@@ -3,6 +3,9 @@
 # the same total timesteps as DnC (4 * B * iterations), TRPO step size D_KL (target_kl), policy (150, 100, 50).
 # Not in the paper (chosen here, see docs/training.rst): critic minibatch and epochs, gamma, gae_lambda,
 # observation and reward normalization (VecNormalize, `normalize: true`).
+# target_kl is the paper's D_KL (the KL summed over the action dimensions, averaged over states); the method
+# `trpo` (sb3_dnc.methods.PaperTRPO) hands sb3-contrib's TRPO target_kl = D_KL / |A|, the same constraint
+# in its convention (it averages over action dimensions too).
 
 # B = 30000 per context, 1000 iterations, R = 100, D_KL = 0.01
 Picking-v0:

@@ -4,6 +4,12 @@
 # n_envs = n_contexts * k slots with k = 2, so n_steps * k = B; n_timesteps = contexts * B * iterations.
 # Not in the paper (chosen here, see docs/training.rst): penalty alpha (small sweep), critic minibatch and
 # epochs, gamma, gae_lambda, observation and reward normalization (VecNormalize, `normalize: true`).
+# target_kl is the paper's D_KL: the KL of the full action distribution, summed over the action dimensions
+# (rllab's TRPO), averaged over the states of a context; the local learners bound exactly that.
+# distillation_schedule: authors = the authors' code (dnc/algos/npo.py): one distillation epoch on the
+# iteration's states after every iteration, distillation_epochs (30) and the reset every R iterations; the
+# reset keeps each local log-std. Every iteration's central policy is thus distilled from that iteration's
+# local policies, which is what the paper's curves evaluate.
 
 # B = 30000 per context, 1000 iterations, R = 100, D_KL = 0.01
 Picking-v0:
@@ -12,6 +18,7 @@ Picking-v0:
   n_timesteps: 120000000
   normalize: true
   n_contexts: 4
+  distillation_schedule: authors
   distillation_period: 100
   n_partition_samples: 10000
   n_steps: 15000
@@ -29,6 +36,7 @@ Lobbing-v0:
   n_timesteps: 120000000
   normalize: true
   n_contexts: 4
+  distillation_schedule: authors
   distillation_period: 100
   n_partition_samples: 10000
   n_steps: 15000
@@ -46,6 +54,7 @@ Catching-v0:
   n_timesteps: 90000000
   normalize: true
   n_contexts: 4
+  distillation_schedule: authors
   distillation_period: 100
   n_partition_samples: 10000
   n_steps: 15000
@@ -63,6 +72,7 @@ AntPosition-v0:
   n_timesteps: 150000000
   normalize: true
   n_contexts: 4
+  distillation_schedule: authors
   distillation_period: 50
   n_partition_samples: 10000
   n_steps: 25000
@@ -80,6 +90,7 @@ Stairs-v0:
   n_timesteps: 200000000
   normalize: true
   n_contexts: 4
+  distillation_schedule: authors
   distillation_period: 100
   n_partition_samples: 10000
   n_steps: 25000
@@ -97,6 +108,7 @@ default:
   n_timesteps: 1000000
   normalize: true
   n_contexts: 4
+  distillation_schedule: authors
   distillation_period: 10
   n_partition_samples: 2000
   n_steps: 256

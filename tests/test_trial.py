@@ -1,0 +1,59 @@
+"""The grid's trials: what each method is given, and how fresh the evaluated central policy is."""
+
+from __future__ import annotations
+
+import copy
+
+import pytest
+import torch as th
+from sb3_contrib import TRPO
+
+from sb3_dnc.benchmark.trial import TrialSettings, build_model, evaluation_points, model_iterations
+from sb3_dnc.dnc.distillation import actor_parameters
+from sb3_dnc.dnc.penalty import action_distribution, kl_per_state
+
+TASK = "Pendulum-v1"  # |A| = 1
+N_ACTION_DIMS = {"Pendulum-v1": 1, "Swimmer-v5": 2}
+
+
+def settings(method: str, task: str = TASK) -> TrialSettings:
+    cell = {"method": method, "penalty": 0.1, "n_contexts": 4, "partition": None, "evaluate": "central",
+            "partition_name": "kmeans4"}
+    return TrialSettings.from_config({"cell": cell, "task": task, "seed": 0, "budget": "smoke"})
+
+
+def kl_of_locals_to(model, central) -> float:
+    """Mean over contexts of E_{D_i} KL(pi_i || central) on each context's states of the last iteration."""
+    total = 0.0
+    with th.no_grad():
+        for learner, local in zip(model.learners, model.local_policies):
+            states = th.as_tensor(learner.rollout_buffer.observations).reshape(-1, *model.observation_space.shape)
+            total += kl_per_state(action_distribution(local, states), action_distribution(central, states)).mean()
+    return float(total) / model.n_contexts
+
+
+@pytest.mark.parametrize("method", ["dnc", "centralized_dnc", "unconstrained_dnc"])
+def test_the_evaluated_central_policy_is_distilled_from_the_current_locals(method):
+    trial = settings(method)
+    schedule = trial.schedule
+    model = build_model(trial, None)
+    assert schedule.distillation_period > 1 and schedule.iterations > schedule.distillation_period
+    for iteration in range(1, schedule.iterations + 1):  # every iteration is a possible evaluation point
+        before = copy.deepcopy(model.policy)
+        model.learn(schedule.samples_per_iteration, reset_num_timesteps=False)
+        assert model_iterations(model, schedule) == iteration
+        # the central policy was trained in this iteration, towards the local policies as this iteration left them
+        assert any(not th.equal(a, b) for a, b in zip(actor_parameters(before), actor_parameters(model.policy)))
+        assert kl_of_locals_to(model, model.policy) < kl_of_locals_to(model, before), iteration
+    assert evaluation_points(schedule)[-1] == schedule.iterations
+
+
+@pytest.mark.parametrize("task", ["Pendulum-v1", "Swimmer-v5"])
+def test_every_method_takes_the_papers_step(task):
+    trial = settings("trpo", task)
+    trpo = build_model(trial, None)
+    assert isinstance(trpo, TRPO)  # sb3-contrib's TRPO, given the paper's D_KL in its per-dimension convention
+    assert trpo.target_kl == pytest.approx(trial.schedule.target_kl / N_ACTION_DIMS[task])
+    dnc = build_model(settings("dnc", task), None)
+    assert dnc.target_kl == trial.schedule.target_kl  # the local learners bound the summed KL themselves
+    assert dnc.distillation_schedule == "authors"
