@@ -1,7 +1,8 @@
-"""The benchmark grid on Ray Tune at the smoke budget: report, resume and failing trials.
+"""The benchmark grid on Ray Tune at the smoke budget: console, report, resume and failing trials.
 
 One grid (TRPO and DnC on Pendulum-v1, 2 seeds, DnC also with an invalid penalty that makes its trials raise)
-is run once per module and shared by the tests, since starting Ray takes a while.
+is run once per module and shared by the tests, since starting Ray takes a while: first as the command a user
+types (its console output is checked), then resumed twice in this process.
 """
 
 from __future__ import annotations
@@ -9,13 +10,18 @@ from __future__ import annotations
 import json
 import os
 import re
+import subprocess
+import sys
 
+import matplotlib.image
 import pandas as pd
 import pytest
 
 # ray[tune] and matplotlib come with the test extras: a missing one must fail here, not skip the grid tests.
-from sb3_dnc.benchmark.__main__ import main
+from sb3_dnc.benchmark.__main__ import main, run_parser
+from sb3_dnc.benchmark.budgets import BUDGETS, PAPER_TASKS, REFERENCE_CONTEXTS, SMOKE_DEFAULT
 from sb3_dnc.benchmark.grid import GridSpec, cells, run_grid
+from sb3_dnc.benchmark.progress import GridProgress
 from sb3_dnc.benchmark.trial import MARKER_FILE
 
 TASK = "Pendulum-v1"
@@ -34,12 +40,17 @@ def _invocations(out: str) -> dict[str, int]:
 
 
 def _run_grids(out: str, temp_dir: str) -> dict:
-    """The grid, the same command again (a resume of the finished grid) and a resume with --restart-errored."""
+    """
+    The grid as a command (its own Ray), then in this process the same command again (a resume of the
+    finished grid) and a resume with --restart-errored.
+    """
     import ray
 
+    command = [sys.executable, "-m", "sb3_dnc.benchmark", *ARGS, "--out", out, "--ray-temp-dir", temp_dir]
+    console = subprocess.run(command, capture_output=True, text=True, timeout=900)
+    assert console.returncode == 0, console.stdout[-3000:] + console.stderr[-3000:]
     ray.init(num_cpus=2, include_dashboard=False, _temp_dir=temp_dir, log_to_driver=False)
     try:
-        assert main([*ARGS, "--out", out]) == 0
         first = _invocations(out)
         trials_first = pd.read_csv(os.path.join(out, "report", "trials.csv"))["trial_id"].tolist()
         assert main([*ARGS, "--out", out]) == 0  # the same command again resumes the finished grid
@@ -48,7 +59,8 @@ def _run_grids(out: str, temp_dir: str) -> dict:
         restarted = _invocations(out)
     finally:
         ray.shutdown()
-    return {"out": out, "first": first, "trials_first": trials_first, "resumed": resumed, "restarted": restarted}
+    return {"out": out, "first": first, "trials_first": trials_first, "resumed": resumed, "restarted": restarted,
+            "console": console.stdout + console.stderr}
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +72,8 @@ def grid(tmp_path_factory):
     """
     from filelock import FileLock
 
-    shared = tmp_path_factory.getbasetemp().parent  # common to all xdist workers of this session
+    base = tmp_path_factory.getbasetemp()  # under xdist its parent is common to all workers of this session
+    shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
     summary = shared / "benchmark_grid.json"
     with FileLock(str(shared / "benchmark_grid.lock")):
         if not summary.is_file():
@@ -230,3 +243,124 @@ def test_checkpoint_round_trip_continues_the_trial(method, tmp_path):
     assert np.isfinite(evaluate(restored, make_eval_env(settings), settings)["eval_return"])
     restored.learn(settings.schedule.samples_per_iteration, reset_num_timesteps=False)
     assert model_iterations(restored, settings.schedule) == 3
+
+
+def test_console_prints_one_line_per_evaluation_and_failure(grid):
+    lines = grid["console"].splitlines()
+    assert len(lines) <= 20, grid["console"]
+    assert not any("╭" in line or "Trial status" in line for line in lines), grid["console"]  # no Tune tables
+    trials = pd.read_csv(os.path.join(grid["out"], "report", "trials.csv"))
+    curves = pd.read_csv(os.path.join(grid["out"], "report", "curves.csv"))
+    budget = REFERENCE_CONTEXTS * SMOKE_DEFAULT.steps_per_context * SMOKE_DEFAULT.iterations
+    for trial in trials.itertuples():
+        name = os.path.basename(trial.path)  # the trial's folder is named like the trial
+        mine = [line for line in lines if line.startswith(f"{name} ")]
+        if trial.status == "ERROR":
+            assert len(mine) == 1 and "FAILED: ValueError" in mine[0] and "penalty" in mine[0], mine
+            continue
+        evaluations = curves[curves["trial_id"] == trial.trial_id].sort_values("iteration")
+        assert len(mine) == len(evaluations) == 3, mine
+        samples = [int(re.search(r"samples ([\d,]+)/", line).group(1).replace(",", "")) for line in mine]
+        assert samples == evaluations["timesteps"].tolist()
+        returns = [float(re.search(r"return (-?[\d.]+)", line).group(1)) for line in mine]
+        assert returns == pytest.approx(evaluations["eval_return"].tolist(), abs=0.006)
+        assert all(f"/{budget:,} " in line and "elapsed " in line and "grid ETA " in line for line in mine)
+        events = [files for _, _, files in os.walk(os.path.join(grid["out"], "grid", name, "tensorboard"))]
+        assert any(f.startswith("events.out.tfevents") for files in events for f in files), name
+    (tensorboard,) = [line for line in lines if line.startswith("TensorBoard:")]
+    assert f"--logdir {os.path.join(os.path.abspath(grid['out']), 'grid')} " in tensorboard
+    assert "6 trials: 4 finished, 2 failed" in lines
+
+
+class FakeTrial:
+    """The attributes of a Tune trial that the progress lines read."""
+
+    def __init__(self, trial_id: str, status: str, samples_done: int | None = None) -> None:
+        self.trial_id, self.status, self.config = trial_id, status, {"samples": 1000}
+        self.has_reported_at_least_once = samples_done is not None
+        self.last_result = {"timesteps": samples_done}
+
+    def __str__(self) -> str:
+        return f"trial_{self.trial_id}"
+
+
+def test_progress_line_and_eta_count_from_this_run():
+    import io
+
+    now = [100.0]
+    stream = io.StringIO()
+    progress = GridProgress(lambda config: config["samples"], stream=stream, clock=lambda: now[0])
+    progress.setup()
+    # a trial finished in an earlier run, one running, one waiting
+    trials = [FakeTrial("a", "TERMINATED", 1000), FakeTrial("b", "RUNNING"), FakeTrial("c", "PENDING")]
+    progress.on_step_begin(0, trials)
+    now[0] = 110.0
+    progress.on_trial_result(1, trials, trials[1], {"timesteps": 500, "eval_return": -12.5})
+    header, line = stream.getvalue().splitlines()
+    assert header == "3 trials: 1 finished, 0 failed, 2 to run"
+    # 500 samples in 10 s since the start (the finished trial's 1000 do not count): 1500 left take 30 s
+    assert line == "trial_b  samples 500/1,000  return -12.50  elapsed 0:00:10  grid ETA 0:00:30"
+
+
+def _options_without_help(help_text: str) -> list[str]:
+    """Option lines of an argparse help text that have no help text beside or below them."""
+    lines = help_text.splitlines()
+    missing = []
+    for i, line in enumerate(lines):
+        if re.match(r"^  -", line) and not re.search(r"\S\s{2,}\S", line.strip()):
+            following = lines[i + 1] if i + 1 < len(lines) else ""
+            if not re.match(r"^\s{6,}\S", following) or re.match(r"^  -", following):
+                missing.append(line.strip())
+    return missing
+
+
+def test_help_explains_options_budgets_and_subcommands():
+    text = run_parser().format_help()
+    assert not _options_without_help(text), _options_without_help(text)
+    flat = " ".join(text.split())
+    assert "(default: [0.01, 0.1, 1.0])" in flat and "(default: cpu)" in flat and "(default: [0, 1, 2, 3, 4])" in flat
+    assert "report OUT" in flat and "plot FOLDER" in flat
+    for name, table in BUDGETS.items():
+        budgets = [table.get(task, SMOKE_DEFAULT) for task in PAPER_TASKS]
+        samples = sorted({REFERENCE_CONTEXTS * b.steps_per_context * b.iterations for b in budgets})
+        span = f"{samples[0]:,}" if len(samples) == 1 else f"{samples[0]:,} to {samples[-1]:,}"
+        assert f"{name} " in flat and f"{span} samples per trial" in flat, (name, span)
+
+
+def test_report_says_n_a_for_a_single_seed():
+    from sb3_dnc.benchmark.report import markdown, summarize
+
+    rows = [dict(task="Lobbing-v0", method="trpo", label="TRPO", penalty=0.0, partition_name="none",
+                 evaluate="central", seed=0, status="TERMINATED", final_return=12.0, final_success_rate=0.5,
+                 final_metric=0.25, error="")]
+    text = markdown(pd.DataFrame(rows), summarize(pd.DataFrame(rows)))
+    returns = _parse_table(text.split("## Overall performance (Table 1)", 1)[1], "Final average return")
+    assert returns.loc["TRPO", "Lobbing-v0"] == "12.0 ± n/a"
+
+
+def test_plot_redraws_a_report_folder_at_page_width(tmp_path, capsys):
+    rows = [dict(task="Lobbing-v0", label=label, penalty=0.1, status="TERMINATED", seed=seed, timesteps=t,
+                 eval_return=t / 100 + seed + k, eval_success_rate=0.1 * k, eval_metric=1.0 - t / 1e4)
+            for k, label in enumerate(["TRPO", "DnC"]) for seed in (0, 1) for t in (0, 500, 1000)]
+    pd.DataFrame(rows).to_csv(tmp_path / "curves.csv", index=False)
+    pd.DataFrame([dict(task="Lobbing-v0", label=label, penalty=0.1, best=True) for label in ("TRPO", "DnC")]).to_csv(
+        tmp_path / "summary.csv", index=False)
+    assert main(["plot", str(tmp_path)]) == 0
+    png = tmp_path / "curves_Lobbing-v0.png"
+    assert capsys.readouterr().out.split() == [str(png)]
+    height, width, _ = matplotlib.image.imread(png).shape
+    assert width == 800 and height > width  # panels stacked at a page's width, not side by side
+    with pytest.raises(SystemExit):
+        main(["plot", str(tmp_path / "nothing")])
+    assert "not a report folder" in capsys.readouterr().err
+
+
+def test_legend_columns_fit_the_figure_width():
+    from sb3_dnc.benchmark.report import legend_columns
+
+    assert legend_columns(["TRPO", "DnC", "Distral", "Unconstrained", "Centralized DnC"]) == 3
+    # 3 columns of 4 rows would be 20 + 46 + 21 characters wide (longest label + 5 each), 2 of 5 rows 20 + 46
+    labels = ["DnC", "Distral", "Centralized DnC", "TRPO", "Unconstrained", "DnC without distillation [local ensemble]",
+              "DnC [local ensemble]", "DnC (4 Contexts (Manual))", "DnC (2 Contexts)", "DnC (8 Contexts)"]
+    assert legend_columns(labels) == 2
+    assert legend_columns(["x" * 80, "y"]) == 1 and legend_columns(["TRPO"]) == 1

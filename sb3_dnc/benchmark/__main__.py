@@ -8,27 +8,84 @@ Run (or resume) a grid::
 Write its report (Markdown tables, PNG curves, CSV)::
 
     python -m sb3_dnc.benchmark report runs/lobbing [runs/lobbing_sweep ...] [--to docs/benchmarks/lobbing]
+
+Redraw a report's curves from its CSV files::
+
+    python -m sb3_dnc.benchmark plot docs/benchmarks/cpu_lobbing
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 
-from sb3_dnc.benchmark.grid import ABLATIONS, DEFAULT_PARTITION, PARTITIONS, TABLE1_METHODS, GridSpec, run_grid
-from sb3_dnc.benchmark.report import write_report
+from sb3_dnc.benchmark.budgets import BUDGETS, PAPER_TASKS, get_budget
+from sb3_dnc.benchmark.grid import (
+    ABLATIONS,
+    DEFAULT_PARTITION,
+    PARTITIONS,
+    TABLE1_METHODS,
+    GridSpec,
+    experiment_dir,
+    run_grid,
+)
+from sb3_dnc.benchmark.report import plot_report, write_report
+from sb3_dnc.methods import METHODS
+
+PROG = "python -m sb3_dnc.benchmark"
+# What each budget is for; the samples per trial are computed from the budget tables.
+BUDGET_PURPOSE = {
+    "smoke": "seconds per trial, for tests",
+    "cpu": "one task x 5 methods x 3 seeds within 2 hours on 2 cores",
+    "paper": "the paper's Appendix A",
+}
+SUBCOMMANDS = f"""subcommands:
+  {PROG} [run] ...         run or resume a grid (the options above; "run" may be left out)
+  {PROG} report OUT ...    write the report of one or more grids (--help for its options)
+  {PROG} plot FOLDER ...   redraw a report's curves_<task>.png from its CSV files"""
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Every option's default after its help (unless it has none), description and epilog laid out as written."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        # "(default: None)" or "(default: False)" after a flag or an optional override tells nothing
+        if action.default is None or action.default is False or action.default == []:
+            return action.help
+        return super()._get_help_string(action)
+
+
+def budget_help() -> str:
+    """One line per budget: what it is for and the samples per trial of the paper's tasks."""
+    lines = ["budgets (--budget):"]
+    for name in BUDGETS:
+        samples = sorted({get_budget(name, task).total_samples for task in PAPER_TASKS})
+        span = f"{samples[0]:,}" if len(samples) == 1 else f"{samples[0]:,} to {samples[-1]:,}"
+        lines.append(f"  {name:6} {BUDGET_PURPOSE[name]}; {span} samples per trial")
+    lines.append("  (the whole table: docs/benchmarks/grid.rst, sb3_dnc/benchmark/budgets.py)")
+    return "\n".join(lines)
 
 
 def run_parser() -> argparse.ArgumentParser:
     """The arguments of a grid run."""
-    parser = argparse.ArgumentParser(prog="python -m sb3_dnc.benchmark", description="Run or resume the DnC grid.")
-    parser.add_argument("--tasks", nargs="+", default=["Lobbing-v0"], help="paper tasks, reduced tasks or Gymnasium ids")
-    parser.add_argument("--methods", nargs="+", default=list(TABLE1_METHODS), help="keys of sb3_dnc.methods.METHODS")
+    parser = argparse.ArgumentParser(
+        prog=PROG, formatter_class=HelpFormatter, epilog=f"{budget_help()}\n\n{SUBCOMMANDS}",
+        description="Run or resume the paper's experiment grid (method x task x penalty x seed) on Ray Tune.\n"
+                    "Prints one line per evaluation (trial, samples, return, elapsed time, ETA of the grid)\n"
+                    "and writes the report to OUT/report; the same command again resumes the grid in OUT.")
+    parser.add_argument("--tasks", nargs="+", default=["Lobbing-v0"],
+                        help="paper tasks (" + ", ".join(PAPER_TASKS) + "), reduced tasks (LobbingShort-v0, "
+                             "AntPositionShort-v0) or any Gymnasium id")
+    parser.add_argument("--methods", nargs="+", choices=list(METHODS), default=list(TABLE1_METHODS),
+                        metavar="METHOD", help=f"methods, among {', '.join(METHODS)}")
     parser.add_argument("--penalties", nargs="+", type=float, default=[0.01, 0.1, 1.0],
-                        help="penalty sweep (methods without a penalty run once)")
-    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
-    parser.add_argument("--budget", choices=["smoke", "cpu", "paper"], default="cpu")
+                        help="penalty sweep (methods without a penalty run once per seed)")
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4],
+                        help="random seeds: every cell runs once per seed; the report gives mean and sd over them")
+    parser.add_argument("--budget", choices=list(BUDGETS), default="cpu",
+                        help="samples, iterations and evaluations per trial (see budgets below)")
     parser.add_argument("--partitions", nargs="+", choices=sorted(PARTITIONS), default=[DEFAULT_PARTITION],
                         help="partitions of DnC (Appendix C); other variants use the default")
     parser.add_argument("--ablations", nargs="*", choices=sorted(ABLATIONS), default=[],
@@ -37,35 +94,73 @@ def run_parser() -> argparse.ArgumentParser:
     parser.add_argument("--no-normalize", action="store_true", help="train without VecNormalize")
     parser.add_argument("--out", required=True, help="experiment folder (Tune's storage_path); rerun to resume")
     parser.add_argument("--address", default=None, help="attach to this Ray cluster instead of starting a local Ray")
-    parser.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray (default: all)")
+    parser.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray (all when not given)")
     parser.add_argument("--ray-temp-dir", default=None, help="temporary folder of the local Ray")
     parser.add_argument("--restart-errored", action="store_true", help="on resume, rerun failed trials")
     parser.add_argument("--no-report", action="store_true", help="do not write the report after the run")
+    parser.add_argument("--verbose", action="store_true",
+                        help="also print Ray Tune's status tables and log lines")
     return parser
+
+
+def subcommand_parser(name: str, description: str) -> argparse.ArgumentParser:
+    """The parser of a subcommand, with the help layout of the main command."""
+    return argparse.ArgumentParser(prog=f"{PROG} {name}", formatter_class=HelpFormatter, description=description)
 
 
 def report_parser() -> argparse.ArgumentParser:
     """The arguments of the report command."""
-    parser = argparse.ArgumentParser(prog="python -m sb3_dnc.benchmark report", description="Report a grid.")
+    parser = subcommand_parser("report", "Write the report of one or more grids: report.md (the paper's tables),\n"
+                                         "curves_<task>.png, curves.csv, summary.csv and trials.csv.")
     parser.add_argument("out", nargs="+", help="the grid's folder (--out of the run); several are reported together")
-    parser.add_argument("--to", default=None, help="folder of the report (default: OUT/report)")
+    parser.add_argument("--to", default=None, help="folder of the report (OUT/report when not given)")
     parser.add_argument("--title", default=None, help="heading of the Markdown report")
-    parser.add_argument("--tasks", nargs="+", default=None, help="report only these tasks (default: all)")
+    parser.add_argument("--tasks", nargs="+", default=None, help="report only these tasks (all when not given)")
     return parser
+
+
+def plot_parser() -> argparse.ArgumentParser:
+    """The arguments of the plot command."""
+    parser = subcommand_parser("plot", "Redraw curves_<task>.png of report folders from their curves.csv and "
+                                       "summary.csv\n(no grid needed: e.g. the committed reports under "
+                                       "docs/benchmarks/).")
+    parser.add_argument("folders", nargs="+", help="report folders (written by the report command)")
+    return parser
+
+
+def _print_report(paths: list[str]) -> None:
+    folder = os.path.dirname(paths[0])
+    print(f"Report in {folder}: " + ", ".join(os.path.basename(path) for path in paths))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """
-    Entry point: ``report DIR`` writes a report, anything else runs (or resumes) a grid.
+    Entry point: ``report OUT`` writes a report, ``plot FOLDER`` redraws its curves, anything else runs
+    (or resumes) a grid.
 
     :param argv: the arguments (default: ``sys.argv[1:]``)
     :return: the exit status
     """
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "report":
-        args = report_parser().parse_args(argv[1:])
-        for path in write_report(args.out, args.to, title=args.title, tasks=args.tasks):
-            print(path)
+        parser = report_parser()
+        args = parser.parse_args(argv[1:])
+        not_grids = [out for out in args.out if not os.path.isfile(os.path.join(experiment_dir(out), "tuner.pkl"))]
+        if not_grids:
+            parser.error(f"{', '.join(not_grids)}: not a grid's --out (no grid/tuner.pkl in it)")
+        try:
+            _print_report(write_report(args.out, args.to, title=args.title, tasks=args.tasks))
+        except ValueError as error:  # e.g. --tasks that the grids did not run
+            parser.error(str(error))
+        return 0
+    if argv and argv[0] == "plot":
+        parser = plot_parser()
+        args = parser.parse_args(argv[1:])
+        try:
+            for folder in args.folders:
+                print("\n".join(plot_report(folder)))
+        except FileNotFoundError as error:
+            parser.error(str(error))
         return 0
     if argv and argv[0] == "run":
         argv = argv[1:]
@@ -75,13 +170,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                     normalize=not args.no_normalize,
                     overrides={} if args.iterations is None else {"iterations": args.iterations})
     from sb3_dnc.benchmark.grid import init_ray
+    from sb3_dnc.benchmark.progress import trial_count  # imports Ray: only for a run
 
-    init_ray(args.address, args.num_cpus, args.ray_temp_dir)
-    results = run_grid(spec, args.out, restart_errored=args.restart_errored)
-    print(f"{len(results)} trials, {results.num_errors} failed (see the report for the others' status)")
+    init_ray(args.address, args.num_cpus, args.ray_temp_dir, verbose=args.verbose)
+    results = run_grid(spec, args.out, restart_errored=args.restart_errored, verbose=args.verbose)
+    print(f"{trial_count(len(results))}: {results.num_terminated} finished, {results.num_errors} failed")
     if not args.no_report:
-        for path in write_report(args.out):
-            print(path)
+        _print_report(write_report(args.out))
     return 0
 
 

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import json
+import logging
 import os
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from sb3_dnc.benchmark.budgets import BUDGETS, PAPER_TASKS
-from sb3_dnc.benchmark.trial import is_dnc, run_trial, uses_penalty
+from sb3_dnc.benchmark.trial import TrialSettings, is_dnc, run_trial, uses_penalty
 
 EXPERIMENT_NAME = "grid"  # Tune's experiment folder under --out; fixed so that a rerun finds and resumes it
 SPEC_FILE = "grid_spec.json"
@@ -117,39 +118,53 @@ def experiment_dir(out: str) -> str:
     return os.path.join(os.path.abspath(out), EXPERIMENT_NAME)
 
 
-def init_ray(address: str | None = None, num_cpus: int | None = None, temp_dir: str | None = None) -> None:
+def init_ray(address: str | None = None, num_cpus: int | None = None, temp_dir: str | None = None,
+             verbose: bool = False) -> None:
     """
     Attach to a Ray cluster (``address``) or start a local Ray on this machine's cores, without dashboard.
 
     :param address: address of a running cluster ("auto" finds a local one); None starts a local Ray
     :param num_cpus: CPUs of the local Ray (None: all of this machine's)
     :param temp_dir: Ray's temporary folder for a local Ray (its socket paths must stay short)
+    :param verbose: keep Ray's informational log lines (start-up, result files written)
     """
     import ray
 
     if ray.is_initialized():
         return
+    level = logging.INFO if verbose else logging.WARNING
     if address:
-        ray.init(address=address)
+        ray.init(address=address, logging_level=level)
     else:
-        ray.init(num_cpus=num_cpus, include_dashboard=False, _temp_dir=temp_dir, log_to_driver=False)
+        ray.init(num_cpus=num_cpus, include_dashboard=False, _temp_dir=temp_dir, log_to_driver=False,
+                 logging_level=level)
 
 
-def run_grid(spec: GridSpec, out: str, restart_errored: bool = False, verbose: int = 1):
+def trial_samples(config: dict[str, Any]) -> int:
+    """The samples a trial of the grid simulates in all, from its Tune config."""
+    return TrialSettings.from_config(config).schedule.total_samples
+
+
+def run_grid(spec: GridSpec, out: str, restart_errored: bool = False, verbose: bool = False):
     """
     Run the grid with Tune, or resume it if ``out`` already holds it (finished trials are not redone).
+
+    Prints one line per evaluation and per failed trial (:class:`~sb3_dnc.benchmark.progress.GridProgress`).
 
     :param spec: the grid
     :param out: folder of the experiment (Tune's storage_path)
     :param restart_errored: on resume, rerun failed trials from scratch (default: keep them recorded as failed)
-    :param verbose: Tune's verbosity
+    :param verbose: also print Tune's status tables and log lines
     :return: Tune's ResultGrid
     """
     from ray import tune
 
+    from sb3_dnc.benchmark.progress import GridProgress, QuietReporter, tune_output
+
     spec.validate()
     path = experiment_dir(out)
     trainable = tune.with_resources(run_trial, {"cpu": 1})
+    print(f"TensorBoard: tensorboard --logdir {path}  (trial T logs to {path}/T/tensorboard)", flush=True)
     if tune.Tuner.can_restore(path):
         _check_same_grid(spec, out)
         # Unfinished trials restart (from their last checkpoint if any); errored ones stay failed unless asked.
@@ -159,6 +174,7 @@ def run_grid(spec: GridSpec, out: str, restart_errored: bool = False, verbose: i
         os.makedirs(out, exist_ok=True)
         with open(os.path.join(out, SPEC_FILE), "w") as handle:
             json.dump(asdict(spec), handle, indent=2)
+        # Tune keeps this run config for every resume of the grid; tune_output picks Tune's tables or none per run.
         run_config = tune.RunConfig(
             name=EXPERIMENT_NAME,
             storage_path=os.path.abspath(out),
@@ -166,11 +182,14 @@ def run_grid(spec: GridSpec, out: str, restart_errored: bool = False, verbose: i
             failure_config=tune.FailureConfig(max_failures=0, fail_fast=False),
             # Only the latest checkpoint is needed: it is where an interrupted trial continues from.
             checkpoint_config=tune.CheckpointConfig(num_to_keep=1),
-            verbose=verbose,
+            callbacks=[GridProgress(trial_samples)],
+            progress_reporter=QuietReporter(),
+            verbose=1,
         )
         tune_config = tune.TuneConfig(trial_name_creator=trial_name, trial_dirname_creator=trial_name)
         tuner = tune.Tuner(trainable, param_space=param_space(spec), run_config=run_config, tune_config=tune_config)
-    return tuner.fit()
+    with tune_output(verbose):
+        return tuner.fit()
 
 
 def trial_name(trial) -> str:
@@ -180,7 +199,6 @@ def trial_name(trial) -> str:
     parts = [cell["method"], cell["partition_name"], cell["evaluate"], config["task"], f"p{cell['penalty']:g}",
              f"s{config['seed']}", trial.trial_id]
     return "_".join(str(part) for part in parts)
-
 
 
 def _check_same_grid(spec: GridSpec, out: str) -> None:

@@ -97,7 +97,7 @@ def _first_line(error: BaseException) -> str:
 
 def summarize(trials: pd.DataFrame) -> pd.DataFrame:
     """
-    Mean, sd (over seeds, ddof=1; 0 for one seed) and count of the final metrics of the finished trials per
+    Mean, sd (over seeds, ddof=1; NaN for one seed, shown as "n/a") and count of the final metrics of the finished trials per
     (task, row, penalty), with ``best`` marking the penalty of the highest mean final return per (task, row).
 
     :param trials: from :func:`load_grid`
@@ -113,7 +113,7 @@ def summarize(trials: pd.DataFrame) -> pd.DataFrame:
         for column in FINAL_COLUMNS.values():
             values = group[column].astype(float)
             row[f"{column}_mean"] = values.mean()
-            row[f"{column}_sd"] = values.std(ddof=1) if len(values) > 1 else 0.0
+            row[f"{column}_sd"] = values.std(ddof=1)  # NaN for a single seed: there is no spread to show
         rows.append(row)
     summary = pd.DataFrame(rows)
     best = summary.groupby(["task", "label"])["final_return_mean"].idxmax()
@@ -206,7 +206,8 @@ def markdown(trials: pd.DataFrame, summary: pd.DataFrame, title: str | None = No
     parts = [f"# {title or 'DnC benchmark grid'}",
              "Trials: " + ", ".join(f"{count} {state.lower()}" for state, count in sorted(status.items())),
              "Final average return of the last evaluation (deterministic, full task distribution), mean ± sd over "
-             "seeds at the best penalty per method and task (best = highest mean final return).",
+             "seeds (sd n/a for a single seed) at the best penalty per method and task (best = highest mean final "
+             "return).",
              f"## Overall performance (Table 1)\n\nFinal average return\n\n{table(summary, rows, tasks)}",
              f"Best penalty\n\n{table(summary, rows, tasks, 'penalty')}",
              f"Success rate (`info['is_success']` at episode end)\n\n{table(summary, rows, tasks, 'final_success_rate')}",
@@ -260,6 +261,9 @@ def plot_task(curves: pd.DataFrame, summary: pd.DataFrame, task: str, path: str)
     """
     Learning curves of one task: one line per row at its best penalty, mean and a ±sd band over seeds.
 
+    The panels (return, success rate, task metric, where measured) are stacked at full width with a shared
+    samples axis and the legend above them, so that the figure reads at the width of a documentation page.
+
     :param curves: from :func:`load_grid`
     :param summary: from :func:`summarize`
     :param task: the task
@@ -270,31 +274,81 @@ def plot_task(curves: pd.DataFrame, summary: pd.DataFrame, task: str, path: str)
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import EngFormatter
 
-    best = summary[(summary["task"] == task) & summary["best"]]
+    best = summary[(summary["task"] == task) & summary["best"].astype(bool)]
     metric = TASK_METRICS.get(resolve_task(task).budget_key, "task metric")
-    panels = [("eval_return", "average return"), ("eval_success_rate", "success rate"), ("eval_metric", metric)]
+    panels = [("eval_return", "average return"), ("eval_success_rate", "success rate"),
+              ("eval_metric", metric.replace("_", " "))]
     task_curves = curves[curves["task"] == task]
     panels = [p for p in panels if task_curves[p[0]].notna().any()] or panels[:1]
-    fig, axes = plt.subplots(1, len(panels), figsize=(4.5 * len(panels), 3.4), squeeze=False)
-    for row in best.itertuples():
-        mine = task_curves[(task_curves["label"] == row.label) & (task_curves["penalty"] == row.penalty)
-                           & (task_curves["status"] == FINISHED)]
-        for ax, (column, _) in zip(axes[0], panels):
-            stats = mine.groupby("timesteps")[column].agg(["mean", "std"]).fillna(0.0)
-            (line,) = ax.plot(stats.index, stats["mean"], label=row.label)
-            ax.fill_between(stats.index, stats["mean"] - stats["std"], stats["mean"] + stats["std"],
-                            color=line.get_color(), alpha=0.2)
-    for ax, (_, name) in zip(axes[0], panels):
-        ax.set_xlabel("samples")
-        ax.set_ylabel(name)
-        ax.grid(alpha=0.3)
-    axes[0][0].set_title(task)
-    axes[0][-1].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    with plt.rc_context({"font.size": 13, "legend.fontsize": 12, "legend.title_fontsize": 13}):
+        fig, axes = plt.subplots(len(panels), 1, figsize=(8, 1.3 + 2.4 * len(panels)), sharex=True,
+                                 squeeze=False, layout="constrained")
+        for row in best.itertuples():
+            mine = task_curves[(task_curves["label"] == row.label) & (task_curves["penalty"] == row.penalty)
+                               & (task_curves["status"] == FINISHED)]
+            for ax, (column, _) in zip(axes[:, 0], panels):
+                stats = mine.groupby("timesteps")[column].agg(["mean", "std"]).fillna(0.0)
+                (line,) = ax.plot(stats.index, stats["mean"], label=row.label, linewidth=2)
+                ax.fill_between(stats.index, stats["mean"] - stats["std"], stats["mean"] + stats["std"],
+                                color=line.get_color(), alpha=0.2)
+        for ax, (_, name) in zip(axes[:, 0], panels):
+            ax.set_ylabel(name)
+            ax.grid(alpha=0.3)
+        axes[-1, 0].set_xlabel("samples")
+        axes[-1, 0].xaxis.set_major_formatter(EngFormatter(sep=""))
+        handles, labels = axes[0, 0].get_legend_handles_labels()
+        title = f"{task}: mean and sd over seeds at each method's best penalty"
+        if handles:
+            fig.legend(handles, labels, title=title, loc="outside upper center", ncol=legend_columns(labels),
+                       frameon=False)
+        else:
+            fig.suptitle(title)
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
     return path
+
+
+def legend_columns(labels: Sequence[str], width: int = 72, most: int = 3) -> int:
+    """
+    The most legend columns (up to ``most``) whose labels fit side by side in ``width`` characters.
+
+    A legend fills its columns top to bottom, so a column is as wide as its longest label (plus the line
+    sample); 72 characters of the legend's 12-point font fit the 8-inch figure.
+
+    :param labels: the legend's labels, in order
+    :param width: the characters that fit across the figure
+    :param most: the most columns to use
+    :return: the number of columns
+    """
+    for ncol in range(min(most, len(labels)), 1, -1):
+        rows = -(-len(labels) // ncol)
+        columns = [labels[i:i + rows] for i in range(0, len(labels), rows)]
+        if sum(max(len(label) for label in column) + 5 for column in columns) <= width:
+            return ncol
+    return 1
+
+
+def plot_report(folder: str, tasks: Sequence[str] | None = None) -> list[str]:
+    """
+    Draw ``curves_<task>.png`` of a report folder from its ``curves.csv`` and ``summary.csv``.
+
+    :param folder: a folder written by :func:`write_report`
+    :param tasks: the tasks to draw (default: every task of ``curves.csv``)
+    :return: the written paths
+    """
+    paths = {name: os.path.join(folder, name) for name in ("curves.csv", "summary.csv")}
+    missing = [path for path in paths.values() if not os.path.isfile(path)]
+    if missing:
+        raise FileNotFoundError(f"{folder} is not a report folder: {', '.join(missing)} missing "
+                                "(write one with `python -m sb3_dnc.benchmark report OUT`)")
+    curves = pd.read_csv(paths["curves.csv"])
+    summary = pd.read_csv(paths["summary.csv"])
+    if not len(curves):
+        return []
+    tasks = list(dict.fromkeys(curves["task"])) if tasks is None else list(tasks)
+    return [plot_task(curves, summary, task, os.path.join(folder, f"curves_{_safe(task)}.png")) for task in tasks]
 
 
 def load_grids(outs: Sequence[str]) -> tuple[pd.DataFrame, pd.DataFrame]:
@@ -333,9 +387,7 @@ def write_report(out: str | Sequence[str], to: str | None = None, title: str | N
     for name, frame in (("curves.csv", curves), ("summary.csv", summary), ("trials.csv", trials)):
         frame.to_csv(os.path.join(to, name), index=False)
         written.append(os.path.join(to, name))
-    written += [plot_task(curves, summary, task, os.path.join(to, f"curves_{_safe(task)}.png"))
-                for task in _tasks(trials) if len(curves)]
-    return written
+    return written + plot_report(to)
 
 
 def select_tasks(trials: pd.DataFrame, curves: pd.DataFrame,
