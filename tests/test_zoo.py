@@ -25,6 +25,8 @@ from stable_baselines3.common.vec_env import VecNormalize
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from sb3_dnc import DnC
+from sb3_dnc.enjoy import has_display
+from sb3_dnc.enjoy import main as enjoy_main
 from sb3_dnc.hyperparams_opt import context_choices, sample_dnc_params
 from sb3_dnc.methods import METHODS
 from sb3_dnc.train import train, unknown_hyperparameters
@@ -57,9 +59,19 @@ DNC_KEYS = [
 
 
 def run(args: list[str], cwd: Path, timeout: int = 240) -> subprocess.CompletedProcess:
-    """Run a command line of the project (python ...) in cwd, with one torch thread and headless rendering."""
-    env = {**os.environ, "MUJOCO_GL": "egl", "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
+    """
+    Run a command line of the project (python ...) in cwd, with one torch thread, as on a machine without a
+    display: no ``DISPLAY`` nor ``WAYLAND_DISPLAY``, rendering off-screen with EGL.
+    """
+    env = {key: value for key, value in os.environ.items() if key not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env.update(MUJOCO_GL="egl", OMP_NUM_THREADS="1", PYTHONPATH=str(ROOT))
     return subprocess.run([sys.executable, *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
+
+
+def session_folder(tmp_path_factory) -> Path:
+    """A temporary folder of this test session, common to all its pytest-xdist workers."""
+    base = tmp_path_factory.getbasetemp()
+    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
 
 
 @pytest.fixture(scope="session")
@@ -69,7 +81,7 @@ def trained(tmp_path_factory) -> Path:
 
     Under pytest-xdist every worker asks for it: the first trains, the others wait on the lock and reuse it.
     """
-    shared = tmp_path_factory.getbasetemp().parent  # common to all xdist workers of this session
+    shared = session_folder(tmp_path_factory)
     folder = shared / "zoo_run"
     with FileLock(str(shared / "zoo_run.lock")):
         if not (folder / "done").is_file():
@@ -103,11 +115,47 @@ def test_train_writes_model_and_tensorboard_keys(trained: Path) -> None:
     assert model.n_contexts == 4 and model.num_timesteps == 1600
 
 
-def test_enjoy_runs_the_trained_model(trained: Path) -> None:
-    result = run([str(ROOT / "enjoy.py"), "--algo", "dnc", "--env", "Picking-v0", "--no-render", "-n", "120"], cwd=trained)
+def test_enjoy_runs_headless_without_a_window(trained: Path) -> None:
+    # the quickstart's command, no --no-render: without a display it must not open a window (GLFW aborts)
+    steps = gym.spec("Picking-v0").max_episode_steps + 1  # at least one whole episode
+    result = run([str(ROOT / "enjoy.py"), "--algo", "dnc", "--env", "Picking-v0", "-n", str(steps)], cwd=trained)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    assert "no display (DISPLAY unset, MUJOCO_GL=egl), so no window: running as --no-render" in result.stdout
     assert "Loading logs/dnc/Picking-v0_1/Picking-v0.zip" in result.stdout  # -f logs by default
     assert "Episode Reward" in result.stdout
+    assert "no episode finished" not in result.stdout
+
+
+def test_enjoy_says_when_no_episode_finished(trained: Path) -> None:
+    result = run([str(ROOT / "enjoy.py"), "--algo", "dnc", "--env", "Picking-v0", "--no-render", "-n", "3"], cwd=trained)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    limit = gym.spec("Picking-v0").max_episode_steps
+    assert "Episode Reward" not in result.stdout
+    assert (f"no episode finished within the 3 steps of -n (Picking-v0 episodes last up to {limit} steps)"
+            in result.stdout)
+    assert "no display" not in result.stdout  # --no-render given: nothing to explain
+
+
+def test_enjoy_help_lists_the_wrapper_and_rl_zoo3_options(capsys) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        enjoy_main(["--help"])
+    assert exit_info.value.code == 0
+    out = " ".join(capsys.readouterr().out.split())
+    assert "--record-video record an mp4 with rl-zoo3's record_video" in out
+    assert "--no-render" in out and "--n-timesteps" in out  # rl-zoo3's enjoy options follow
+    with pytest.raises(SystemExit):
+        enjoy_main(["--record-video", "--help"])
+    assert "--output-folder" in capsys.readouterr().out  # record_video's options instead
+
+
+@pytest.mark.parametrize(
+    ("environ", "platform", "expected"),
+    [({}, "linux", False), ({"MUJOCO_GL": "egl"}, "linux", False), ({"DISPLAY": ":0"}, "linux", True),
+     ({"WAYLAND_DISPLAY": "wayland-0"}, "linux", True), ({"DISPLAY": ""}, "linux", False), ({}, "darwin", True),
+     ({}, "win32", True)],
+)
+def test_has_display(environ: dict, platform: str, expected: bool) -> None:
+    assert has_display(environ, platform) is expected
 
 
 def test_record_video_headless(trained: Path) -> None:
