@@ -17,6 +17,7 @@ from stable_baselines3.common.distributions import Distribution
 from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.type_aliases import PyTorchObs, RolloutBufferSamples
 from stable_baselines3.common.utils import explained_variance
+from torch import nn
 from torch.nn import functional as F
 from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
@@ -162,6 +163,29 @@ class PenalizedTRPO(LocalLearner, TRPO):
                 coefficient *= self.line_search_shrinking_factor
             vector_to_parameters(original, params)
         return start, False
+
+    def _compute_actor_grad(
+        self, kl_div: th.Tensor, policy_objective: th.Tensor
+    ) -> tuple[list[nn.Parameter], th.Tensor, th.Tensor, list[tuple[int, ...]]]:
+        """
+        The gradients of the trust-region KL (with its graph, for the Fisher-vector products) and of the
+        objective with respect to the actor's parameters, as sb3-contrib's method returns them.
+
+        sb3-contrib differentiates one parameter at a time, which runs the backward pass once per parameter;
+        through the penalty (the policy on every context's states) that cost dominates, so here each gradient
+        is one backward pass over all actor parameters.
+        """
+        candidates = [param for name, param in self.policy.named_parameters() if "value" not in name]
+        kl_grads = th.autograd.grad(kl_div, candidates, create_graph=True, retain_graph=True, allow_unused=True)
+        params = [param for param, grad in zip(candidates, kl_grads) if grad is not None]
+        kl_grads = [grad for grad in kl_grads if grad is not None]
+        objective_grads = th.autograd.grad(policy_objective, params, retain_graph=True)
+        return (
+            params,
+            th.cat([grad.reshape(-1) for grad in objective_grads]),
+            th.cat([grad.reshape(-1) for grad in kl_grads]),
+            [grad.shape for grad in kl_grads],
+        )
 
     def _update_critic(self) -> float:
         """Regress the value function on the returns; non-finite losses are skipped, not applied."""
