@@ -49,11 +49,14 @@ def test_the_evaluated_central_policy_is_distilled_from_the_current_locals(metho
 
 
 @pytest.mark.parametrize("task", ["Pendulum-v1", "Swimmer-v5"])
-def test_every_method_takes_the_papers_step(task):
+def test_every_method_takes_the_papers_step(task, tmp_path):
     trial = settings("trpo", task)
     trpo = build_model(trial, None)
     assert isinstance(trpo, TRPO)  # sb3-contrib's TRPO, given the paper's D_KL in its per-dimension convention
     assert trpo.target_kl == pytest.approx(trial.schedule.target_kl / N_ACTION_DIMS[task])
+    trpo.save(tmp_path / "trpo")
+    loaded = type(trpo).load(tmp_path / "trpo", env=trpo.get_env())  # the saved value, not converted again
+    assert loaded.target_kl == trpo.target_kl
     dnc = build_model(settings("dnc", task), None)
     assert dnc.target_kl == trial.schedule.target_kl  # the local learners bound the summed KL themselves
     assert dnc.distillation_schedule == "authors"
