@@ -25,3 +25,12 @@ def register_envs() -> None:
 
 
 register_envs()
+
+
+def __getattr__(name: str):
+    # the batched VecEnv needs Stable-Baselines3, imported only when asked for
+    if name in ("make_batched_vec_env", "BatchedVecEnv"):
+        from . import batched
+
+        return getattr(batched, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

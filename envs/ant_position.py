@@ -6,9 +6,10 @@ from Gymnasium's installed ``ant.xml`` with ``MjSpec``: the two robots are the s
 turn Gymnasium's file into the authors' model (time step, contact softness, goal body, initial pose).
 See ``docs/environments_locomotion.rst`` for the formulas and every difference from the paper.
 
-Observation, reward and termination are plain functions of state arrays (:func:`ant_observation`,
-:func:`ant_reward_terms`, :func:`ant_terminated`) that broadcast over leading batch axes; the environment
-feeds them from its ``MjData``.
+The task is defined once, over a batch of simulations, by :class:`AntPositionTask` (reset sampling,
+observation, reward, termination, info), from plain functions of state arrays (:func:`ant_observation`,
+:func:`ant_reward_terms`, :func:`ant_terminated`). :class:`AntPositionEnv` is one slot of it on its own
+``MjData``; ``dnc_envs.make_batched_vec_env("AntPosition-v0", n)`` runs ``n`` slots on MuJoCo's batch.
 """
 
 from __future__ import annotations
@@ -22,7 +23,9 @@ from gymnasium import utils
 from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 from gymnasium.spaces import Box
 
-from .validation import ActionChecker, InstabilityMonitor, check_interval, check_scalar, render_kwargs
+from .simulation import Readout, Simulation
+from .task import EVERY, Columns, Slots, Task, TaskEnv
+from .validation import check_interval, check_scalar, render_kwargs
 
 #: Gymnasium's ant model, edited in :meth:`AntPositionEnv._initialize_simulation`
 ANT_XML = "ant.xml"
@@ -36,6 +39,8 @@ SOLIMP = (0.8, 0.8, 0.01)
 GOAL_INIT_QPOS = (0.0, 0.0, 0.15, 1.0, 1.0, 0.0, 0.0)
 #: the authors zero these velocities after the reset noise (ankle_2, hip_3, ankle_3: a quirk, kept)
 ZEROED_QVEL = slice(9, 12)
+#: the contact sensor counting torso-floor contacts
+TORSO_FLOOR_SENSOR = "torso_floor_contact"
 
 # Observation layout (148 entries); the class docstring lists every entry.
 _N_QPOS, _N_QVEL, _N_BODIES = 22, 20, 15
@@ -136,19 +141,105 @@ def ant_terminated(
     return ~finite | np.asarray(torso_on_floor) | (z < healthy_z_range[0]) | (z > healthy_z_range[1])
 
 
-def pair_in_contact(contact_geoms: np.ndarray, geom_a: int, geom_b: int) -> bool:
+class AntPositionTask(Task):
     """
-    Whether MuJoCo's contact list holds a contact between two geoms (within their margin, as MuJoCo lists it).
+    AntPosition over a batch of slots (see :class:`AntPositionEnv` for the task and its observation).
 
-    :param contact_geoms: ``data.contact.geom``, one (geom1, geom2) row per contact
-    :param geom_a: one geom id
-    :param geom_b: the other geom id
+    The model's sensors give what the authors read from the contact list and ``cfrc_ext``: a contact sensor
+    counts the torso-floor contacts, and the torso's linear-acceleration sensor makes ``mj_forward`` run
+    ``mj_rnePostConstraint``, which computes ``cfrc_ext`` (MuJoCo computes it only on request).
+
+    :param model: the compiled model (:meth:`AntPositionEnv._initialize_simulation`)
+    :param n: number of slots
+    :param goal_radius: radius of the goal circle and distance normaliser (m)
+    :param success_distance: success while the centre of mass is closer to the goal than this (m)
+    :param ctrl_cost_weight: weight of ``sum(a^2)``
+    :param contact_cost_weight: weight of ``sum(clip(cfrc_ext, -1, 1)^2)``
+    :param healthy_z_range: allowed torso height, bounds included (m)
+    :param reset_noise_scale: half-width of the uniform noise on the initial velocities
     """
-    g1, g2 = contact_geoms[:, 0], contact_geoms[:, 1]
-    return bool(np.any(((g1 == geom_a) & (g2 == geom_b)) | ((g1 == geom_b) & (g2 == geom_a))))
+
+    # rllab ends each step with model.forward(): positions, contacts and forces describe the new state
+    readout = Readout(frame_skip=FRAME_SKIP, forward=True, fields=("cfrc_ext", "xmat", "subtree_com", "sensordata"))
+    obs_size = _OBS_SIZE
+    episode_attributes = ("goal",)
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        n: int,
+        goal_radius: float,
+        success_distance: float,
+        ctrl_cost_weight: float,
+        contact_cost_weight: float,
+        healthy_z_range: tuple[float, float],
+        reset_noise_scale: float,
+    ) -> None:
+        super().__init__(model, n)
+        self._goal_radius = goal_radius
+        self._success_distance = success_distance
+        self._ctrl_cost_weight = ctrl_cost_weight
+        self._contact_cost_weight = contact_cost_weight
+        self._healthy_z_range = healthy_z_range
+        self._reset_noise_scale = reset_noise_scale
+        # the authors' initial pose: the model's numeric "init_qpos" (ant standing, goal body upright)
+        self._init_qpos = model.numeric("init_qpos").data.copy()
+        self._torso = model.body("torso").id
+        self._floor_contact = int(model.sensor(TORSO_FLOOR_SENSOR).adr[0])
+        self._goals = np.tile([goal_radius, 0.0], (n, 1))
+
+    def goal(self, slot: int) -> np.ndarray:
+        """Goal position (x, y) of a slot's episode in metres (a copy)."""
+        return self._goals[slot].copy()
+
+    def start_state(self, slot: int, rng: np.random.Generator, sim: Simulation) -> tuple[np.ndarray, np.ndarray]:
+        """The authors' reset: fixed pose, goal on the circle written into the goal body, small velocity noise."""
+        angle = rng.uniform(0.0, 2.0 * np.pi)
+        self._goals[slot] = self._goal_radius * np.array([np.cos(angle), np.sin(angle)])
+        qpos = self._init_qpos.copy()
+        qpos[_GOAL_QPOS_XY] = self._goals[slot]
+        noise = self._reset_noise_scale
+        qvel = rng.uniform(-noise, noise, size=self.nv)
+        qvel[ZEROED_QVEL] = 0.0
+        return qpos, qvel
+
+    def observe(self, slots: Slots, sim: Simulation) -> np.ndarray:
+        return ant_observation(
+            sim.qpos[slots], sim.qvel[slots], sim.field("cfrc_ext")[slots], sim.field("xmat")[slots, self._torso],
+            sim.field("subtree_com")[slots, self._torso], self._goals[slots],
+        )
+
+    def state_info(self, slots: Slots, sim: Simulation) -> Columns:
+        distance = np.linalg.norm(sim.field("subtree_com")[slots, self._torso, :2] - self._goals[slots], axis=-1)
+        return {
+            "goal": self._goals[slots].copy(),
+            "distance_to_goal": distance,
+            "normalized_distance": distance / self._goal_radius,
+            "is_success": distance < self._success_distance,
+        }
+
+    def _get_rew(self, sim: Simulation, ctrl: np.ndarray) -> tuple[np.ndarray, Columns]:
+        """
+        :param sim: the simulation after the step
+        :param ctrl: the actions clipped to the bounds (n, 8)
+        :return: the rewards and their terms
+        """
+        reward_info = ant_reward_terms(
+            sim.field("subtree_com")[:, self._torso], self._goals, ctrl, sim.field("cfrc_ext"), self._goal_radius,
+            self._ctrl_cost_weight, self._contact_cost_weight,
+        )
+        return sum(reward_info.values()), reward_info
+
+    def evaluate(
+        self, sim: Simulation, records: dict[str, np.ndarray], ctrl: np.ndarray, qpos_before: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Columns]:
+        reward, reward_info = self._get_rew(sim, ctrl)
+        torso_on_floor = sim.field("sensordata")[:, self._floor_contact] > 0
+        terminated = ant_terminated(sim.qpos, sim.qvel, torso_on_floor, self._healthy_z_range)
+        return self.observe(EVERY, sim), reward, terminated, {**self.state_info(EVERY, sim), **reward_info}
 
 
-class AntPositionEnv(MujocoEnv, utils.EzPickle):
+class AntPositionEnv(TaskEnv, MujocoEnv, utils.EzPickle):
     """
     Ant position task: reach a goal placed uniformly at random on a 5 m circle around the start.
 
@@ -239,13 +330,14 @@ class AntPositionEnv(MujocoEnv, utils.EzPickle):
         # the authors' initial pose: the model's numeric "init_qpos" (ant standing, goal body upright)
         self.init_qpos = self.model.numeric("init_qpos").data.copy()
         self._torso = self.model.body("torso").id
-        self._torso_geom = self.model.geom("torso_geom").id
-        self._floor_geom = self.model.geom("floor").id
-        self._goal = np.array([self._goal_radius, 0.0])
-        self._monitor = InstabilityMonitor(self.data)
-        self._check_action = ActionChecker(self.action_space)
-        self._last_obs = np.zeros(_OBS_SIZE)
-        self._last_info: dict[str, Any] = {}
+        self._init_task()
+
+    def make_task(self, n: int) -> AntPositionTask:
+        """The task with this env's arguments, for ``n`` slots."""
+        return AntPositionTask(
+            self.model, n, self._goal_radius, self._success_distance, self._ctrl_cost_weight,
+            self._contact_cost_weight, self._healthy_z_range, self._reset_noise_scale,
+        )
 
     # ----------------------------------------------------------------------------------------- model
     def _initialize_simulation(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
@@ -262,6 +354,12 @@ class AntPositionEnv(MujocoEnv, utils.EzPickle):
                       fromto=[0, -0.3, 0, 0, 1.3, 0], rgba=[1, 1, 1, 1], **parts)
         goal.add_geom(name="goal_flag", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[0.4, 0.95, 0], size=[0.4, 0.25, 0.05],
                       rgba=[0, 1, 0, 1], **parts)
+        # "found": the number of torso-floor contacts (within the margin, as MuJoCo lists contacts)
+        spec.add_sensor(name=TORSO_FLOOR_SENSOR, type=mujoco.mjtSensor.mjSENS_CONTACT, objtype=mujoco.mjtObj.mjOBJ_GEOM,
+                        objname="torso_geom", reftype=mujoco.mjtObj.mjOBJ_GEOM, refname="floor", intprm=[1, 0, 1])
+        # an acceleration sensor makes mj_forward run mj_rnePostConstraint, which computes cfrc_ext
+        spec.add_sensor(name="torso_linacc", type=mujoco.mjtSensor.mjSENS_FRAMELINACC, objtype=mujoco.mjtObj.mjOBJ_BODY,
+                        objname="torso")
         for geom in spec.geoms:
             geom.solimp[:3] = SOLIMP
         init = spec.numerics[0]
@@ -273,95 +371,16 @@ class AntPositionEnv(MujocoEnv, utils.EzPickle):
         model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
         return model, mujoco.MjData(model)
 
-    def _step_mujoco_simulation(self, ctrl: np.ndarray, n_frames: int) -> None:
-        self.data.ctrl[:] = ctrl
-        mujoco.mj_step(self.model, self.data, nstep=n_frames)
-        # rllab ends each step with model.forward(): positions, contacts and forces then describe the new
-        # state (after mj_step alone they describe the state before the last substep)
-        self._forward()
-
-    def _forward(self) -> None:
-        mujoco.mj_forward(self.model, self.data)
-        mujoco.mj_rnePostConstraint(self.model, self.data)  # cfrc_ext is only computed on request
-
     # ------------------------------------------------------------------------------------- properties
     @property
     def goal(self) -> np.ndarray:
         """Goal position (x, y) in metres for the current episode (a copy)."""
-        return self._goal.copy()
+        return self._task.goal(0)
 
     def distance_to_goal(self) -> float:
         """Planar distance from the ant's centre of mass to the goal in metres."""
-        return float(np.linalg.norm(self.data.subtree_com[self._torso, :2] - self._goal))
+        return float(np.linalg.norm(self.data.subtree_com[self._torso, :2] - self._task.goal(0)))
 
     def torso_on_floor(self) -> bool:
-        """Whether the torso geom is in contact with the floor (within the contact margin)."""
-        return pair_in_contact(self.data.contact.geom, self._torso_geom, self._floor_geom)
-
-    # ------------------------------------------------------------------------------- obs / reward
-    def _get_obs(self) -> np.ndarray:
-        d = self.data
-        return ant_observation(d.qpos, d.qvel, d.cfrc_ext, d.xmat[self._torso], d.subtree_com[self._torso], self._goal)
-
-    def _get_rew(self, action: np.ndarray) -> tuple[float, dict[str, float]]:
-        """
-        :param action: the action clipped to the bounds
-        :return: the reward and its terms
-        """
-        terms = ant_reward_terms(
-            self.data.subtree_com[self._torso], self._goal, action, self.data.cfrc_ext, self._goal_radius,
-            self._ctrl_cost_weight, self._contact_cost_weight,
-        )
-        reward_info = {key: float(value) for key, value in terms.items()}
-        return sum(reward_info.values()), reward_info
-
-    # ------------------------------------------------------------------------------------------- step
-    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """
-        Advance the simulation by one control step (two 0.02 s physics steps).
-
-        :param action: 8 torques in [-1, 1] (clipped); wrong shape or non-finite entries raise ``ValueError``
-        :return: observation, reward, terminated, truncated (always False: ``TimeLimit`` truncates), info
-        """
-        ctrl = self._check_action(action)
-        self._step_mujoco_simulation(ctrl, self.frame_skip)
-        if self._monitor.check():
-            # the state is meaningless after a blow-up: repeat the last finite figures, flag the failure
-            return self._last_obs.copy(), 0.0, True, False, {**self._last_info, "is_success": False, "physics_unstable": True}
-        reward, reward_info = self._get_rew(ctrl)
-        obs = self._get_obs()
-        terminated = bool(ant_terminated(self.data.qpos, self.data.qvel, self.torso_on_floor(), self._healthy_z_range))
-        info = {**self._state_info(), **reward_info, "physics_unstable": False}
-        self._last_obs, self._last_info = obs, info
-        if self.render_mode == "human":
-            self.render()
-        return obs, reward, terminated, False, info
-
-    def _state_info(self) -> dict[str, Any]:
-        distance = self.distance_to_goal()
-        return {
-            "goal": self._goal.copy(),
-            "distance_to_goal": distance,
-            "normalized_distance": distance / self._goal_radius,
-            "is_success": distance < self._success_distance,
-        }
-
-    # ------------------------------------------------------------------------------------------ reset
-    def reset_model(self) -> np.ndarray:
-        """The authors' reset: fixed pose, goal on the circle written into the goal body, small velocity noise."""
-        angle = self.np_random.uniform(0.0, 2.0 * np.pi)
-        self._goal = self._goal_radius * np.array([np.cos(angle), np.sin(angle)])
-        qpos = self.init_qpos.copy()
-        qpos[_GOAL_QPOS_XY] = self._goal
-        noise = self._reset_noise_scale
-        qvel = self.init_qvel + self.np_random.uniform(-noise, noise, size=self.model.nv)
-        qvel[ZEROED_QVEL] = 0.0
-        self.set_state(qpos, qvel)
-        mujoco.mj_rnePostConstraint(self.model, self.data)  # set_state ran mj_forward
-        self._monitor.reset()
-        self._last_obs = self._get_obs()
-        return self._last_obs.copy()
-
-    def _get_reset_info(self) -> dict[str, Any]:
-        self._last_info = {**self._state_info(), "physics_unstable": False}
-        return dict(self._last_info)
+        """Whether the torso geom touches the floor (within the contact margin) in MuJoCo's last contact detection."""
+        return bool(self.data.sensor(TORSO_FLOOR_SENSOR).data[0] > 0)

@@ -6,9 +6,11 @@ bodies added through ``MjSpec`` once, at construction. Each reset draws a new st
 those bodies in place (no recompilation), updating every quantity the collision pipeline precomputed at
 compile time. See ``docs/environments_locomotion.rst`` for the formulas and every design choice.
 
-Observation, reward and termination are plain functions of state arrays and of the terrain layout
-(:func:`terrain_height`, :func:`stairs_observation`, :func:`stairs_reward_terms`, :func:`stairs_healthy`);
-the environment feeds them from its ``MjData``.
+The task is defined once, over a batch of simulations, by :class:`StairsTask` (stair layouts, reset
+sampling, observation, reward, termination, info), from plain functions of state arrays and of the
+layouts (:func:`terrain_height`, :func:`stairs_observation`, :func:`stairs_reward_terms`,
+:func:`stairs_healthy`). :class:`StairsEnv` is one slot of it on its own ``MjData``;
+``dnc_envs.make_batched_vec_env("Stairs-v0", n)`` runs ``n`` slots, each with its own staircase.
 """
 
 from __future__ import annotations
@@ -22,7 +24,9 @@ from gymnasium import utils
 from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 from gymnasium.spaces import Box
 
-from .validation import ActionChecker, InstabilityMonitor, check_interval, check_scalar, render_kwargs
+from .simulation import Readout, Simulation
+from .task import EVERY, Columns, Slots, Task, TaskEnv
+from .validation import check_interval, check_scalar, render_kwargs
 
 #: Gymnasium's walker model (RK4, 0.002 s), stepped 4 times per env step as in Walker2d-v5
 WALKER_XML = "walker2d_v5.xml"
@@ -68,24 +72,28 @@ _WALKER_V5_HINTS = {
 
 def terrain_height(x: np.ndarray | float, edges: np.ndarray, edge_values: np.ndarray) -> np.ndarray:
     """
-    Height of the terrain surface (floor, stair top or landing) at world x, from the stair layout.
+    Height of the terrain surface (floor, stair top or landing) at world x, from stair layouts.
 
-    :param x: world x coordinate(s) in metres, any shape
-    :param edges: increasing x of every stair's front edge, then the landing's far end (an array)
+    :param x: world x coordinate(s) in metres: any shape for one layout, (..., k) for a batch of layouts
+    :param edges: increasing x of every stair's front edge, then the landing's far end (..., e)
     :param edge_values: terrain height left of the first edge, between consecutive edges and past the last
-        (one more entry than ``edges``)
+        (..., e + 1)
     :return: terrain height(s) in metres, the shape of ``x``
     """
-    return edge_values[edges.searchsorted(x, side="right")]
+    x = np.asarray(x)
+    # the number of edges at or left of x (searchsorted "right"), for every layout of the batch at once
+    index = np.sum(np.expand_dims(edges, -2) <= x[..., None], axis=-1)
+    flat = index.reshape(*edge_values.shape[:-1], -1)
+    return np.take_along_axis(edge_values, flat, axis=-1).reshape(x.shape)
 
 
 def terrain_lookup(qpos: np.ndarray, edges: np.ndarray, edge_values: np.ndarray) -> np.ndarray:
     """
     Terrain heights a step needs, at the torso's x plus each of :data:`TERRAIN_LOOKUP` (any leading batch axes).
 
-    :param qpos: walker joint positions (..., 9); ``qpos[..., 0]`` is the torso's x
-    :param edges: layout edges, see :func:`terrain_height`
-    :param edge_values: layout heights, see :func:`terrain_height`
+    :param qpos: walker joint positions (..., nq); ``qpos[..., 0]`` is the torso's x
+    :param edges: layout edges (..., e), see :func:`terrain_height`
+    :param edge_values: layout heights (..., e + 1), see :func:`terrain_height`
     :return: (..., 27): under the torso, ``HEALTH_LOOKBACK`` behind it, then the 25 samples (m)
     """
     return terrain_height(qpos[..., :1] + TERRAIN_LOOKUP, edges, edge_values)
@@ -157,11 +165,11 @@ def stairs_healthy(
 
 def stairs_climbed(rear_foot_x: np.ndarray | float, stair_starts: np.ndarray) -> np.ndarray:
     """
-    :param rear_foot_x: x of the rear foot (the lesser of the two foot capsule centres)
-    :param stair_starts: x of every stair's front edge (an array)
-    :return: number of stairs whose front edge the rear foot has passed
+    :param rear_foot_x: x of the rear foot (the lesser of the two foot capsule centres) (...)
+    :param stair_starts: x of every stair's front edge (..., n_stairs)
+    :return: number of stairs whose front edge the rear foot has passed (...)
     """
-    return stair_starts.searchsorted(rear_foot_x, side="right")
+    return np.sum(stair_starts <= np.asarray(rear_foot_x)[..., None], axis=-1)
 
 
 def _context_indices(
@@ -192,7 +200,238 @@ def _context_indices(
 _DEFAULT_CONTEXT = _context_indices((0.05, 0.25), (0.5, 0.6), 5e-3 + 1e-3)
 
 
-class StairsEnv(MujocoEnv, utils.EzPickle):
+class StairLayouts:
+    """
+    Where each slot's stairs are, and how to write a staircase into a model without recompiling it.
+
+    Collision detection uses each geom's bounding sphere (``geom_rbound``) and box (``geom_aabb``) and the
+    body's bounding-volume tree (``bvh_aabb``), all computed at compile time, so a new layout writes all of
+    them (see :meth:`StairsEnv._build_spec` for the stair body).
+
+    :param model: the compiled walker-plus-stairs model
+    :param n: number of slots
+    :param n_stairs: number of stairs
+    """
+
+    def __init__(self, model: mujoco.MjModel, n: int, n_stairs: int) -> None:
+        self._n_stairs = n_stairs
+        self._ngeom, self._nbvh = model.ngeom, model.nbvh
+        names = [f"stair_{i}" for i in range(n_stairs)] + ["landing"]
+        self._geoms = np.array([model.geom(f"{name}_geom").id for name in names])
+        body = model.body("stairs").id
+        # the refit writes world-frame boxes, valid only if the body's inertial frame is the world frame
+        assert np.allclose(model.body_ipos[body], 0) and np.allclose(model.body_iquat[body], [1, 0, 0, 0])
+        adr, num = model.body_bvhadr[body], model.body_bvhnum[body]
+        self._bvh_nodes = np.arange(adr, adr + num)
+        child = model.bvh_child[adr : adr + num]
+        leaf = child[:, 0] < 0
+        # leaves map to geoms; inner nodes are refitted bottom-up, one tree level at a time
+        self._bvh_leaves = self._bvh_nodes[leaf]
+        self._bvh_leaf_geoms = model.bvh_nodeid[self._bvh_leaves]  # absolute geom ids
+        depth = model.bvh_depth[adr : adr + num]
+        self._bvh_levels = [
+            (self._bvh_nodes[inner], adr + child[inner])
+            for d in range(int(depth.max()), -1, -1)
+            if (inner := (~leaf) & (depth == d)).any()
+        ]
+        self.heights = np.zeros((n, n_stairs))
+        self.lengths = np.zeros((n, n_stairs))
+        self.starts = np.zeros((n, n_stairs))
+        #: terrain(x) = edge_values[number of edges <= x]: floor, each stair top, floor past the landing
+        self.edges = np.zeros((n, n_stairs + 1))
+        self.edge_values = np.zeros((n, n_stairs + 2))
+
+    def install(self, slot: int, heights: np.ndarray, lengths: np.ndarray, sim: Simulation | None) -> None:
+        """
+        Make a staircase the slot's layout, and write it into the slot's model (the caller forwards after).
+
+        :param slot: the slot
+        :param heights: rise of each stair (metres)
+        :param lengths: tread length of each stair (metres)
+        :param sim: the simulation whose model gets the stairs; None to set the layout only (it must then
+            already be the model's, as the compiled mid-range stairs are)
+        """
+        starts = FIRST_STAIR_X + np.concatenate(([0.0], np.cumsum(lengths)[:-1]))
+        tops = np.cumsum(heights)
+        landing_start = starts[-1] + lengths[-1]
+        self.heights[slot], self.lengths[slot], self.starts[slot] = heights, lengths, starts
+        self.edges[slot] = np.append(starts, landing_start + LANDING_LENGTH)
+        self.edge_values[slot] = np.concatenate(([0.0], tops, [0.0]))
+        if sim is None:
+            return
+        x0 = np.append(starts, landing_start)
+        length = np.append(lengths, LANDING_LENGTH)
+        top = np.append(tops, tops[-1])
+        # zero-height boxes are invalid; a 0.1 mm sliver stands in for a flat stair
+        half = np.column_stack((length / 2, np.full(len(length), STAIR_HALF_WIDTH), np.maximum(top / 2, 5e-5)))
+        center = np.column_stack((x0 + half[:, 0], np.zeros(len(x0)), half[:, 2]))
+        geoms = self._geoms
+        sim.set_model_field(slot, "geom_pos", geoms, center)
+        sim.set_model_field(slot, "geom_size", geoms, half)
+        sim.set_model_field(slot, "geom_rbound", geoms, np.linalg.norm(half, axis=1))
+        sim.set_model_field(slot, "geom_aabb", geoms, np.column_stack((np.zeros_like(half), half)))
+        sim.set_model_field(slot, "bvh_aabb", self._bvh_nodes, self._refit_bvh(center, half))
+
+    def _refit_bvh(self, center: np.ndarray, half: np.ndarray) -> np.ndarray:
+        """
+        The stair body's bounding-volume tree for moved/resized geoms (same tree topology).
+
+        :param center: centres of the stair geoms
+        :param half: half-sizes of the stair geoms
+        :return: ``bvh_aabb`` rows (centre, half-size) of the body's nodes
+        """
+        centers, halves = np.zeros((self._ngeom, 3)), np.zeros((self._ngeom, 3))
+        centers[self._geoms], halves[self._geoms] = center, half
+        lo, hi = np.zeros((self._nbvh, 3)), np.zeros((self._nbvh, 3))
+        leaf_geoms = self._bvh_leaf_geoms
+        lo[self._bvh_leaves] = centers[leaf_geoms] - halves[leaf_geoms]
+        hi[self._bvh_leaves] = centers[leaf_geoms] + halves[leaf_geoms]
+        for nodes, children in self._bvh_levels:
+            lo[nodes] = np.minimum(lo[children[:, 0]], lo[children[:, 1]])
+            hi[nodes] = np.maximum(hi[children[:, 0]], hi[children[:, 1]])
+        nodes = self._bvh_nodes
+        return np.column_stack(((lo[nodes] + hi[nodes]) / 2, (hi[nodes] - lo[nodes]) / 2))
+
+    def terrain(self, slots: Slots, qpos: np.ndarray) -> np.ndarray:
+        """:func:`terrain_lookup` of some slots, (k, 27), from their positions (k, nq)."""
+        return terrain_lookup(qpos, self.edges[slots], self.edge_values[slots])
+
+
+class StairsTask(Task):
+    """
+    Stairs over a batch of slots, each with its own staircase (see :class:`StairsEnv` for the task).
+
+    :param model: the compiled model (:meth:`StairsEnv._initialize_simulation`)
+    :param n: number of slots
+    :param n_stairs: number of stairs
+    :param height_range: (low, high) rise of each stair (m)
+    :param length_range: (low, high) tread length of each stair (m)
+    :param success_stairs: success once the rear foot is past this many stair edges
+    :param forward_reward_weight: weight of ``v_x``
+    :param ctrl_cost_weight: weight of ``sum(a^2)``
+    :param alive_bonus: constant paid every step
+    :param healthy_z_range: allowed torso height above the terrain behind it (m)
+    :param healthy_angle_range: allowed torso pitch (rad)
+    :param reset_noise_scale: half-width of the uniform noise on the initial qpos and qvel
+    """
+
+    readout = Readout(frame_skip=FRAME_SKIP, fields=("geom_xpos",))
+    obs_size = _OBS_SIZE
+    episode_attributes = ("stair_heights", "stair_lengths", "stair_starts")
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        n: int,
+        n_stairs: int,
+        height_range: tuple[float, float],
+        length_range: tuple[float, float],
+        success_stairs: int,
+        forward_reward_weight: float,
+        ctrl_cost_weight: float,
+        alive_bonus: float,
+        healthy_z_range: tuple[float, float],
+        healthy_angle_range: tuple[float, float],
+        reset_noise_scale: float,
+    ) -> None:
+        super().__init__(model, n)
+        self._n_stairs = n_stairs
+        self._height_range, self._length_range = height_range, length_range
+        self._success_stairs = success_stairs
+        self._forward_reward_weight = forward_reward_weight
+        self._ctrl_cost_weight = ctrl_cost_weight
+        self._alive_bonus = np.full(n, alive_bonus)
+        self._healthy_z_range, self._healthy_angle_range = healthy_z_range, healthy_angle_range
+        self._reset_noise_scale = reset_noise_scale
+        self._init_qpos, self._init_qvel = model.qpos0.copy(), np.zeros(model.nv)
+        self._foot_geoms = np.array([model.geom("foot_geom").id, model.geom("foot_left_geom").id])
+        self.layouts = StairLayouts(model, n, n_stairs)
+        # before the first reset every slot has the compiled mid-range stairs
+        mid_heights, mid_lengths = np.full(n_stairs, np.mean(height_range)), np.full(n_stairs, np.mean(length_range))
+        for slot in range(n):
+            self.layouts.install(slot, mid_heights, mid_lengths, None)
+        self._x_start = np.zeros(n)
+
+    def stair_heights(self, slot: int) -> np.ndarray:
+        """Rise of each stair in a slot's episode (metres, a copy)."""
+        return self.layouts.heights[slot].copy()
+
+    def stair_lengths(self, slot: int) -> np.ndarray:
+        """Tread length of each stair in a slot's episode (metres, a copy)."""
+        return self.layouts.lengths[slot].copy()
+
+    def stair_starts(self, slot: int) -> np.ndarray:
+        """x of each stair's front edge in a slot's episode (metres, a copy)."""
+        return self.layouts.starts[slot].copy()
+
+    def start_state(self, slot: int, rng: np.random.Generator, sim: Simulation) -> tuple[np.ndarray, np.ndarray]:
+        """Draw and install a new staircase, then apply Walker2d-v5's uniform reset noise to the robot."""
+        heights = rng.uniform(*self._height_range, size=self._n_stairs)
+        lengths = rng.uniform(*self._length_range, size=self._n_stairs)
+        self.layouts.install(slot, heights, lengths, sim)
+        noise = self._reset_noise_scale
+        qpos = self._init_qpos + rng.uniform(-noise, noise, size=self.nq)
+        qvel = self._init_qvel + rng.uniform(-noise, noise, size=self.nv)
+        return qpos, qvel
+
+    def begin(self, slots: Slots, sim: Simulation) -> None:
+        self._x_start[slots] = sim.qpos[slots, 0]
+
+    def healthy(self, slots: Slots, sim: Simulation, terrain: np.ndarray | None = None) -> np.ndarray:
+        """
+        :param slots: the slots
+        :param sim: the simulation
+        :param terrain: their terrain lookups, if already computed this step
+        :return: whether each slot's walker has not fallen
+        """
+        qpos = sim.qpos[slots]
+        terrain = self.layouts.terrain(slots, qpos) if terrain is None else terrain
+        return stairs_healthy(qpos, terrain, self._healthy_z_range, self._healthy_angle_range)
+
+    def observe(self, slots: Slots, sim: Simulation, terrain: np.ndarray | None = None) -> np.ndarray:
+        """:param terrain: the slots' terrain lookups, if already computed this step"""
+        qpos = sim.qpos[slots]
+        terrain = self.layouts.terrain(slots, qpos) if terrain is None else terrain
+        return stairs_observation(qpos, sim.qvel[slots], terrain)
+
+    def stairs_climbed(self, slots: Slots, sim: Simulation) -> np.ndarray:
+        """Number of stairs whose front edge both feet (capsule centres) have passed, per slot."""
+        rear_foot_x = sim.field("geom_xpos")[slots][:, self._foot_geoms, 0].min(axis=-1)
+        return np.minimum(stairs_climbed(rear_foot_x, self.layouts.starts[slots]), self._n_stairs)
+
+    def state_info(self, slots: Slots, sim: Simulation) -> Columns:
+        x = sim.qpos[slots, 0]
+        climbed = self.stairs_climbed(slots, sim)
+        return {
+            "x_position": x.copy(),
+            "forward_progress": x - self._x_start[slots],
+            "stairs_climbed": climbed,
+            "is_success": climbed >= self._success_stairs,
+        }
+
+    def _get_rew(self, x_velocity: np.ndarray, ctrl: np.ndarray) -> tuple[np.ndarray, Columns]:
+        """
+        :param x_velocity: torso x velocity over the step (n,) (m/s)
+        :param ctrl: the actions clipped to the bounds (n, 6)
+        :return: the rewards and their terms
+        """
+        reward_info = stairs_reward_terms(
+            x_velocity, ctrl, self._forward_reward_weight, self._ctrl_cost_weight, self._alive_bonus
+        )
+        return sum(reward_info.values()), reward_info
+
+    def evaluate(
+        self, sim: Simulation, records: dict[str, np.ndarray], ctrl: np.ndarray, qpos_before: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Columns]:
+        x_velocity = (sim.qpos[:, 0] - qpos_before[:, 0]) / self.dt
+        reward, reward_info = self._get_rew(x_velocity, ctrl)
+        terrain = self.layouts.terrain(EVERY, sim.qpos)  # one lookup serves the observation and the health check
+        obs = self.observe(EVERY, sim, terrain)
+        terminated = ~self.healthy(EVERY, sim, terrain)
+        return obs, reward, terminated, {**self.state_info(EVERY, sim), "x_velocity": x_velocity, **reward_info}
+
+
+class StairsEnv(TaskEnv, MujocoEnv, utils.EzPickle):
     """
     Stairs task: a planar biped (Walker2d, 6 torque actuators) climbs a staircase drawn anew each episode.
 
@@ -297,18 +536,16 @@ class StairsEnv(MujocoEnv, utils.EzPickle):
         self.context_features, self.context_grid = _context_indices(
             self._height_range, self._length_range, self._reset_noise_scale + 1e-3
         )
-        self._init_stair_handles()
-        self._foot_geoms = (self.model.geom("foot_geom").id, self.model.geom("foot_left_geom").id)
-        self._monitor = InstabilityMonitor(self.data)
-        self._check_action = ActionChecker(self.action_space)
-        self._x_start = 0.0
-        # a valid layout before the first reset: mid-range stairs
-        self._apply_layout(
-            np.full(self._n_stairs, np.mean(self._height_range)), np.full(self._n_stairs, np.mean(self._length_range))
-        )
+        self._init_task()
         mujoco.mj_forward(self.model, self.data)
-        self._last_obs = self._get_obs()
-        self._last_info: dict[str, Any] = {}
+
+    def make_task(self, n: int) -> StairsTask:
+        """The task with this env's arguments, for ``n`` slots."""
+        return StairsTask(
+            self.model, n, self._n_stairs, self._height_range, self._length_range, self._success_stairs,
+            self._forward_reward_weight, self._ctrl_cost_weight, self._alive_bonus, self._healthy_z_range,
+            self._healthy_angle_range, self._reset_noise_scale,
+        )
 
     # ----------------------------------------------------------------------------------------- model
     def _build_spec(self) -> mujoco.MjSpec:
@@ -354,94 +591,21 @@ class StairsEnv(MujocoEnv, utils.EzPickle):
         model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
         return model, mujoco.MjData(model)
 
-    def _init_stair_handles(self) -> None:
-        m = self.model
-        names = [f"stair_{i}" for i in range(self._n_stairs)] + ["landing"]
-        self._stair_geoms = np.array([m.geom(f"{n}_geom").id for n in names])
-        body = m.body("stairs").id
-        # _refit_bvh writes world-frame boxes, valid only if the body's inertial frame is the world frame
-        assert np.allclose(m.body_ipos[body], 0) and np.allclose(m.body_iquat[body], [1, 0, 0, 0])
-        adr, num = m.body_bvhadr[body], m.body_bvhnum[body]
-        self._bvh_nodes = np.arange(adr, adr + num)
-        child = m.bvh_child[adr : adr + num]
-        leaf = child[:, 0] < 0
-        # leaves map to geoms; inner nodes are refitted bottom-up, one tree level at a time
-        self._bvh_leaves = self._bvh_nodes[leaf]
-        self._bvh_leaf_geoms = m.bvh_nodeid[self._bvh_leaves]  # absolute geom ids
-        depth = m.bvh_depth[adr : adr + num]
-        self._bvh_levels = [
-            (self._bvh_nodes[inner], adr + child[inner])
-            for d in range(int(depth.max()), -1, -1)
-            if (inner := (~leaf) & (depth == d)).any()
-        ]
-
-    def _refit_bvh(self, centers: np.ndarray, halves: np.ndarray) -> None:
-        """
-        Recompute the stair body's bounding-volume tree for moved/resized geoms (same tree topology).
-
-        :param centers: geom centres, indexed like the model's geoms of the stair body
-        :param halves: geom half-sizes, same indexing
-        """
-        lo = np.zeros((self.model.nbvh, 3))
-        hi = np.zeros((self.model.nbvh, 3))
-        lo[self._bvh_leaves] = centers[self._bvh_leaf_geoms] - halves[self._bvh_leaf_geoms]
-        hi[self._bvh_leaves] = centers[self._bvh_leaf_geoms] + halves[self._bvh_leaf_geoms]
-        for nodes, children in self._bvh_levels:
-            lo[nodes] = np.minimum(lo[children[:, 0]], lo[children[:, 1]])
-            hi[nodes] = np.maximum(hi[children[:, 0]], hi[children[:, 1]])
-        nodes = self._bvh_nodes
-        self.model.bvh_aabb[nodes, :3] = (lo[nodes] + hi[nodes]) / 2
-        self.model.bvh_aabb[nodes, 3:] = (hi[nodes] - lo[nodes]) / 2
-
-    def _apply_layout(self, heights: np.ndarray, lengths: np.ndarray) -> None:
-        """
-        Move and resize the stair boxes in place (no recompilation) and rebuild the height lookup.
-
-        Collision detection uses each geom's bounding sphere (``geom_rbound``) and box (``geom_aabb``) and
-        the body's bounding-volume tree (``bvh_aabb``), all computed at compile time, so all of them are
-        updated to the new geometry; the caller runs ``mj_forward`` afterwards.
-
-        :param heights: rise of each stair (metres)
-        :param lengths: tread length of each stair (metres)
-        """
-        starts = FIRST_STAIR_X + np.concatenate(([0.0], np.cumsum(lengths)[:-1]))
-        tops = np.cumsum(heights)
-        landing_start = starts[-1] + lengths[-1]
-        x0 = np.append(starts, landing_start)
-        length = np.append(lengths, LANDING_LENGTH)
-        top = np.append(tops, tops[-1])
-        # zero-height boxes are invalid; a 0.1 mm sliver stands in for a flat stair
-        half = np.column_stack((length / 2, np.full(len(length), STAIR_HALF_WIDTH), np.maximum(top / 2, 5e-5)))
-        center = np.column_stack((x0 + half[:, 0], np.zeros(len(x0)), half[:, 2]))
-        m, geoms = self.model, self._stair_geoms
-        m.geom_pos[geoms] = center
-        m.geom_size[geoms] = half
-        m.geom_rbound[geoms] = np.linalg.norm(half, axis=1)
-        m.geom_aabb[geoms, :3] = 0.0
-        m.geom_aabb[geoms, 3:] = half
-        centers, halves = np.zeros((m.ngeom, 3)), np.zeros((m.ngeom, 3))
-        centers[geoms], halves[geoms] = center, half
-        self._refit_bvh(centers, halves)
-        self._stair_heights, self._stair_lengths, self._stair_starts = heights.copy(), lengths.copy(), starts
-        # terrain(x) = values[searchsorted(edges, x, side="right")]: floor, each stair top, floor past the landing
-        self._edges = np.append(starts, landing_start + LANDING_LENGTH)
-        self._edge_values = np.concatenate(([0.0], tops, [0.0]))
-
     # ------------------------------------------------------------------------------------- properties
     @property
     def stair_heights(self) -> np.ndarray:
         """Rise of each stair in the current episode (metres, a copy)."""
-        return self._stair_heights.copy()
+        return self._task.stair_heights(0)
 
     @property
     def stair_lengths(self) -> np.ndarray:
         """Tread length of each stair in the current episode (metres, a copy)."""
-        return self._stair_lengths.copy()
+        return self._task.stair_lengths(0)
 
     @property
     def stair_starts(self) -> np.ndarray:
         """x of each stair's front edge in the current episode (metres, a copy)."""
-        return self._stair_starts.copy()
+        return self._task.stair_starts(0)
 
     def terrain_height(self, x: np.ndarray | float) -> np.ndarray:
         """
@@ -450,95 +614,14 @@ class StairsEnv(MujocoEnv, utils.EzPickle):
         :param x: world x coordinate(s) in metres
         :return: terrain height(s) in metres
         """
-        return terrain_height(x, self._edges, self._edge_values)
+        layouts = self._task.layouts
+        return terrain_height(x, layouts.edges[0], layouts.edge_values[0])
 
     def stairs_climbed(self) -> int:
         """Number of stairs whose front edge both feet (capsule centres) have passed."""
-        xpos = self.data.geom_xpos
-        rear_foot_x = min(xpos[self._foot_geoms[0], 0], xpos[self._foot_geoms[1], 0])
-        return int(min(stairs_climbed(rear_foot_x, self._stair_starts), self._n_stairs))
+        return int(self._task.stairs_climbed(EVERY, self._episodes.sim)[0])
 
     @property
     def is_healthy(self) -> bool:
         """Torso height above the terrain 0.3 m behind the torso and torso pitch within their ranges."""
-        return self._healthy(self._terrain())
-
-    def _terrain(self) -> np.ndarray:
-        return terrain_lookup(self.data.qpos, self._edges, self._edge_values)
-
-    def _healthy(self, terrain: np.ndarray) -> bool:
-        return bool(stairs_healthy(self.data.qpos, terrain, self._healthy_z_range, self._healthy_angle_range))
-
-    # ------------------------------------------------------------------------------- obs / reward
-    def _get_obs(self, terrain: np.ndarray | None = None) -> np.ndarray:
-        """:param terrain: the current terrain lookups, if already computed this step"""
-        terrain = self._terrain() if terrain is None else terrain
-        return stairs_observation(self.data.qpos, self.data.qvel, terrain)
-
-    def _get_rew(self, x_velocity: float, action: np.ndarray) -> tuple[float, dict[str, float]]:
-        """
-        :param x_velocity: torso x velocity over the step (m/s)
-        :param action: the action clipped to the bounds
-        :return: the reward and its terms
-        """
-        terms = stairs_reward_terms(
-            x_velocity, action, self._forward_reward_weight, self._ctrl_cost_weight, self._alive_bonus
-        )
-        reward_info = {key: float(value) for key, value in terms.items()}
-        return sum(reward_info.values()), reward_info
-
-    # ------------------------------------------------------------------------------------------- step
-    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """
-        Advance the simulation by one control step (``frame_skip`` physics steps).
-
-        :param action: 6 torques in [-1, 1] (clipped); wrong shape or non-finite entries raise ``ValueError``
-        :return: observation, reward, terminated, truncated (always False: ``TimeLimit`` truncates), info
-        """
-        ctrl = self._check_action(action)
-        x_before = self.data.qpos[0]
-        self._step_mujoco_simulation(ctrl, self.frame_skip)
-        if self._monitor.check():
-            # the state is meaningless after a blow-up: repeat the last finite figures, flag the failure
-            return self._last_obs.copy(), 0.0, True, False, {**self._last_info, "is_success": False, "physics_unstable": True}
-        x_velocity = (self.data.qpos[0] - x_before) / self.dt
-        reward, reward_info = self._get_rew(x_velocity, ctrl)
-        terrain = self._terrain()  # one lookup serves the observation and the health check
-        obs = self._get_obs(terrain)
-        terminated = not self._healthy(terrain)
-        info = {**self._state_info(), "x_velocity": float(x_velocity), **reward_info, "physics_unstable": False}
-        self._last_obs, self._last_info = obs, info
-        if self.render_mode == "human":
-            self.render()
-        return obs, reward, terminated, False, info
-
-    def _state_info(self) -> dict[str, Any]:
-        climbed = self.stairs_climbed()
-        return {
-            "x_position": float(self.data.qpos[0]),
-            "forward_progress": float(self.data.qpos[0] - self._x_start),
-            "stairs_climbed": climbed,
-            "is_success": climbed >= self._success_stairs,
-        }
-
-    # ------------------------------------------------------------------------------------------ reset
-    def _sample_layout(self) -> tuple[np.ndarray, np.ndarray]:
-        heights = self.np_random.uniform(*self._height_range, size=self._n_stairs)
-        lengths = self.np_random.uniform(*self._length_range, size=self._n_stairs)
-        return heights, lengths
-
-    def reset_model(self) -> np.ndarray:
-        """Draw and install a new staircase, then apply Walker2d-v5's uniform reset noise to the robot."""
-        self._apply_layout(*self._sample_layout())
-        noise = self._reset_noise_scale
-        qpos = self.init_qpos + self.np_random.uniform(-noise, noise, size=self.model.nq)
-        qvel = self.init_qvel + self.np_random.uniform(-noise, noise, size=self.model.nv)
-        self.set_state(qpos, qvel)  # its mj_forward also places the moved stairs
-        self._x_start = float(self.data.qpos[0])
-        self._monitor.reset()
-        self._last_obs = self._get_obs()
-        return self._last_obs.copy()
-
-    def _get_reset_info(self) -> dict[str, Any]:
-        self._last_info = {**self._state_info(), "physics_unstable": False}
-        return dict(self._last_info)
+        return bool(self._task.healthy(EVERY, self._episodes.sim)[0])

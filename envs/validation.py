@@ -52,30 +52,40 @@ def validate_action(action: np.ndarray, action_space: spaces.Box, clip: bool = T
 
 class ActionChecker:
     """
-    Callable form of :func:`validate_action` with the bounds converted once.
+    Callable form of :func:`validate_action` with the bounds converted once, for one action or a batch.
 
     :param action_space: the environment's (bounded) action space
     :param clip: clip actions into the space's bounds
+    :param n_slots: None to check one action; else a batch of ``n_slots`` actions, one per VecEnv slot
     """
 
-    def __init__(self, action_space: spaces.Box, clip: bool = True) -> None:
-        self.shape = action_space.shape
+    def __init__(self, action_space: spaces.Box, clip: bool = True, n_slots: int | None = None) -> None:
+        self.shape = action_space.shape if n_slots is None else (n_slots, *action_space.shape)
         self.low = np.asarray(action_space.low, dtype=np.float64)
         self.high = np.asarray(action_space.high, dtype=np.float64)
         self.clip = clip
+        self._expected = (
+            f"an action of shape {action_space.shape}"
+            if n_slots is None
+            else f"actions of shape {self.shape} (an action of shape {action_space.shape} for each of the {n_slots} slots)"
+        )
 
     def __call__(self, action: np.ndarray) -> np.ndarray:
         """
-        :param action: the action given to ``env.step``
+        :param action: the action given to ``env.step`` (or the batch given to ``VecEnv.step``)
         :return: a new float64 array, clipped if ``clip``
-        :raises ValueError: on a wrong shape or a NaN/inf entry
+        :raises ValueError: on non-numeric entries, a wrong shape or a NaN/inf entry
         """
-        arr = np.array(action, dtype=np.float64)  # a copy: the caller's array is never modified
+        try:
+            arr = np.array(action, dtype=np.float64)  # a copy: the caller's array is never modified
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"Expected {self._expected} of numbers, got {action!r}.") from err
         if arr.shape != self.shape:
-            raise ValueError(f"Expected an action of shape {self.shape}, got shape {arr.shape}.")
+            raise ValueError(f"Expected {self._expected}, got shape {arr.shape}.")
         # one cheap sum catches NaN/inf; the exact test only runs if the sum itself is not finite
         if not math.isfinite(arr.sum()) and not np.isfinite(arr).all():
-            raise ValueError(f"Action entries must be finite numbers (no NaN or inf), got {arr}.")
+            where = "" if arr.ndim == 1 else f" in slot(s) {np.flatnonzero(~np.isfinite(arr).all(axis=1)).tolist()}"
+            raise ValueError(f"Action entries must be finite numbers (no NaN or inf){where}, got {arr}.")
         if self.clip:
             np.maximum(arr, self.low, out=arr)
             np.minimum(arr, self.high, out=arr)

@@ -1,0 +1,272 @@
+"""The tasks as an SB3 ``VecEnv`` whose slots MuJoCo steps together on its own thread pool.
+
+:func:`make_batched_vec_env` is the drop-in replacement of ``make_vec_env(task_id, n_envs, seed=...)`` for
+the project's five tasks: the same task definition (:mod:`dnc_envs.task`) as the Gymnasium env, with the
+same seeds giving the same episodes, but one ``mujoco.batch.Batch`` call steps every slot (the GIL
+released, ``n_threads`` threads) instead of a Python loop over ``n_envs`` environments.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.utils import seeding
+from stable_baselines3.common.env_util import is_wrapped
+from stable_baselines3.common.vec_env import VecEnv, VecMonitor
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
+
+from .simulation import BatchSimulation
+from .task import Episodes, TaskEnv
+from .validation import ActionChecker
+
+#: the Gymnasium env's methods that ``env_method`` runs on single slots
+SLOT_METHODS = ("reset", "set_state")
+
+
+def usable_cores() -> int:
+    """CPU cores this process may run on."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def check_threads(n_threads: int | None, n_envs: int) -> int:
+    """
+    The thread count to use.
+
+    :param n_threads: the requested count, or None for one per usable core up to one per slot
+    :param n_envs: number of slots
+    :return: the count, 1 <= count <= n_envs
+    :raises ValueError: if ``n_threads`` is not an integer in [1, n_envs]
+    """
+    if n_threads is None:
+        return min(n_envs, usable_cores())
+    if not isinstance(n_threads, int | np.integer) or isinstance(n_threads, bool) or not 1 <= n_threads <= n_envs:
+        raise ValueError(
+            f"n_threads must be an integer from 1 to n_envs={n_envs} (a thread steps whole slots, so more threads "
+            f"than slots would idle), got {n_threads!r}; None uses min(n_envs, usable cores)."
+        )
+    return int(n_threads)
+
+
+class BatchedVecEnv(VecEnv):
+    """
+    ``n_envs`` slots of one task, stepped together by MuJoCo's batch (``mujoco.batch.Batch``).
+
+    It behaves as a ``DummyVecEnv`` of the task's Gymnasium env: the same seeds give the same episodes
+    (slot ``k`` draws from its own generator, seeded ``seed + k`` by :meth:`seed`), episodes end at the
+    env's time limit with ``info["TimeLimit.truncated"]``, and a finished slot is reset at once, its last
+    observation in ``info["terminal_observation"]``. Rewards are float32, as in ``DummyVecEnv``.
+
+    What refers to single environments:
+
+    * ``env_method`` runs the Gymnasium env's ``reset`` (keywords ``seed``, ``options``; returns
+      ``(observation, info)``) and ``set_state(qpos, qvel)`` on the given slots; no other method.
+    * ``get_attr`` gives the task's per-episode attributes slot by slot (e.g. ``goal`` of AntPosition,
+      ``stair_heights`` of Stairs, listed in ``task.episode_attributes``), and every other attribute
+      from the prototype env, the same for all slots (the task's configuration: ``spec``,
+      ``context_features``, ``context_grid``, ``render_mode``...). Its ``model`` and ``data`` are not the
+      slots' physics.
+    * ``render`` draws slot 0 (copied into the prototype env, which renders it).
+
+    :param env: the task's Gymnasium env, as ``gymnasium.make`` returns it: the prototype that gives the
+        task's arguments, spaces, spec and time limit, and renders slot 0
+    :param n_envs: number of slots (>= 1)
+    :param n_threads: threads of MuJoCo's pool, the caller's included (1 to ``n_envs``); None for
+        ``min(n_envs, usable cores)``
+    """
+
+    def __init__(self, env: gym.Env, n_envs: int, n_threads: int | None = None) -> None:
+        task_env = env.unwrapped
+        if not isinstance(task_env, TaskEnv):
+            raise ValueError(
+                f"{type(task_env).__name__} has no batched task definition; expected one of the project's tasks "
+                "(dnc_envs.TASKS), whose Gymnasium envs are TaskEnvs"
+            )
+        if not isinstance(n_envs, int | np.integer) or isinstance(n_envs, bool) or n_envs < 1:
+            raise ValueError(f"n_envs must be an integer >= 1 (the number of slots), got {n_envs!r}")
+        self._wrapped = env
+        self._env = task_env
+        self._task = task_env.make_task(int(n_envs))
+        self.n_threads = check_threads(n_threads, int(n_envs))
+        self.num_envs = int(n_envs)  # VecEnv.__init__ reads render_mode through get_attr, which needs it
+        super().__init__(int(n_envs), task_env.observation_space, task_env.action_space)
+        self._sim = BatchSimulation(task_env.model, self.num_envs, self._task.readout, self.n_threads)
+        self._episodes = Episodes(self._task, self._sim)
+        self._check_actions = ActionChecker(task_env.action_space, n_slots=self.num_envs)
+        self._max_steps = env.spec.max_episode_steps if env.spec is not None else None
+        self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
+        self._elapsed = np.zeros(self.num_envs, dtype=np.int64)
+        self._ctrl = np.zeros((self.num_envs, *task_env.action_space.shape))
+
+    # ------------------------------------------------------------------------------------------ episodes
+    def _start(self, slots: Sequence[int], seeds: Sequence[int | None]) -> tuple[np.ndarray, list[dict[str, Any]]]:
+        """
+        Start new episodes in distinct slots.
+
+        :param slots: the slots, in any order
+        :param seeds: per slot, a seed for a new generator (as ``env.reset(seed=...)``) or None to go on
+            with the slot's generator
+        :return: their observations and reset infos, in the order of ``slots``
+        """
+        order = np.argsort(slots, kind="stable")
+        ordered = np.asarray(slots, dtype=np.int64)[order]
+        if np.any(np.diff(ordered) == 0):
+            raise ValueError(f"Expected distinct slot indices, got {list(slots)}")
+        for slot, seed in zip(slots, seeds):
+            if seed is not None or self._rngs[slot] is None:
+                self._rngs[slot], _ = seeding.np_random(seed)
+        obs, infos = self._episodes.reset(ordered, [self._rngs[slot] for slot in ordered])
+        self._elapsed[ordered] = 0
+        for slot, info in zip(ordered, infos):
+            self.reset_infos[slot] = info
+        back = np.argsort(order)  # the caller's order
+        return obs[back], [infos[i] for i in back]
+
+    def reset(self) -> VecEnvObs:
+        obs, _ = self._start(range(self.num_envs), self._seeds)
+        self._reset_seeds()
+        self._reset_options()  # the tasks take no reset options (as their Gymnasium envs)
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._ctrl = self._check_actions(actions)
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, reward, terminated, infos = self._episodes.step(self._ctrl)
+        self._elapsed += 1
+        truncated = self._elapsed >= self._max_steps if self._max_steps is not None else np.zeros(self.num_envs, bool)
+        dones = terminated | truncated
+        for slot, info in enumerate(infos):
+            info["TimeLimit.truncated"] = bool(truncated[slot] and not terminated[slot])
+        finished = np.flatnonzero(dones)
+        if finished.size:
+            for slot in finished:
+                infos[slot]["terminal_observation"] = obs[slot].copy()
+            obs[finished] = self._start(finished, [None] * finished.size)[0]
+        return obs, reward.astype(np.float32), dones, infos
+
+    # ------------------------------------------------------------------------------- single environments
+    def env_method(
+        self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any
+    ) -> list[Any]:
+        """
+        Run a Gymnasium env method on single slots: ``reset`` or ``set_state``.
+
+        :param method_name: ``"reset"`` (keywords ``seed`` and ``options``, as ``env.reset``) or ``"set_state"``
+            (``qpos``, ``qvel``, as ``MujocoEnv.set_state``)
+        :param indices: the slots (default all)
+        :return: one result per slot: ``(observation, info)`` for ``reset``, None for ``set_state``
+        """
+        slots = list(self._get_indices(indices))
+        if method_name == "reset":
+            return self._reset_method(slots, *method_args, **method_kwargs)
+        if method_name == "set_state":
+            return self._set_state_method(slots, *method_args, **method_kwargs)
+        raise AttributeError(
+            f"BatchedVecEnv runs no env method {method_name!r} on its slots; it runs {', '.join(SLOT_METHODS)}"
+        )
+
+    def _reset_method(self, slots: list[int], *, seed: int | None = None, options: dict | None = None) -> list[Any]:
+        obs, infos = self._start(slots, [seed] * len(slots))
+        return list(zip(obs, infos))
+
+    def _set_state_method(self, slots: list[int], qpos: np.ndarray, qvel: np.ndarray) -> list[None]:
+        qpos, qvel = np.asarray(qpos, dtype=np.float64), np.asarray(qvel, dtype=np.float64)
+        model = self._env.model
+        if qpos.shape != (model.nq,) or qvel.shape != (model.nv,):
+            raise ValueError(
+                f"set_state expects qpos of shape ({model.nq},) and qvel of shape ({model.nv},), "
+                f"got {qpos.shape} and {qvel.shape}"
+            )
+        ordered = np.unique(slots)
+        self._sim.set_state(ordered, np.tile(qpos, (len(ordered), 1)), np.tile(qvel, (len(ordered), 1)))
+        return [None for _ in slots]
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        """
+        An attribute per slot: a per-episode attribute of the task slot by slot, else the prototype env's.
+
+        :param attr_name: the attribute's name
+        :param indices: the slots (default all)
+        """
+        slots = self._get_indices(indices)
+        if attr_name in self._task.episode_attributes:
+            per_slot = getattr(self._task, attr_name)
+            return [per_slot(slot) for slot in slots]
+        value = getattr(self._env, attr_name)
+        return [value for _ in slots]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        """
+        Set an attribute of the prototype env, which every slot shares (so only for all slots at once).
+
+        :raises ValueError: for a per-episode attribute, or for some slots only
+        """
+        if attr_name in self._task.episode_attributes:
+            raise ValueError(f"{attr_name!r} is drawn per episode by the task and cannot be set")
+        if sorted(self._get_indices(indices)) != list(range(self.num_envs)):
+            raise ValueError(f"The slots share the prototype env's attributes: set {attr_name!r} for all slots at once")
+        setattr(self._env, attr_name, value)
+
+    def has_attr(self, attr_name: str) -> bool:
+        return attr_name in self._task.episode_attributes or hasattr(self._env, attr_name)
+
+    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
+        # the slots follow the prototype's wrappers (its time limit); episode statistics come from VecMonitor
+        return [is_wrapped(self._wrapped, wrapper_class) for _ in self._get_indices(indices)]
+
+    # ---------------------------------------------------------------------------------------- rendering
+    def render(self, mode: str | None = None) -> np.ndarray | None:
+        """
+        Render slot 0 in the render mode the env was made with.
+
+        :param mode: None or that render mode
+        :raises ValueError: for another mode, or if the env was made without a render mode
+        """
+        if self.render_mode is None or (mode is not None and mode != self.render_mode):
+            raise ValueError(
+                f"Cannot render in mode {mode!r}: this VecEnv renders slot 0 in the render_mode it was made with "
+                f"({self.render_mode!r}); pass env_kwargs={{'render_mode': ...}} to make_batched_vec_env"
+            )
+        self._sim.slot_model_and_data(0, self._env.model, self._env.data)
+        return self._env.render()
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        """Slot 0's frame (a one-element list): the slots are not drawn one by one."""
+        return [self.render()]
+
+    def close(self) -> None:
+        self._env.close()
+
+
+def make_batched_vec_env(
+    task_id: str,
+    n_envs: int = 1,
+    seed: int | None = None,
+    n_threads: int | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+) -> VecMonitor:
+    """
+    A task as a :class:`BatchedVecEnv` under SB3's ``VecMonitor``: ``make_vec_env`` for the project's tasks.
+
+    :param task_id: a task id of :data:`dnc_envs.TASKS` (e.g. ``"AntPosition-v0"``)
+    :param n_envs: number of slots
+    :param seed: slot ``k`` starts from ``seed + k`` (as ``make_vec_env``); None for random seeds
+    :param n_threads: threads of MuJoCo's pool (1 to ``n_envs``); None for ``min(n_envs, usable cores)``
+    :param env_kwargs: the task's keyword arguments for ``gymnasium.make`` (``max_episode_steps`` included);
+        ``render_mode`` defaults to ``"rgb_array"``, as in ``make_vec_env``
+    :return: the VecEnv, whose episode returns, lengths and times ``VecMonitor`` puts in ``info["episode"]``
+    """
+    from . import TASKS  # the package registers the ids
+
+    if task_id not in TASKS:
+        raise ValueError(f"Unknown task id {task_id!r}; expected one of {', '.join(TASKS)}")
+    env = gym.make(task_id, **{"render_mode": "rgb_array", **(env_kwargs or {})})
+    venv = BatchedVecEnv(env, n_envs, n_threads)
+    venv.seed(seed)
+    if seed is not None:
+        venv.action_space.seed(seed)
+    return VecMonitor(venv)

@@ -1,0 +1,232 @@
+"""One definition of each task over a batch of simulations, and the two front doors that use it.
+
+A :class:`Task` holds what a task adds to the physics: its episode variables (one row per slot), how an
+episode starts (:meth:`Task.start_state`), and its observation, reward, termination and ``info``
+(:meth:`Task.begin`, :meth:`Task.evaluate`), all over arrays with a leading slot axis read from a
+:class:`~dnc_envs.simulation.Simulation`. :class:`Episodes` adds what every task shares: resets, the
+reward as the sum of its terms, and the handling of a physics blow-up.
+
+The Gymnasium env of a task (a :class:`TaskEnv`) is one slot of it on the env's own ``MjData``; the
+batched VecEnv (:mod:`dnc_envs.batched`) is ``n`` slots on MuJoCo's batch. Both run the same code.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from .simulation import DataSimulation, Readout, Simulation
+from .validation import ActionChecker
+
+#: info columns: name -> (k,) scalars or (k, ...) arrays, one row per slot
+Columns = dict[str, np.ndarray]
+#: slot indices (sorted) or :data:`EVERY`
+Slots = np.ndarray | slice
+#: every slot, as an index that keeps the simulation's arrays views
+EVERY = slice(None)
+
+
+class Task(ABC):
+    """
+    A task over ``n`` slots: episode variables as arrays, and its rules as functions of simulation arrays.
+
+    :param model: the task's compiled model
+    :param n: number of slots
+    """
+
+    #: how a control step runs and what it reads (subclasses set it)
+    readout: Readout
+    #: length of the observation vector
+    obs_size: int
+    #: names of the task's per-episode quantities, each a method ``name(slot)`` (e.g. the goal)
+    episode_attributes: tuple[str, ...] = ()
+
+    def __init__(self, model: mujoco.MjModel, n: int) -> None:
+        self.n = n
+        self.nq, self.nv = model.nq, model.nv
+        self.dt = model.opt.timestep * self.readout.frame_skip
+
+    @abstractmethod
+    def start_state(self, slot: int, rng: np.random.Generator, sim: Simulation) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Draw a slot's new episode: record its episode variables, edit its model if the task varies it.
+
+        :param slot: the slot
+        :param rng: the slot's random generator
+        :param sim: the simulation (for :meth:`~dnc_envs.simulation.Simulation.set_model_field`)
+        :return: the start qpos (nq,) and qvel (nv,)
+        """
+
+    def begin(self, slots: Slots, sim: Simulation) -> None:
+        """
+        Record what an episode keeps from its start state (set and forwarded), e.g. the start position.
+
+        :param slots: the slots just started, sorted
+        :param sim: the simulation
+        """
+        return  # by default an episode keeps nothing
+
+    @abstractmethod
+    def observe(self, slots: Slots, sim: Simulation) -> np.ndarray:
+        """
+        Observations of some slots in their current state (after a reset, or between steps).
+
+        :param slots: the slots, sorted
+        :param sim: the simulation
+        :return: (k, obs_size)
+        """
+
+    @abstractmethod
+    def state_info(self, slots: Slots, sim: Simulation) -> Columns:
+        """
+        The info columns of some slots in their current state (a reset's info).
+
+        :param slots: the slots, sorted
+        :param sim: the simulation
+        """
+
+    @abstractmethod
+    def evaluate(
+        self, sim: Simulation, records: Mapping[str, np.ndarray], ctrl: np.ndarray, qpos_before: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Columns]:
+        """
+        Score the control step every slot just took.
+
+        :param sim: the simulation, after the step
+        :param records: the readout's substep records, (n, frame_skip, ...)
+        :param ctrl: the controls applied (n, nu)
+        :param qpos_before: positions before the step (n, nq)
+        :return: observations (n, obs_size), rewards (n,), terminated (n,) and info columns (the reward
+            terms among them, as ``_get_rew`` returns them)
+        """
+
+
+def _info_dicts(columns: Columns, rows: int) -> list[dict[str, Any]]:
+    """One info dict per row: scalar columns as Python numbers, vector columns as per-row arrays."""
+    values = {name: (column.tolist() if column.ndim == 1 else column.copy()) for name, column in columns.items()}
+    return [{name: value[i] for name, value in values.items()} for i in range(rows)]
+
+
+class Episodes:
+    """
+    The episode logic every task shares, over the slots of a simulation.
+
+    A step whose physics blew up in a slot (see :meth:`~dnc_envs.simulation.Simulation.unstable`) ends
+    that slot's episode: its observation and info repeat the last finite ones, its reward is 0, and its
+    info says ``physics_unstable=True`` and ``is_success=False``. Other slots are untouched.
+
+    :param task: the task
+    :param sim: the simulation it runs on
+    """
+
+    def __init__(self, task: Task, sim: Simulation) -> None:
+        self.task = task
+        self.sim = sim
+        self._last_obs = np.zeros((sim.n, task.obs_size))
+        self._last_info: list[dict[str, Any]] = [{} for _ in range(sim.n)]
+
+    def reset(self, slots: np.ndarray, rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, list[dict[str, Any]]]:
+        """
+        Start new episodes in some slots.
+
+        :param slots: sorted slot indices
+        :param rngs: the random generator of each of those slots
+        :return: their observations (k, obs_size) and info dicts
+        """
+        sim = self.sim
+        sim.reset(slots)
+        starts = [self.task.start_state(int(slot), rng, sim) for slot, rng in zip(slots, rngs)]
+        sim.set_state(slots, np.array([q for q, _ in starts]), np.array([v for _, v in starts]))
+        self.task.begin(slots, sim)
+        obs = self.task.observe(slots, sim)
+        columns = {**self.task.state_info(slots, sim), "physics_unstable": np.zeros(len(slots), dtype=bool)}
+        infos = _info_dicts(columns, len(slots))
+        self._last_obs[slots] = obs
+        for slot, info in zip(slots, infos):
+            self._last_info[slot] = info
+        return obs, [dict(info) for info in infos]
+
+    def step(self, ctrl: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        """
+        One control step in every slot.
+
+        :param ctrl: checked controls (n, nu)
+        :return: observations (n, obs_size), rewards (n,), terminated (n,) and info dicts
+        """
+        sim = self.sim
+        qpos_before = sim.qpos.copy()
+        records = sim.step(ctrl)
+        unstable = sim.unstable()
+        with np.errstate(invalid="ignore", over="ignore"):  # a blown-up slot's figures are replaced below
+            obs, reward, terminated, columns = self.task.evaluate(sim, records, ctrl, qpos_before)
+        infos = _info_dicts({**columns, "physics_unstable": np.zeros(sim.n, dtype=bool)}, sim.n)
+        stable = ~unstable
+        self._last_obs[stable] = obs[stable]
+        for slot in np.flatnonzero(stable):
+            self._last_info[slot] = infos[slot]
+        for slot in np.flatnonzero(unstable):
+            obs[slot] = self._last_obs[slot]
+            reward[slot] = 0.0
+            terminated[slot] = True
+            infos[slot] = {**self._last_info[slot], "is_success": False, "physics_unstable": True}
+        return obs, reward, terminated, infos
+
+    def observe(self) -> np.ndarray:
+        """Observations of every slot from the current state, without stepping (as ``MujocoEnv._get_obs``)."""
+        return self.task.observe(EVERY, self.sim)
+
+
+class TaskEnv:
+    """
+    Mixin of the tasks' Gymnasium envs (before ``MujocoEnv`` in the bases): one slot of the task on the env's
+    own ``MjData``.
+
+    A subclass implements :meth:`make_task` and calls :meth:`_init_task` at the end of its constructor.
+    """
+
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    np_random: np.random.Generator
+    render_mode: str | None
+    action_space: Any
+
+    def make_task(self, n: int) -> Task:
+        """The env's task, with its constructor arguments, for ``n`` slots (the batched VecEnv asks for many)."""
+        raise NotImplementedError
+
+    def _init_task(self) -> None:
+        self._task = self.make_task(1)
+        self._episodes = Episodes(self._task, DataSimulation(self.model, self.data, self._task.readout))
+        self._check_action = ActionChecker(self.action_space)
+        self._reset_info: dict[str, Any] = {}
+        self._slot = np.zeros(1, dtype=np.int64)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """
+        Advance the simulation by one control step.
+
+        :param action: the action; values outside the bounds are clipped, a wrong shape or a non-finite
+            entry raises ``ValueError`` before anything reaches the simulation
+        :return: observation, reward, terminated, truncated (always False: ``TimeLimit`` truncates), info
+        """
+        ctrl = self._check_action(action)
+        obs, reward, terminated, infos = self._episodes.step(ctrl[None])
+        if self.render_mode == "human":
+            self.render()
+        return obs[0], float(reward[0]), bool(terminated[0]), False, infos[0]
+
+    def reset_model(self) -> np.ndarray:
+        """Draw a new episode from the env's random generator (called by ``MujocoEnv.reset``)."""
+        obs, infos = self._episodes.reset(self._slot, [self.np_random])
+        self._reset_info = infos[0]
+        return obs[0]
+
+    def _get_reset_info(self) -> dict[str, Any]:
+        return self._reset_info
+
+    def _get_obs(self) -> np.ndarray:
+        return self._episodes.observe()[0]

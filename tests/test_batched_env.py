@@ -1,0 +1,213 @@
+"""The batched VecEnv (dnc_envs.batched) against a DummyVecEnv of the same tasks' Gymnasium envs.
+
+The reference is independent of the batched code path: SB3's ``make_vec_env`` steps each task's
+Gymnasium env (its own ``MjData`` and ``mj_step``) one by one, with SB3's own autoreset, time limits
+(Gymnasium's ``TimeLimit``) and episode statistics (``Monitor``). The batched env must reproduce it
+step for step from the same seeds and actions.
+"""
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede the first mujoco import
+
+import numpy as np
+import pytest
+from dnc_envs import make_batched_vec_env
+from dnc_envs.batched import BatchedVecEnv, usable_cores
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import EvalCallback
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import VecNormalize
+
+from sb3_dnc.dnc.contexts import build_partition, restrict_to_contexts
+
+# episode limits short enough that a few hundred random steps end episodes both ways
+LIMITS = {"AntPosition-v0": 60, "Stairs-v0": 15}
+IDS = list(LIMITS)
+
+
+def pair(env_id: str, n: int = 6, seed: int = 3, **kwargs):
+    """(DummyVecEnv of the Gymnasium env, batched VecEnv) of one task with the same seeds."""
+    env_kwargs = {"max_episode_steps": LIMITS[env_id], **kwargs}
+    dummy = make_vec_env(env_id, n_envs=n, seed=seed, env_kwargs=env_kwargs)
+    batched = make_batched_vec_env(env_id, n, seed=seed, n_threads=2, env_kwargs=env_kwargs)
+    return dummy, batched
+
+
+def random_actions(venv, steps: int, seed: int = 0) -> np.ndarray:
+    """Actions beyond the bounds too (both envs clip them)."""
+    shape = (steps, venv.num_envs, *venv.action_space.shape)
+    return np.random.default_rng(seed).uniform(-1.5, 1.5, shape)
+
+
+def assert_same_info(expected: dict, got: dict, where) -> None:
+    """Every info entry equal; the episode return within float32 summation error (Monitor sums float64)."""
+    assert set(expected) == set(got), (where, set(expected) ^ set(got))
+    for key, value in expected.items():
+        if key == "episode":
+            assert got[key]["l"] == value["l"], where
+            assert got[key]["r"] == pytest.approx(value["r"], abs=1e-4), where
+        else:
+            np.testing.assert_allclose(got[key], value, rtol=1e-12, atol=1e-12, err_msg=f"{where} {key}")
+
+
+def step_both(dummy, batched, actions) -> tuple[dict, list[dict]]:
+    """Step both envs through the actions, asserting equal results; count how episodes ended.
+
+    :return: the counts, and the batched env's infos of the last step
+    """
+    ends = {"terminated": 0, "truncated": 0}
+    for t, action in enumerate(actions):
+        obs_d, rew_d, done_d, infos_d = dummy.step(action)
+        obs_b, rew_b, done_b, infos_b = batched.step(action)
+        np.testing.assert_allclose(obs_b, obs_d, rtol=1e-12, atol=1e-12, err_msg=f"step {t}")
+        np.testing.assert_allclose(rew_b, rew_d, rtol=1e-6, err_msg=f"step {t}")
+        assert rew_b.dtype == rew_d.dtype == np.float32
+        np.testing.assert_array_equal(done_b, done_d, err_msg=f"step {t}")
+        for slot, (info_d, info_b) in enumerate(zip(infos_d, infos_b)):
+            assert_same_info(info_d, info_b, (t, slot))
+            if done_d[slot]:
+                ends["truncated" if info_d["TimeLimit.truncated"] else "terminated"] += 1
+    return ends, infos_b
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_same_episodes_as_the_gymnasium_env(env_id):
+    dummy, batched = pair(env_id)
+    np.testing.assert_array_equal(batched.reset(), dummy.reset())
+    for info_d, info_b in zip(dummy.reset_infos, batched.unwrapped.reset_infos):
+        assert_same_info(info_d, info_b, "reset")
+    ends, _ = step_both(dummy, batched, random_actions(dummy, 150))
+    # whole episodes of both kinds, so that terminal observations, truncation flags and resets were compared
+    assert ends["terminated"] >= 3 and ends["truncated"] >= 3, ends
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_context_restricted_slots_match(env_id):
+    """DnC's rejection-sampled resets (env_method reset per slot, get_attr) give the same episodes."""
+    dummy, batched = pair(env_id, n=4)
+    partition = build_partition("grid", dummy, n_contexts=4, n_samples=200, seed=0)
+    contexts = [0, 1, 2, 3]
+    dummy = restrict_to_contexts(dummy, partition, contexts)
+    batched = restrict_to_contexts(batched, partition, contexts)
+    obs = batched.reset()
+    np.testing.assert_array_equal(obs, dummy.reset())
+    np.testing.assert_array_equal(partition(obs), contexts)  # every slot starts in its own context
+    step_both(dummy, batched, random_actions(dummy, 60, seed=1))
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_physics_blowup_in_one_slot(env_id):
+    dummy, batched = pair(env_id)
+    dummy.reset(), batched.reset()
+    actions = random_actions(dummy, 12, seed=2)
+    step_both(dummy, batched, actions[:2])
+    data = dummy.get_attr("data", indices=[2])[0]
+    qpos, qvel = data.qpos.copy(), np.full(data.qvel.shape, 1e12)
+    for venv in (dummy, batched):
+        venv.env_method("set_state", qpos, qvel, indices=[2])  # MuJoCo resets such a state, with a warning
+    # the blown-up slot ends its episode as the Gymnasium env does, the other slots go on untouched
+    _, infos = step_both(dummy, batched, actions[2:3])
+    assert infos[2]["physics_unstable"] and not infos[2]["is_success"]
+    assert np.isfinite(infos[2]["terminal_observation"]).all()
+    assert not any(info["physics_unstable"] for slot, info in enumerate(infos) if slot != 2)
+    step_both(dummy, batched, actions[3:])
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_bad_actions_raise_before_stepping(env_id):
+    dummy, batched = pair(env_id, n=3)
+    dummy.reset(), batched.reset()
+    n_act = batched.action_space.shape[0]
+    for bad in (np.zeros((3, n_act + 1)), np.zeros((2, n_act)), np.zeros(n_act)):
+        with pytest.raises(ValueError, match="shape"):
+            batched.step(bad)
+    nan = np.zeros((3, n_act))
+    nan[1, 2] = np.nan
+    with pytest.raises(ValueError, match=r"finite.*slot\(s\) \[1\]"):
+        batched.step(nan)
+    with pytest.raises(ValueError, match="numbers"):
+        batched.step([["a"] * n_act] * 3)
+    step_both(dummy, batched, random_actions(dummy, 5))  # nothing reached the simulation
+
+
+@pytest.mark.parametrize("n_threads", [0, -1, 5, 1.5, True])
+def test_thread_count_is_checked(n_threads):
+    with pytest.raises(ValueError, match="n_threads"):
+        make_batched_vec_env("AntPosition-v0", 4, n_threads=n_threads)
+
+
+def test_constructor_arguments_are_checked():
+    assert make_batched_vec_env("AntPosition-v0", 3).unwrapped.n_threads == min(3, usable_cores())
+    with pytest.raises(ValueError, match="n_envs"):
+        make_batched_vec_env("AntPosition-v0", 0)
+    with pytest.raises(ValueError, match="Unknown task id"):
+        make_batched_vec_env("Ant-v5", 2)
+    import gymnasium as gym
+
+    with pytest.raises(ValueError, match="no batched task definition"):
+        BatchedVecEnv(gym.make("Ant-v5"), 2)
+    with pytest.raises(ValueError, match="goal_radius"):  # the task's own argument checks
+        make_batched_vec_env("AntPosition-v0", 2, env_kwargs={"goal_radius": -1.0})
+
+
+def test_attributes_per_slot_and_shared():
+    dummy, batched = pair("AntPosition-v0", n=3)
+    obs = batched.reset()
+    dummy.reset()
+    goals = batched.get_attr("goal")
+    np.testing.assert_array_equal(np.array(goals), obs[:, 141:143])  # the observed goal of each slot
+    np.testing.assert_array_equal(np.array(goals), np.array(dummy.get_attr("goal")))
+    assert len({tuple(g) for g in goals}) == 3
+    assert batched.get_attr("goal", indices=[1])[0].tolist() == goals[1].tolist()
+    assert batched.get_attr("spec")[0].id == "AntPosition-v0"
+    assert batched.get_attr("context_features") == dummy.get_attr("context_features")
+    assert batched.has_attr("context_grid") and batched.has_attr("goal") and not batched.has_attr("no_such_thing")
+    with pytest.raises(ValueError, match="per episode"):
+        batched.set_attr("goal", np.zeros(2))
+    with pytest.raises(AttributeError, match="reset, set_state"):
+        batched.env_method("render")
+    with pytest.raises(ValueError, match="qpos of shape"):
+        batched.env_method("set_state", np.zeros(3), np.zeros(3), indices=[0])
+    observation, info = batched.env_method("reset", seed=11, indices=[1])[0]
+    expected, expected_info = dummy.env_method("reset", seed=11, indices=[1])[0]
+    np.testing.assert_array_equal(observation, expected)
+    assert_same_info(expected_info, info, "env_method reset")
+
+
+def test_stairs_slots_have_their_own_staircases():
+    dummy, batched = pair("Stairs-v0", n=3)
+    batched.reset(), dummy.reset()
+    heights = np.array(batched.get_attr("stair_heights"))
+    np.testing.assert_array_equal(heights, np.array(dummy.get_attr("stair_heights")))
+    assert len({tuple(h) for h in heights}) == 3
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_render_draws_slot_zero(env_id):
+    dummy, batched = pair(env_id, n=2, width=64, height=48)
+    dummy.reset(), batched.reset()
+    step_both(dummy, batched, random_actions(dummy, 3))
+    frame = batched.render()
+    assert frame.shape == (48, 64, 3) and frame.std() > 1.0
+    np.testing.assert_array_equal(frame, dummy.env_method("render", indices=[0])[0])
+    with pytest.raises(ValueError, match="render"):
+        batched.render(mode="human")
+
+
+def test_sb3_training_and_evaluation_are_the_same():
+    """PPO under VecNormalize with an EvalCallback learns exactly as on the DummyVecEnv of the same task."""
+    results = []
+    for make in (make_vec_env, make_batched_vec_env):
+        train = VecNormalize(make("AntPosition-v0", 4, seed=0, env_kwargs={"max_episode_steps": 40}))
+        evaluation = VecNormalize(make("AntPosition-v0", 2, seed=9, env_kwargs={"max_episode_steps": 40}), training=False)
+        callback = EvalCallback(evaluation, n_eval_episodes=2, eval_freq=64, verbose=0)
+        model = PPO("MlpPolicy", train, n_steps=64, batch_size=128, n_epochs=1, seed=0, device="cpu")
+        model.learn(512, callback=callback)
+        episodes = [(info["r"], info["l"]) for info in model.ep_info_buffer]
+        results.append((episodes, callback.evaluations_results, model.policy.parameters_to_vector()))
+    (episodes_d, evals_d, params_d), (episodes_b, evals_b, params_b) = results
+    assert len(episodes_d) >= 10 and [n for _, n in episodes_b] == [n for _, n in episodes_d]
+    np.testing.assert_allclose([r for r, _ in episodes_b], [r for r, _ in episodes_d], atol=1e-4)
+    np.testing.assert_allclose(evals_b, evals_d, rtol=1e-5)
+    np.testing.assert_allclose(params_b, params_d, rtol=1e-5, atol=1e-6)
