@@ -8,8 +8,10 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from .jaco import JacoEnv, check_number, check_point, distance
+from .jaco import JacoEnv, JacoTask, check_number, check_point, distance, uniform_square
 from .jaco_model import add_free_body, add_jaco, add_motors, new_scene
+from .simulation import Readout, Simulation
+from .task import EVERY, Columns, Slots
 
 #: the authors' ``catch.xml`` motors: joint 1, joints 2-6, finger tendon (Picking's, with twice the grip)
 CATCHING_GEARS = (5.0, 10.0, 10.0, 10.0, 10.0, 10.0, 20.0)
@@ -44,6 +46,69 @@ def catching_reward(ball_pos: np.ndarray, fingers: np.ndarray) -> np.ndarray:
     """
     near = distance(ball_pos, fingers) < CATCH_REACH
     return np.where(near & (ball_pos[..., 2] > CATCH_MIN_HEIGHT), 1.0, 0.0)
+
+
+class CatchingTask(JacoTask):
+    """
+    Catching over a batch of slots (see :class:`CatchingEnv` for the task and its observation).
+
+    :param model: the compiled model (:meth:`CatchingEnv._build_spec`)
+    :param n: number of slots
+    :param start_yz: centre of the ball's start (y, z) (m)
+    :param start_noise: half-width of the square the start (y, z) is drawn from (m)
+    """
+
+    # both physics steps, then mj_forward (rllab's forward_dynamics): one reading of the new state
+    readout = Readout(frame_skip=FRAME_SKIP, forward=True, fields=("subtree_com",))
+    obs_size = 31
+    episode_attributes = ("steps_in_hand",)
+
+    def __init__(self, model: mujoco.MjModel, n: int, start_yz: np.ndarray, start_noise: float) -> None:
+        super().__init__(model, n)
+        self._start_yz, self._start_noise = start_yz, start_noise
+        self._steps_in_hand = np.zeros(n, dtype=np.int64)
+
+    def steps_in_hand(self, slot: int) -> int:
+        """Steps on which a slot's ball scored this episode."""
+        return int(self._steps_in_hand[slot])
+
+    def start_state(self, slot: int, rng: np.random.Generator, sim: Simulation) -> tuple[np.ndarray, np.ndarray]:
+        """The authors' reset: ``init_qpos`` with their two increments, the ball launched from a random (y, z)."""
+        qpos = np.array(CATCHING_INIT_QPOS)
+        for index, increment in RESET_INCREMENTS.items():
+            qpos[index] += increment
+        qpos[_BALL_YZ] = uniform_square(rng, self._start_yz, self._start_noise)
+        qvel = np.zeros(self.nv)
+        qvel[_BALL_LINEAR_QVEL] = BALL_VELOCITY
+        return qpos, qvel
+
+    def begin(self, slots: Slots, sim: Simulation) -> None:
+        super().begin(slots, sim)
+        self._steps_in_hand[slots] = 0
+
+    def observe(self, slots: Slots, sim: Simulation) -> np.ndarray:
+        return np.concatenate([sim.qpos[slots], sim.qvel[slots]], axis=-1)
+
+    def state_info(self, slots: Slots, sim: Simulation) -> Columns:
+        steps = self._steps_in_hand[slots]
+        return {**super().state_info(slots, sim), "steps_in_hand": steps.copy(), "is_success": steps > CAUGHT_STEPS}
+
+    def _get_rew(self, sim: Simulation) -> tuple[np.ndarray, Columns]:
+        """
+        :param sim: the simulation after the step (forwarded)
+        :return: the rewards and their terms
+        """
+        self._read_current(EVERY, sim)  # of the new state
+        reward = catching_reward(self._reading_object, self._reading_fingers)
+        self._steps_in_hand += reward.astype(np.int64)
+        return reward, {"reward_catch": reward}
+
+    def evaluate(
+        self, sim: Simulation, records: dict[str, np.ndarray], ctrl: np.ndarray, qpos_before: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Columns]:
+        reward, reward_info = self._get_rew(sim)
+        terminated = np.zeros(self.n, dtype=bool)  # the episode never ends early
+        return self.observe(EVERY, sim), reward, terminated, {**self.state_info(EVERY, sim), **reward_info}
 
 
 class CatchingEnv(JacoEnv):
@@ -97,13 +162,16 @@ class CatchingEnv(JacoEnv):
         camera = default_camera_config or {"distance": 3.6, "azimuth": 95.0, "elevation": -10.0,
                                            "lookat": np.array([1.4, 0.0, 0.8])}
         super().__init__(
-            frame_skip=FRAME_SKIP, obs_size=31, object_body="object", render_mode=render_mode,
+            frame_skip=FRAME_SKIP, obs_size=CatchingTask.obs_size, render_mode=render_mode,
             width=width, height=height, default_camera_config=camera,
             ezpickle_kwargs=dict(start_yz=start_yz, start_noise=start_noise, render_mode=render_mode, width=width,
                                  height=height, default_camera_config=default_camera_config),
         )
         self.init_qpos = np.array(CATCHING_INIT_QPOS)
-        self._steps_in_hand = 0
+
+    def make_task(self, n: int) -> CatchingTask:
+        """The task with this env's arguments, for ``n`` slots."""
+        return CatchingTask(self.model, n, self._start_yz, self._start_noise)
 
     def _build_spec(self) -> mujoco.MjSpec:
         spec = new_scene("catching")
@@ -113,34 +181,3 @@ class CatchingEnv(JacoEnv):
         add_jaco(spec)
         add_motors(spec, CATCHING_GEARS)
         return spec
-
-    def _simulate(self) -> tuple[np.ndarray, np.ndarray]:
-        """Both physics steps, then ``mj_forward`` (rllab's ``forward_dynamics``): one reading of the new state."""
-        mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
-        mujoco.mj_forward(self.model, self.data)
-        ball, fingers = self._read_positions()
-        return ball[None], fingers[None]
-
-    def reset_model(self) -> np.ndarray:
-        """The authors' reset: ``init_qpos`` with their two increments, the ball launched from a random (y, z)."""
-        qpos = self.init_qpos.copy()
-        for index, increment in RESET_INCREMENTS.items():
-            qpos[index] += increment
-        qpos[_BALL_YZ] = self._uniform_square(self.np_random, self._start_yz, self._start_noise)
-        qvel = self.init_qvel.copy()
-        qvel[_BALL_LINEAR_QVEL] = BALL_VELOCITY
-        self._set_state(qpos, qvel)
-        self._steps_in_hand = 0
-        return self._finish_reset()
-
-    def _get_obs(self) -> np.ndarray:
-        return np.concatenate([self.data.qpos, self.data.qvel])
-
-    def _get_rew(self, objects: np.ndarray, fingers: np.ndarray) -> tuple[float, dict[str, Any]]:
-        reward = float(catching_reward(objects[-1], fingers[-1]))
-        self._steps_in_hand += int(reward)
-        return reward, {"reward_catch": reward}
-
-    def _state_info(self, object_pos: np.ndarray, fingers: np.ndarray) -> dict[str, Any]:
-        return {**super()._state_info(object_pos, fingers), "steps_in_hand": self._steps_in_hand,
-                "is_success": self._steps_in_hand > CAUGHT_STEPS}

@@ -4,14 +4,16 @@ The tasks follow the authors' released ``dnc/envs/{picker,lob,catch}.py`` (rllab
 produced Table 1 of the paper; the arm is built by :mod:`dnc_envs.jaco_model`. Every difference from the
 paper's Appendix B and from the authors' code is listed in ``docs/environments_jaco.rst``.
 
-Rewards, terminations and observations are plain functions of state arrays that broadcast over leading
-batch axes (:func:`finger_centre`, :func:`holding_reward`, and the tasks' own); the environments feed them
-from their ``MjData``.
+Each task is defined once, over a batch of simulations, by a :class:`JacoTask` (reset sampling,
+observation, reward, termination, info), from plain functions of state arrays that broadcast over leading
+batch axes (:func:`finger_centre`, :func:`holding_reward`, and the tasks' own). The Gymnasium env
+(a :class:`JacoEnv`) is one slot of it on its own ``MjData``; ``dnc_envs.make_batched_vec_env`` runs many
+slots on MuJoCo's batch.
 
 Reading positions: rllab's ``model.step()`` is ``mj_step``, after which MuJoCo's positions
 (``subtree_com``) and contacts still describe the state at the start of that physics step. The authors
-read them there; so do Picking and Lobbing (one reading per physics step). Catching ran rllab's
-``model.forward()`` after its physics steps and reads the new state.
+read them there; so do Picking and Lobbing (one reading per physics step, recorded by the simulation).
+Catching ran rllab's ``model.forward()`` after its physics steps and reads the new state.
 """
 
 from __future__ import annotations
@@ -26,8 +28,9 @@ from gymnasium import spaces
 from gymnasium.envs.mujoco import MujocoEnv
 from gymnasium.utils import EzPickle
 
-from .jaco_model import FINGER_BODIES, kinova_mesh_dir
-from .validation import ActionChecker, InstabilityMonitor
+from .jaco_model import FINGER_BODIES, TIMESTEP, kinova_mesh_dir
+from .simulation import Simulation
+from .task import Columns, Slots, Task, TaskEnv
 
 #: the authors' holding test: the object counts as held while its centre is at least this high (m) ...
 HOLD_MIN_HEIGHT = 0.08
@@ -62,17 +65,6 @@ def holding_reward(object_pos: np.ndarray, fingers: np.ndarray) -> np.ndarray:
     z = object_pos[..., 2]
     held = (z >= HOLD_MIN_HEIGHT) & (distance(object_pos, fingers) < HOLD_REACH) & (object_pos[..., 0] > HOLD_MIN_X)
     return np.where(held, z, 0.0)
-
-
-def touches(contact_pairs: np.ndarray, geom: int, partners: np.ndarray) -> bool:
-    """Whether a contact list holds a contact between ``geom`` and any geom flagged in ``partners``.
-
-    :param contact_pairs: (geom1, geom2) of each contact, MuJoCo's ``data.contact.geom[:ncon]``
-    :param geom: the geom id
-    :param partners: one flag per geom of the model (bool)
-    """
-    first, second = contact_pairs[:, 0], contact_pairs[:, 1]
-    return bool(np.any(((first == geom) & partners[second]) | ((second == geom) & partners[first])))
 
 
 # Compiled models keyed by task class (no constructor argument changes a model); each env gets its own copy.
@@ -113,16 +105,97 @@ def check_point(name: str, value: Any, size: int = 2) -> np.ndarray:
     return point
 
 
-class JacoEnv(MujocoEnv, EzPickle):
-    """Base class of the Jaco tasks: the authors' arm, 7 torque actions in [-1, 1], safe stepping.
+def uniform_square(rng: np.random.Generator, centre: Sequence[float], half_width: float) -> np.ndarray:
+    """A point uniform in the square ``centre +- half_width`` (the authors' ``2 (rand - 0.5) noise``)."""
+    return np.asarray(centre, dtype=np.float64) + rng.uniform(-half_width, half_width, size=len(centre))
 
-    A task defines :meth:`_build_spec` (its scene), ``reset_model``, ``_get_obs``, :meth:`_get_rew`,
-    :meth:`_terminated` and :meth:`_state_info`, and may replace :meth:`_simulate` (how the physics steps
-    of one control step run and what is read after them).
+
+class JacoTask(Task):
+    """
+    What the Jaco tasks share over a batch of slots: the object and the finger centre, read after each step.
+
+    A task keeps per slot the *reading*: the object's centre and the finger centre as MuJoCo last computed
+    them (after a reset's forward pass; after a step, those of its last physics step, or of the forward
+    pass that ends it). Its observation and ``info`` use the reading.
+
+    :param model: the task's compiled model
+    :param n: number of slots
+    """
+
+    def __init__(self, model: mujoco.MjModel, n: int) -> None:
+        super().__init__(model, n)
+        self._object = model.body("object").id
+        self._fingers = np.array([model.body(name).id for name in FINGER_BODIES])
+        self._reading_object = np.zeros((n, 3))
+        self._reading_fingers = np.zeros((n, 3))
+
+    def _positions(self, coms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(object centres, finger centres) from ``subtree_com`` arrays (..., nbody, 3)."""
+        return coms[..., self._object, :], finger_centre(coms[..., self._fingers, :])
+
+    def _read(self, slots: Slots, objects: np.ndarray, fingers: np.ndarray) -> None:
+        self._reading_object[slots] = objects
+        self._reading_fingers[slots] = fingers
+
+    def _read_current(self, slots: Slots, sim: Simulation) -> None:
+        """Take the reading from the positions MuJoCo computed last."""
+        self._read(slots, *self._positions(sim.field("subtree_com")[slots]))
+
+    def begin(self, slots: Slots, sim: Simulation) -> None:
+        self._read_current(slots, sim)
+
+    def state_info(self, slots: Slots, sim: Simulation) -> Columns:
+        """Info entries every task reports; tasks extend it with their metrics."""
+        objects = self._reading_object[slots]
+        return {"distance_to_hand": distance(objects, self._reading_fingers[slots]), "object_position": objects.copy()}
+
+
+class HoldingTask(JacoTask):
+    """
+    A Jaco task scored per physics step by the authors' holding reward (Picking, Lobbing): it records the
+    positions after every physics step and counts the steps with the box held. Its episodes start from
+    the model's initial state (see :func:`dnc_envs.picking.box_start_state`).
+
+    :param model: the task's compiled model
+    :param n: number of slots
+    """
+
+    episode_attributes = ("time_in_hand",)
+
+    def __init__(self, model: mujoco.MjModel, n: int) -> None:
+        super().__init__(model, n)
+        self._init_qpos, self._init_qvel = model.qpos0.copy(), np.zeros(model.nv)
+        self._held_substeps = np.zeros(n, dtype=np.int64)
+
+    def begin(self, slots: Slots, sim: Simulation) -> None:
+        super().begin(slots, sim)
+        self._held_substeps[slots] = 0
+
+    def time_in_hand(self, slot: int) -> float:
+        """Time a slot's box has been held this episode (s)."""
+        return float(self._held_substeps[slot] * TIMESTEP)
+
+    def _hold(self, records: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Score the holding over a step's physics steps, count the held ones and keep the last reading.
+
+        :param records: the step's substep records, with ``subtree_com`` (n, frame_skip, nbody, 3)
+        :return: the holding reward of the step (n,) and the object centres of its last physics step (n, 3)
+        """
+        objects, fingers = self._positions(records["subtree_com"])
+        per_substep = holding_reward(objects, fingers)
+        self._held_substeps += np.count_nonzero(per_substep, axis=1)
+        self._read(slice(None), objects[:, -1], fingers[:, -1])
+        return per_substep.sum(axis=1), objects[:, -1]
+
+
+class JacoEnv(TaskEnv, MujocoEnv, EzPickle):
+    """Base class of the Jaco tasks' Gymnasium envs: the authors' arm, 7 torque actions in [-1, 1].
+
+    A task defines :meth:`_build_spec` (its scene) and :meth:`make_task` (its :class:`JacoTask`).
 
     :param frame_skip: physics steps (0.01 s each) per control step
     :param obs_size: length of the observation vector
-    :param object_body: name of the body whose centre of mass is the task's object (box or ball)
     :param render_mode: ``None``, ``"human"``, ``"rgb_array"`` or ``"depth_array"``
     :param width: rendered image width (pixels)
     :param height: rendered image height (pixels)
@@ -136,7 +209,6 @@ class JacoEnv(MujocoEnv, EzPickle):
         self,
         frame_skip: int,
         obs_size: int,
-        object_body: str,
         render_mode: str | None,
         width: int,
         height: int,
@@ -155,14 +227,9 @@ class JacoEnv(MujocoEnv, EzPickle):
             self, kinova_mesh_dir(), frame_skip, obs_space, render_mode=render_mode, width=width, height=height,
             default_camera_config=default_camera_config,
         )
-        self._object = self.model.body(object_body).id
+        self._object = self.model.body("object").id
         self._fingers = np.array([self.model.body(name).id for name in FINGER_BODIES])
-        self._tracked = np.array([self._object, *self._fingers])  # the bodies read after each physics step
-        self._reading = (np.zeros(3), np.zeros(3))  # (object, finger centre) of the last reading
-        self._check_action = ActionChecker(self.action_space)
-        self._monitor = InstabilityMonitor(self.data)
-        self._last_obs = np.zeros(obs_size)
-        self._last_info: dict[str, Any] = {}
+        self._init_task()
 
     # --- model -------------------------------------------------------------------------------------------------
     def _initialize_simulation(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
@@ -186,89 +253,3 @@ class JacoEnv(MujocoEnv, EzPickle):
     def finger_centre(self) -> np.ndarray:
         """Mean of the three finger links' centres of mass as MuJoCo last computed it (m, a copy)."""
         return finger_centre(self.data.subtree_com[self._fingers])
-
-    def _read_positions(self) -> tuple[np.ndarray, np.ndarray]:
-        """(object centre, finger centre) from the positions MuJoCo last computed; kept for the observation."""
-        coms = self.data.subtree_com[self._tracked]
-        self._reading = (coms[0], finger_centre(coms[1:]))
-        return self._reading
-
-    def _simulate(self) -> tuple[np.ndarray, np.ndarray]:
-        """Run the physics steps of one control step, reading the positions after each (as rllab did).
-
-        :return: object centres and finger centres, one row per physics step (frame_skip, 3) each
-        """
-        coms = np.empty((self.frame_skip, len(self._tracked), 3))
-        for k in range(self.frame_skip):
-            mujoco.mj_step(self.model, self.data)
-            coms[k] = self.data.subtree_com[self._tracked]
-        objects, fingers = coms[:, 0], finger_centre(coms[:, 1:])
-        self._reading = (objects[-1], fingers[-1])
-        return objects, fingers
-
-    # --- stepping ------------------------------------------------------------------------------------------------
-    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """Apply the 7 motor controls for one control step and score it as the authors did.
-
-        :param action: 7 values in [-1, 1] (arm joints 1-6, fingers); values outside are clipped, a wrong
-            shape or a NaN/inf entry raises ``ValueError`` before anything reaches the simulation
-        :return: observation, reward, terminated, truncated (always False: the TimeLimit wrapper truncates), info
-        """
-        self.data.ctrl[:] = self._control(action)
-        objects, fingers = self._simulate()
-        if self._monitor.check():
-            # the state is meaningless after a blow-up: repeat the last finite figures, flag the failure
-            return self._last_obs.copy(), 0.0, True, False, {**self._last_info, "is_success": False, "physics_unstable": True}
-        reward, reward_info = self._get_rew(objects, fingers)
-        terminated = self._terminated(reward)
-        obs = self._get_obs()
-        info = {**self._state_info(objects[-1], fingers[-1]), **reward_info, "physics_unstable": False}
-        self._last_obs, self._last_info = obs, info
-        if self.render_mode == "human":
-            self.render()
-        return obs.copy(), reward, terminated, False, info
-
-    def _control(self, action: Any) -> np.ndarray:
-        """The action as motor controls: float64, clipped to [-1, 1]; ``ValueError`` if it is not 7 finite numbers."""
-        try:
-            numbers = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError) as err:
-            raise ValueError(f"Expected an action of 7 numbers in [-1, 1], got {action!r}.") from err
-        return self._check_action(numbers)
-
-    def _get_rew(self, objects: np.ndarray, fingers: np.ndarray) -> tuple[float, dict[str, Any]]:
-        """Reward of the control step and its terms, from the readings of :meth:`_simulate` (override)."""
-        raise NotImplementedError
-
-    def _terminated(self, reward: float) -> bool:
-        """Whether the episode ends after a step that earned ``reward`` (override; default never)."""
-        return False
-
-    def _state_info(self, object_pos: np.ndarray, fingers: np.ndarray) -> dict[str, Any]:
-        """Info entries every task reports; tasks extend it with their metrics.
-
-        :param object_pos: the object's centre (m)
-        :param fingers: the finger centre (m)
-        """
-        return {"distance_to_hand": float(distance(object_pos, fingers)), "object_position": object_pos.copy()}
-
-    def _set_state(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
-        """Write the state as the authors' ``set_state`` did (then ``mj_forward``) and start a new episode."""
-        self.set_state(qpos, qvel)
-        self._monitor.reset()
-
-    def _finish_reset(self) -> np.ndarray:
-        """Read the reset state's positions, record its observation (for blow-up steps) and return a copy."""
-        self._read_positions()
-        self._last_obs = self._get_obs()
-        return self._last_obs.copy()
-
-    def _get_reset_info(self) -> dict[str, Any]:
-        objects, fingers = self._reading
-        self._last_info = {**self._state_info(objects, fingers), "physics_unstable": False}
-        return dict(self._last_info)
-
-    @staticmethod
-    def _uniform_square(rng: np.random.Generator, centre: Sequence[float], half_width: float) -> np.ndarray:
-        """A point uniform in the square ``centre +- half_width`` (the authors' ``2 (rand - 0.5) noise``)."""
-        return np.asarray(centre, dtype=np.float64) + rng.uniform(-half_width, half_width, size=len(centre))

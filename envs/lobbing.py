@@ -8,9 +8,11 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from .jaco import JacoEnv, check_number, check_point, holding_reward, touches
+from .jaco import HoldingTask, JacoEnv, check_number, check_point, uniform_square
 from .jaco_model import TIMESTEP, add_free_body, add_geom, add_jaco, add_limited_joint, add_motors, new_scene
 from .picking import BOX_HALF_SIZE, BOX_MASS, BOX_START_HEIGHT, box_start_state
+from .simulation import Readout, Simulation
+from .task import EVERY, Columns, Slots
 
 #: the authors' ``lob.xml`` motors (twice Picking's): joint 1, joints 2-6, finger tendon
 LOBBING_GEARS = (10.0, 20.0, 20.0, 20.0, 20.0, 20.0, 20.0)
@@ -64,6 +66,78 @@ def lobbing_landed(box_touches_landing: np.ndarray | bool, held_substeps: np.nda
     :param held_substeps: physics steps with the box held so far (...)
     """
     return np.asarray(box_touches_landing) & (np.asarray(held_substeps) > MIN_HELD_SUBSTEPS)
+
+
+class LobbingTask(HoldingTask):
+    """
+    Lobbing over a batch of slots (see :class:`LobbingEnv` for the task and its observation).
+
+    Contact sensors (one per landing geom, counting its contacts with the box) tell a landing, as the
+    authors' scan of the contact list did.
+
+    :param model: the compiled model (:meth:`LobbingEnv._build_spec`)
+    :param n: number of slots
+    :param offset_centre: centre of the goal offsets, (y, x) (m)
+    :param goal_noise: half-width of the square the goal offset is drawn from (m)
+    """
+
+    readout = Readout(frame_skip=FRAME_SKIP, fields=("subtree_com", "sensordata"), substep_fields=("subtree_com",))
+    obs_size = 40
+
+    def __init__(self, model: mujoco.MjModel, n: int, offset_centre: np.ndarray, goal_noise: float) -> None:
+        super().__init__(model, n)
+        self._offset_centre, self._goal_noise = offset_centre, goal_noise
+        self._goal = model.body("goal").id
+        self._landing_sensors = np.array([model.sensor(f"box_on_{name}").adr[0] for name in LANDING_GEOMS])
+        self._offset = np.tile(offset_centre, (n, 1))
+        self._initial_distance = np.ones(n)
+
+    def start_state(self, slot: int, rng: np.random.Generator, sim: Simulation) -> tuple[np.ndarray, np.ndarray]:
+        """The authors' reset: Picking's arm start, the box on the ground at (0.6, 0.2), a random goal offset."""
+        qpos, qvel = box_start_state(self._init_qpos, self._init_qvel, np.array(BOX_START), rng)
+        self._offset[slot] = uniform_square(rng, self._offset_centre, self._goal_noise)
+        qpos[_GOAL_QPOS] += self._offset[slot]
+        return qpos, qvel
+
+    def begin(self, slots: Slots, sim: Simulation) -> None:
+        super().begin(slots, sim)
+        coms = sim.field("subtree_com")[slots]
+        self._initial_distance[slots] = np.linalg.norm(coms[:, self._object] - coms[:, self._goal], axis=-1)
+
+    def observe(self, slots: Slots, sim: Simulation) -> np.ndarray:
+        return np.concatenate(
+            [sim.qpos[slots], sim.qvel[slots], self._reading_fingers[slots], self._offset[slots]], axis=-1
+        )
+
+    def state_info(self, slots: Slots, sim: Simulation) -> Columns:
+        goal = sim.field("subtree_com")[slots, self._goal]
+        distance = np.linalg.norm(self._reading_object[slots, :2] - goal[:, :2], axis=-1)
+        return {
+            **super().state_info(slots, sim),
+            "distance_to_target": distance,
+            "normalized_distance": distance / self._initial_distance[slots],
+            "time_in_hand": self._held_substeps[slots] * TIMESTEP,
+            "is_success": distance < ON_TARGET,
+        }
+
+    def _get_rew(self, sim: Simulation, records: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, Columns]:
+        """
+        :param sim: the simulation after the step
+        :param records: the step's substep records
+        :return: the rewards (holding plus landing), whether the box landed, and the reward terms
+        """
+        hold, box = self._hold(records)
+        touching = sim.field("sensordata")[:, self._landing_sensors].sum(axis=1) > 0
+        landed = lobbing_landed(touching, self._held_substeps)
+        goal = sim.field("subtree_com")[:, self._goal]
+        landing = np.where(landed, landing_reward(box, goal, self._initial_distance), 0.0)
+        return hold + landing, landed, {"reward_hold": hold, "reward_landing": landing}
+
+    def evaluate(
+        self, sim: Simulation, records: dict[str, np.ndarray], ctrl: np.ndarray, qpos_before: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Columns]:
+        reward, landed, reward_info = self._get_rew(sim, records)
+        return self.observe(EVERY, sim), reward, landed, {**self.state_info(EVERY, sim), **reward_info}
 
 
 class LobbingEnv(JacoEnv):
@@ -124,19 +198,16 @@ class LobbingEnv(JacoEnv):
         camera = default_camera_config or {"distance": 2.9, "azimuth": 150.0, "elevation": -28.0,
                                            "lookat": np.array([0.8, -0.1, 0.2])}
         super().__init__(
-            frame_skip=FRAME_SKIP, obs_size=40, object_body="object", render_mode=render_mode,
+            frame_skip=FRAME_SKIP, obs_size=LobbingTask.obs_size, render_mode=render_mode,
             width=width, height=height, default_camera_config=camera,
             ezpickle_kwargs=dict(goal_offset_centre=goal_offset_centre, goal_noise=goal_noise, render_mode=render_mode,
                                  width=width, height=height, default_camera_config=default_camera_config),
         )
         self._goal = self.model.body("goal").id
-        self._box_geom = self.model.geom("geom_object").id
-        self._landing_geoms = np.zeros(self.model.ngeom, dtype=bool)
-        self._landing_geoms[[self.model.geom(name).id for name in LANDING_GEOMS]] = True
-        self._offset = self._offset_centre.copy()
-        self._held_substeps = 0
-        self._landed = False
-        self._initial_distance = 1.0
+
+    def make_task(self, n: int) -> LobbingTask:
+        """The task with this env's arguments, for ``n`` slots."""
+        return LobbingTask(self.model, n, self._offset_centre, self._goal_noise)
 
     def _build_spec(self) -> mujoco.MjSpec:
         spec = new_scene("lobbing")
@@ -153,6 +224,9 @@ class LobbingEnv(JacoEnv):
         for axis, name in (((0.0, 1.0, 0.0), "goal_slidey"), ((1.0, 0.0, 0.0), "goal_slidex")):
             add_limited_joint(goal, name, axis, (-10.3213, 10.3), type=mujoco.mjtJoint.mjJNT_SLIDE, damping=1.0)
         add_motors(spec, LOBBING_GEARS)
+        for name in LANDING_GEOMS:  # "found": the number of the box's contacts with each landing geom
+            spec.add_sensor(name=f"box_on_{name}", type=mujoco.mjtSensor.mjSENS_CONTACT, objtype=mujoco.mjtObj.mjOBJ_GEOM,
+                            objname="geom_object", reftype=mujoco.mjtObj.mjOBJ_GEOM, refname=name, intprm=[1, 0, 1])
         return spec
 
     # --- state readings ----------------------------------------------------------------------------------------
@@ -162,41 +236,5 @@ class LobbingEnv(JacoEnv):
         return self.data.subtree_com[self._goal].copy()
 
     def box_touches_landing(self) -> bool:
-        """Whether the box is in contact with the ground or a goal wall (in MuJoCo's last contact list)."""
-        return touches(self.data.contact.geom[: self.data.ncon], self._box_geom, self._landing_geoms)
-
-    # --- episode -----------------------------------------------------------------------------------------------
-    def reset_model(self) -> np.ndarray:
-        """The authors' reset: Picking's arm start, the box on the ground at (0.6, 0.2), a random goal offset."""
-        qpos, qvel = box_start_state(self.init_qpos, self.init_qvel, np.array(BOX_START), self.np_random)
-        self._offset = self._uniform_square(self.np_random, self._offset_centre, self._goal_noise)
-        qpos[_GOAL_QPOS] += self._offset
-        self._set_state(qpos, qvel)
-        self._held_substeps = 0
-        self._landed = False
-        self._initial_distance = float(np.linalg.norm(self.object_position - self.goal_position))
-        return self._finish_reset()
-
-    def _get_obs(self) -> np.ndarray:
-        return np.concatenate([self.data.qpos, self.data.qvel, self._reading[1], self._offset])
-
-    def _get_rew(self, objects: np.ndarray, fingers: np.ndarray) -> tuple[float, dict[str, Any]]:
-        per_substep = holding_reward(objects, fingers)
-        self._held_substeps += int(np.count_nonzero(per_substep))
-        hold = float(per_substep.sum())
-        self._landed = bool(lobbing_landed(self.box_touches_landing(), self._held_substeps))
-        landing = float(landing_reward(objects[-1], self.goal_position, self._initial_distance)) if self._landed else 0.0
-        return hold + landing, {"reward_hold": hold, "reward_landing": landing}
-
-    def _terminated(self, reward: float) -> bool:
-        return self._landed
-
-    def _state_info(self, object_pos: np.ndarray, fingers: np.ndarray) -> dict[str, Any]:
-        distance = float(np.linalg.norm(object_pos[:2] - self.goal_position[:2]))
-        return {
-            **super()._state_info(object_pos, fingers),
-            "distance_to_target": distance,
-            "normalized_distance": distance / self._initial_distance,
-            "time_in_hand": self._held_substeps * TIMESTEP,
-            "is_success": distance < ON_TARGET,
-        }
+        """Whether the box is in contact with the ground or a goal wall (in MuJoCo's last contact detection)."""
+        return bool(sum(self.data.sensor(f"box_on_{name}").data[0] for name in LANDING_GEOMS) > 0)

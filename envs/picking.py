@@ -7,8 +7,10 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from .jaco import JacoEnv, check_number, check_point, holding_reward
+from .jaco import HoldingTask, JacoEnv, check_number, check_point, uniform_square
 from .jaco_model import TIMESTEP, add_free_body, add_jaco, add_motors, new_scene
+from .simulation import Readout, Simulation
+from .task import EVERY, Columns, Slots
 
 #: the authors' ``picker.xml`` motors: joint 1, joints 2-6, finger tendon
 PICKING_GEARS = (5.0, 10.0, 10.0, 10.0, 10.0, 10.0, 10.0)
@@ -55,6 +57,51 @@ def picking_terminated(step_reward: np.ndarray | float, held_substeps: np.ndarra
     :param held_substeps: physics steps with the box held so far, this step included (...)
     """
     return (np.asarray(step_reward) == 0.0) & (np.asarray(held_substeps) > 0)
+
+
+class PickingTask(HoldingTask):
+    """
+    Picking over a batch of slots (see :class:`PickingEnv` for the task and its observation).
+
+    :param model: the compiled model (:meth:`PickingEnv._build_spec`)
+    :param n: number of slots
+    :param box_centre: (x, y) centre of the square the box starts in (m)
+    :param box_noise: half-width of that square (m)
+    """
+
+    readout = Readout(frame_skip=FRAME_SKIP, fields=("subtree_com",), substep_fields=("subtree_com",))
+    obs_size = 34
+
+    def __init__(self, model: mujoco.MjModel, n: int, box_centre: np.ndarray, box_noise: float) -> None:
+        super().__init__(model, n)
+        self._box_centre, self._box_noise = box_centre, box_noise
+
+    def start_state(self, slot: int, rng: np.random.Generator, sim: Simulation) -> tuple[np.ndarray, np.ndarray]:
+        """The authors' reset: initial pose with the shoulder at -1 rad, velocity noise, box at a random spot."""
+        box = np.array([*uniform_square(rng, self._box_centre, self._box_noise), BOX_START_HEIGHT])
+        return box_start_state(self._init_qpos, self._init_qvel, box, rng)
+
+    def observe(self, slots: Slots, sim: Simulation) -> np.ndarray:
+        return np.concatenate([sim.qpos[slots], sim.qvel[slots], self._reading_fingers[slots]], axis=-1)
+
+    def state_info(self, slots: Slots, sim: Simulation) -> Columns:
+        time_in_hand = self._held_substeps[slots] * TIMESTEP
+        return {**super().state_info(slots, sim), "time_in_hand": time_in_hand, "is_success": time_in_hand > PICKED_TIME}
+
+    def _get_rew(self, records: dict[str, np.ndarray]) -> tuple[np.ndarray, Columns]:
+        """
+        :param records: the step's substep records
+        :return: the rewards (the holding reward summed over the physics steps) and their terms
+        """
+        hold, _ = self._hold(records)
+        return hold, {"reward_hold": hold}
+
+    def evaluate(
+        self, sim: Simulation, records: dict[str, np.ndarray], ctrl: np.ndarray, qpos_before: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Columns]:
+        reward, reward_info = self._get_rew(records)
+        terminated = picking_terminated(reward, self._held_substeps)
+        return self.observe(EVERY, sim), reward, terminated, {**self.state_info(EVERY, sim), **reward_info}
 
 
 class PickingEnv(JacoEnv):
@@ -112,12 +159,15 @@ class PickingEnv(JacoEnv):
         camera = default_camera_config or {"distance": 1.7, "azimuth": 135.0, "elevation": -25.0,
                                            "lookat": np.array([0.35, 0.1, 0.25])}
         super().__init__(
-            frame_skip=FRAME_SKIP, obs_size=34, object_body="object", render_mode=render_mode,
+            frame_skip=FRAME_SKIP, obs_size=PickingTask.obs_size, render_mode=render_mode,
             width=width, height=height, default_camera_config=camera,
             ezpickle_kwargs=dict(box_centre=box_centre, box_noise=box_noise, render_mode=render_mode, width=width,
                                  height=height, default_camera_config=default_camera_config),
         )
-        self._held_substeps = 0
+
+    def make_task(self, n: int) -> PickingTask:
+        """The task with this env's arguments, for ``n`` slots."""
+        return PickingTask(self.model, n, self._box_centre, self._box_noise)
 
     def _build_spec(self) -> mujoco.MjSpec:
         spec = new_scene("picking")
@@ -127,30 +177,7 @@ class PickingEnv(JacoEnv):
         add_motors(spec, PICKING_GEARS)
         return spec
 
-    def reset_model(self) -> np.ndarray:
-        """The authors' reset: initial pose with the shoulder at -1 rad, velocity noise, box at a random spot."""
-        box = np.array([*self._uniform_square(self.np_random, self._box_centre, self._box_noise), BOX_START_HEIGHT])
-        self._set_state(*box_start_state(self.init_qpos, self.init_qvel, box, self.np_random))
-        self._held_substeps = 0
-        return self._finish_reset()
-
-    def _get_obs(self) -> np.ndarray:
-        return np.concatenate([self.data.qpos, self.data.qvel, self._reading[1]])
-
-    def _get_rew(self, objects: np.ndarray, fingers: np.ndarray) -> tuple[float, dict[str, Any]]:
-        per_substep = holding_reward(objects, fingers)
-        self._held_substeps += int(np.count_nonzero(per_substep))
-        reward = float(per_substep.sum())
-        return reward, {"reward_hold": reward}
-
-    def _terminated(self, reward: float) -> bool:
-        return bool(picking_terminated(reward, self._held_substeps))
-
     @property
     def time_in_hand(self) -> float:
         """Time the box has been held this episode (s)."""
-        return self._held_substeps * TIMESTEP
-
-    def _state_info(self, object_pos: np.ndarray, fingers: np.ndarray) -> dict[str, Any]:
-        return {**super()._state_info(object_pos, fingers), "time_in_hand": self.time_in_hand,
-                "is_success": self.time_in_hand > PICKED_TIME}
+        return self._task.time_in_hand(0)

@@ -3,12 +3,9 @@
 Small helpers keep bad numbers out of the simulator and turn a numerical blow-up into an ordinary
 episode end:
 
-* :func:`validate_action` (or the bounds-caching :class:`ActionChecker`) checks an action's shape and
-  finiteness (``ValueError`` otherwise) and returns a float64 copy clipped to the action bounds, so
-  NaN or inf can never reach ``data.ctrl``.
-* :class:`InstabilityMonitor` tells whether the last ``mj_step`` calls went unstable: non-finite
-  ``qpos``/``qvel`` or one of MuJoCo's bad-state warnings, which MuJoCo raises when it silently resets
-  the state after a divergence (so checking ``qpos`` alone would miss it).
+* :class:`ActionChecker` checks an action's (or a VecEnv's batch of actions') shape and finiteness
+  (``ValueError`` otherwise) and returns a float64 copy clipped to the action bounds, so NaN or inf can
+  never reach ``data.ctrl``. (A physics blow-up is told by :meth:`dnc_envs.simulation.Simulation.unstable`.)
 * :func:`check_scalar`, :func:`check_interval` and :func:`render_kwargs` check constructor arguments, so
   that every argument a task accepts either acts or raises a ``ValueError`` naming it.
 """
@@ -19,51 +16,26 @@ import math
 from collections.abc import Iterable, Mapping
 from typing import Any
 
-import mujoco
 import numpy as np
 from gymnasium import spaces
-
-# MuJoCo resets mjData itself when it meets these, so their counters are the reliable signal.
-_BAD_STATE_WARNINGS = (
-    mujoco.mjtWarning.mjWARN_BADQPOS,
-    mujoco.mjtWarning.mjWARN_BADQVEL,
-    mujoco.mjtWarning.mjWARN_BADQACC,
-)
 
 #: keyword arguments of Gymnasium's ``MujocoEnv`` that only configure rendering; tasks pass them on unchanged
 RENDER_KWARGS: tuple[str, ...] = ("render_mode", "width", "height", "camera_id", "camera_name", "max_geom", "visual_options")
 
 
-def validate_action(action: np.ndarray, action_space: spaces.Box, clip: bool = True) -> np.ndarray:
-    """
-    Check an action and return it as a float64 array ready for ``data.ctrl``.
-
-    For per-step use prefer an :class:`ActionChecker`, which caches the bounds.
-
-    :param action: the action given to ``env.step``
-    :param action_space: the environment's (bounded) action space
-    :param clip: clip the action into the space's bounds (the actuators clamp anyway; clipping here
-        makes a control cost see the torque actually applied)
-    :return: a new float64 array of the space's shape
-    :raises ValueError: if the shape differs from ``action_space.shape`` or any entry is NaN or inf
-    """
-    return ActionChecker(action_space, clip=clip)(action)
-
-
 class ActionChecker:
     """
-    Callable form of :func:`validate_action` with the bounds converted once, for one action or a batch.
+    Checks actions and returns them clipped to the bounds as float64 arrays ready for ``data.ctrl``, for one
+    action or a batch. The actuators clamp anyway; clipping here makes a control cost see the torque applied.
 
     :param action_space: the environment's (bounded) action space
-    :param clip: clip actions into the space's bounds
     :param n_slots: None to check one action; else a batch of ``n_slots`` actions, one per VecEnv slot
     """
 
-    def __init__(self, action_space: spaces.Box, clip: bool = True, n_slots: int | None = None) -> None:
+    def __init__(self, action_space: spaces.Box, n_slots: int | None = None) -> None:
         self.shape = action_space.shape if n_slots is None else (n_slots, *action_space.shape)
         self.low = np.asarray(action_space.low, dtype=np.float64)
         self.high = np.asarray(action_space.high, dtype=np.float64)
-        self.clip = clip
         self._expected = (
             f"an action of shape {action_space.shape}"
             if n_slots is None
@@ -73,7 +45,7 @@ class ActionChecker:
     def __call__(self, action: np.ndarray) -> np.ndarray:
         """
         :param action: the action given to ``env.step`` (or the batch given to ``VecEnv.step``)
-        :return: a new float64 array, clipped if ``clip``
+        :return: a new float64 array, clipped to the bounds
         :raises ValueError: on non-numeric entries, a wrong shape or a NaN/inf entry
         """
         try:
@@ -86,45 +58,9 @@ class ActionChecker:
         if not math.isfinite(arr.sum()) and not np.isfinite(arr).all():
             where = "" if arr.ndim == 1 else f" in slot(s) {np.flatnonzero(~np.isfinite(arr).all(axis=1)).tolist()}"
             raise ValueError(f"Action entries must be finite numbers (no NaN or inf){where}, got {arr}.")
-        if self.clip:
-            np.maximum(arr, self.low, out=arr)
-            np.minimum(arr, self.high, out=arr)
+        np.maximum(arr, self.low, out=arr)
+        np.minimum(arr, self.high, out=arr)
         return arr
-
-
-class InstabilityMonitor:
-    """
-    Detect a physics blow-up between two calls of :meth:`check`.
-
-    :param data: the simulation data to watch
-    """
-
-    def __init__(self, data: mujoco.MjData) -> None:
-        self._data = data
-        # a view into data's memory, taken once: reading it costs a fifth of data.warning.number
-        self._warning_numbers = data.warning.number
-        self._warning_ids = [int(w) for w in _BAD_STATE_WARNINGS]
-        self._last_count = self._warning_count()
-
-    def _warning_count(self) -> int:
-        numbers = self._warning_numbers
-        return sum(int(numbers[i]) for i in self._warning_ids)
-
-    def reset(self) -> None:
-        """Forget warnings raised so far (call after each episode reset)."""
-        self._last_count = self._warning_count()
-
-    def check(self) -> bool:
-        """
-        :return: True if ``qpos``/``qvel`` hold a non-finite (or overflowing) value now, or MuJoCo reported
-            a bad state since the last call
-        """
-        count = self._warning_count()
-        warned = count != self._last_count
-        self._last_count = count
-        qpos, qvel = self._data.qpos, self._data.qvel
-        # a sum of squares is NaN/inf iff an entry is, or is so large (> 1e154) that the state is garbage
-        return warned or not math.isfinite(float(np.dot(qpos, qpos)) + float(np.dot(qvel, qvel)))
 
 
 def check_scalar(name: str, value: float, minimum: float = 0.0, strict: bool = False, unit: str = "") -> float:

@@ -12,7 +12,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede th
 
 import numpy as np
 import pytest
-from dnc_envs import make_batched_vec_env
+from dnc_envs import TASKS, make_batched_vec_env
 from dnc_envs.batched import BatchedVecEnv, usable_cores
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import EvalCallback
@@ -21,9 +21,11 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_dnc.dnc.contexts import build_partition, restrict_to_contexts
 
-# episode limits short enough that a few hundred random steps end episodes both ways
-LIMITS = {"AntPosition-v0": 60, "Stairs-v0": 15}
-IDS = list(LIMITS)
+# episode limits short enough that a few hundred random steps reach them
+LIMITS = {"Picking-v0": 25, "Lobbing-v0": 25, "Catching-v0": 30, "AntPosition-v0": 60, "Stairs-v0": 15}
+IDS = list(TASKS)
+# random arms never grasp, so these tasks get boxes put into their hands (Catching never ends early)
+HOLDING = ("Picking-v0", "Lobbing-v0")
 
 
 def pair(env_id: str, n: int = 6, seed: int = 3, **kwargs):
@@ -71,15 +73,36 @@ def step_both(dummy, batched, actions) -> tuple[dict, list[dict]]:
     return ends, infos_b
 
 
+def put_boxes_into_hands(dummy, batched, actions) -> None:
+    """Step both envs, each step first putting every slot's box 6 cm under its finger centre, at rest (as
+    read from the DummyVecEnv, written into both): the boxes are held, then fall when this stops."""
+    for action in actions:
+        for slot, (data, fingers) in enumerate(zip(dummy.get_attr("data"), dummy.get_attr("finger_centre"))):
+            qpos, qvel = data.qpos.copy(), data.qvel.copy()
+            qpos[9:16] = [*(fingers - [0.0, 0.0, 0.06]), 1.0, 0.0, 0.0, 0.0]
+            qvel[9:15] = 0.0
+            for venv in (dummy, batched):
+                venv.env_method("set_state", qpos, qvel, indices=[slot])
+        step_both(dummy, batched, action[None])
+
+
 @pytest.mark.parametrize("env_id", IDS)
 def test_same_episodes_as_the_gymnasium_env(env_id):
+    assert set(LIMITS) == set(TASKS)
     dummy, batched = pair(env_id)
     np.testing.assert_array_equal(batched.reset(), dummy.reset())
     for info_d, info_b in zip(dummy.reset_infos, batched.unwrapped.reset_infos):
         assert_same_info(info_d, info_b, "reset")
-    ends, _ = step_both(dummy, batched, random_actions(dummy, 150))
+    actions = random_actions(dummy, 150)
+    ends = {"terminated": 0, "truncated": 0}
+    for start in (0, 80):
+        if env_id in HOLDING:
+            put_boxes_into_hands(dummy, batched, actions[start : start + 4])
+        for kind, count in step_both(dummy, batched, actions[start + 4 : start + 80])[0].items():
+            ends[kind] += count
     # whole episodes of both kinds, so that terminal observations, truncation flags and resets were compared
-    assert ends["terminated"] >= 3 and ends["truncated"] >= 3, ends
+    assert ends["truncated"] >= 3, ends
+    assert ends["terminated"] >= 3 if env_id != "Catching-v0" else ends["terminated"] == 0, ends
 
 
 @pytest.mark.parametrize("env_id", IDS)

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from dnc_envs import TASKS
 from dnc_envs.catching import CatchingEnv, catching_reward
-from dnc_envs.jaco import JacoEnv, holding_reward, touches
+from dnc_envs.jaco import JacoEnv, holding_reward
 from dnc_envs.lobbing import LobbingEnv, landing_reward, lobbing_landed
 from dnc_envs.picking import PickingEnv, picking_terminated
 from gymnasium.utils.env_checker import check_env
@@ -206,11 +206,27 @@ def test_lobbing_box_starts_on_the_ground_out_of_the_hand() -> None:
     assert info["object_position"][2] < 0.08  # the sagging arm may tip it, not lift it
 
 
-def test_lobbing_touches_counts_only_listed_partners() -> None:
-    partners = np.array([True, False, True, False])
-    assert touches(np.array([[3, 0], [1, 2]]), 3, partners)
-    assert not touches(np.array([[3, 1], [0, 2]]), 3, partners)
-    assert not touches(np.zeros((0, 2), dtype=int), 3, partners)
+def test_lobbing_landing_sensors_agree_with_the_contact_list() -> None:
+    """The contact sensors that tell a landing count exactly the box's contacts with the ground and goal walls."""
+    env = LobbingEnv()
+    env.reset(seed=0)
+    m, d = env.model, env.data
+    box = m.geom("geom_object").id
+    landing = {m.geom(name).id for name in ("ground", "goal_wall1", "goal_wall2", "goal_wall3", "goal_wall4")}
+    rng = np.random.default_rng(0)
+    seen = {True: 0, False: 0}
+    for step in range(300):
+        qpos = d.qpos.copy()
+        if step % 3 == 0:  # throw the box around the goal box now and then, so that it hits walls and ground
+            goal = env.goal_position
+            qpos[9:12] = goal + rng.uniform([-0.12, -0.12, 0.0], [0.12, 0.12, 0.1])
+            env.set_state(qpos, np.r_[d.qvel[:9], rng.uniform(-1, 1, 6), d.qvel[15:]])
+        env.step(rng.uniform(-1, 1, 7))
+        pairs = d.contact.geom[: d.ncon]
+        listed = any((g1 == box and g2 in landing) or (g2 == box and g1 in landing) for g1, g2 in pairs)
+        assert env.box_touches_landing() == listed, step
+        seen[listed] += 1
+    assert min(seen.values()) > 20, seen  # both cases were checked
 
 
 def test_catching_ball_within_15_cm_scores_1() -> None:

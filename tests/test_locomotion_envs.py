@@ -284,6 +284,28 @@ def test_ant_at_goal_scores_close_to_one_and_succeeds():
     assert 0.95 < reward < 1.0
 
 
+def test_ant_sensors_give_the_contact_list_and_the_contact_forces():
+    """The torso-floor contact sensor agrees with MuJoCo's contact list, and cfrc_ext is MuJoCo's own (the
+    acceleration sensor makes mj_forward compute it) over random falls and recoveries."""
+    env = make("AntPosition-v0")
+    env.reset(seed=0)
+    m, d = env.model, env.data
+    torso, floor = m.geom("torso_geom").id, m.geom("floor").id
+    rng = np.random.default_rng(0)
+    seen = {True: 0, False: 0}
+    for _ in range(600):
+        _, _, terminated, _, _ = env.step(rng.uniform(-1, 1, 8))
+        listed = {torso, floor} in [set(pair) for pair in d.contact.geom[: d.ncon]]
+        assert env.torso_on_floor() == listed
+        seen[listed] += 1
+        cfrc = d.cfrc_ext.copy()
+        mujoco.mj_rnePostConstraint(m, d)
+        np.testing.assert_array_equal(cfrc, d.cfrc_ext)
+        if terminated and not listed:  # an ant on its back stays there a while: keep stepping it
+            env.reset()
+    assert min(seen.values()) > 20, seen  # both cases were checked
+
+
 def test_ant_termination_function():
     qpos, qvel = np.array(AUTHORS_ANT_QPOS + [0.0] * 7), np.zeros(20)
 
