@@ -25,8 +25,6 @@ import numpy as np
 # they are consecutive, so a slice of the counters is a live view
 BAD_STATE_WARNINGS = slice(int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQACC) + 1)
 assert BAD_STATE_WARNINGS.stop - BAD_STATE_WARNINGS.start == 3
-#: a state entry beyond this is garbage (MuJoCo's own bound for qpos and qvel is 1e10, checked at the next step)
-STATE_BOUND = 1e150
 
 
 @dataclass(frozen=True)
@@ -114,13 +112,15 @@ class Simulation(ABC):
 
         :return: (n,) True where a bad-state warning was raised (MuJoCo then silently resets the state, so
             checking the state alone would miss it) or ``qpos``/``qvel`` hold a NaN, an inf or a value beyond
-            :data:`STATE_BOUND`
+            about 1e154
         """
         counts = self._warning_counts()
         warned = counts != self._last_warnings
         self._last_warnings = counts
-        # NaN fails every comparison, so this also catches NaN (without numpy's overflow warnings)
-        finite = (np.abs(self.qpos).max(axis=1) < STATE_BOUND) & (np.abs(self.qvel).max(axis=1) < STATE_BOUND)
+        # a sum of squares is NaN or inf iff an entry is, or is so large (> 1e154) that the state is garbage;
+        # NaN fails the comparison too (einsum, unlike np.square, raises no overflow warning)
+        qpos, qvel = self.qpos, self.qvel
+        finite = np.einsum("ij,ij->i", qpos, qpos) + np.einsum("ij,ij->i", qvel, qvel) < np.inf
         return warned | ~finite
 
     def _forget_warnings(self, slots: np.ndarray) -> None:

@@ -72,31 +72,29 @@ _WALKER_V5_HINTS = {
 
 def terrain_height(x: np.ndarray | float, edges: np.ndarray, edge_values: np.ndarray) -> np.ndarray:
     """
-    Height of the terrain surface (floor, stair top or landing) at world x, from stair layouts.
+    Height of the terrain surface (floor, stair top or landing) at world x, from one stair layout.
 
-    :param x: world x coordinate(s) in metres: any shape for one layout, (..., k) for a batch of layouts
-    :param edges: increasing x of every stair's front edge, then the landing's far end (..., e)
+    :param x: world x coordinate(s) in metres, any shape
+    :param edges: increasing x of every stair's front edge, then the landing's far end (e,)
     :param edge_values: terrain height left of the first edge, between consecutive edges and past the last
-        (..., e + 1)
+        (e + 1,)
     :return: terrain height(s) in metres, the shape of ``x``
     """
-    x = np.asarray(x)
-    # the number of edges at or left of x (searchsorted "right"), for every layout of the batch at once
-    index = np.sum(np.expand_dims(edges, -2) <= x[..., None], axis=-1)
-    flat = index.reshape(*edge_values.shape[:-1], -1)
-    return np.take_along_axis(edge_values, flat, axis=-1).reshape(x.shape)
+    return edge_values[edges.searchsorted(x, side="right")]
 
 
 def terrain_lookup(qpos: np.ndarray, edges: np.ndarray, edge_values: np.ndarray) -> np.ndarray:
     """
-    Terrain heights a step needs, at the torso's x plus each of :data:`TERRAIN_LOOKUP` (any leading batch axes).
+    Terrain heights a step needs, at the torso's x plus each of :data:`TERRAIN_LOOKUP`, for a batch of slots.
 
-    :param qpos: walker joint positions (..., nq); ``qpos[..., 0]`` is the torso's x
-    :param edges: layout edges (..., e), see :func:`terrain_height`
-    :param edge_values: layout heights (..., e + 1), see :func:`terrain_height`
-    :return: (..., 27): under the torso, ``HEALTH_LOOKBACK`` behind it, then the 25 samples (m)
+    :param qpos: walker joint positions (k, nq); ``qpos[:, 0]`` is the torso's x
+    :param edges: each slot's layout edges (k, e), see :func:`terrain_height`
+    :param edge_values: each slot's layout heights (k, e + 1), see :func:`terrain_height`
+    :return: (k, 27): under the torso, ``HEALTH_LOOKBACK`` behind it, then the 25 samples (m)
     """
-    return terrain_height(qpos[..., :1] + TERRAIN_LOOKUP, edges, edge_values)
+    x = qpos[:, :1] + TERRAIN_LOOKUP
+    # one binary search per slot: cheaper than comparing every lookup with every edge up to ~32 slots
+    return np.array([terrain_height(row, e, v) for row, e, v in zip(x, edges, edge_values)]).reshape(x.shape)
 
 
 def stairs_observation(qpos: np.ndarray, qvel: np.ndarray, terrain: np.ndarray) -> np.ndarray:
@@ -344,7 +342,7 @@ class StairsTask(Task):
         self._healthy_z_range, self._healthy_angle_range = healthy_z_range, healthy_angle_range
         self._reset_noise_scale = reset_noise_scale
         self._init_qpos, self._init_qvel = model.qpos0.copy(), np.zeros(model.nv)
-        self._foot_geoms = np.array([model.geom("foot_geom").id, model.geom("foot_left_geom").id])
+        self._foot_geoms = (model.geom("foot_geom").id, model.geom("foot_left_geom").id)
         self.layouts = StairLayouts(model, n, n_stairs)
         # before the first reset every slot has the compiled mid-range stairs
         mid_heights, mid_lengths = np.full(n_stairs, np.mean(height_range)), np.full(n_stairs, np.mean(length_range))
@@ -396,8 +394,9 @@ class StairsTask(Task):
 
     def stairs_climbed(self, slots: Slots, sim: Simulation) -> np.ndarray:
         """Number of stairs whose front edge both feet (capsule centres) have passed, per slot."""
-        rear_foot_x = sim.field("geom_xpos")[slots][:, self._foot_geoms, 0].min(axis=-1)
-        return np.minimum(stairs_climbed(rear_foot_x, self.layouts.starts[slots]), self._n_stairs)
+        feet = sim.field("geom_xpos")[slots]
+        rear_foot_x = np.minimum(feet[:, self._foot_geoms[0], 0], feet[:, self._foot_geoms[1], 0])
+        return stairs_climbed(rear_foot_x, self.layouts.starts[slots])
 
     def state_info(self, slots: Slots, sim: Simulation) -> Columns:
         x = sim.qpos[slots, 0]

@@ -143,12 +143,13 @@ class Episodes:
         sim.set_state(slots, np.array([q for q, _ in starts]), np.array([v for _, v in starts]))
         self.task.begin(slots, sim)
         obs = self.task.observe(slots, sim)
-        columns = {**self.task.state_info(slots, sim), "physics_unstable": np.zeros(len(slots), dtype=bool)}
+        columns = self.task.state_info(slots, sim)
+        columns["physics_unstable"] = np.zeros(len(slots), dtype=bool)
         infos = _info_dicts(columns, len(slots))
         self._last_obs[slots] = obs
         for slot, info in zip(slots, infos):
-            self._last_info[slot] = info
-        return obs, [dict(info) for info in infos]
+            self._last_info[slot] = dict(info)
+        return obs, infos
 
     def step(self, ctrl: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
         """
@@ -163,16 +164,16 @@ class Episodes:
         unstable = sim.unstable()
         with np.errstate(invalid="ignore", over="ignore"):  # a blown-up slot's figures are replaced below
             obs, reward, terminated, columns = self.task.evaluate(sim, records, ctrl, qpos_before)
-        infos = _info_dicts({**columns, "physics_unstable": np.zeros(sim.n, dtype=bool)}, sim.n)
-        stable = ~unstable
-        self._last_obs[stable] = obs[stable]
-        for slot in np.flatnonzero(stable):
-            self._last_info[slot] = infos[slot]
-        for slot in np.flatnonzero(unstable):
-            obs[slot] = self._last_obs[slot]
-            reward[slot] = 0.0
-            terminated[slot] = True
-            infos[slot] = {**self._last_info[slot], "is_success": False, "physics_unstable": True}
+        columns["physics_unstable"] = np.zeros(sim.n, dtype=bool)
+        infos = _info_dicts(columns, sim.n)
+        if unstable.any():
+            for slot in np.flatnonzero(unstable):
+                obs[slot] = self._last_obs[slot]
+                infos[slot] = {**self._last_info[slot], "is_success": False, "physics_unstable": True}
+            reward[unstable] = 0.0
+            terminated[unstable] = True
+        self._last_obs = obs.copy()
+        self._last_info = [dict(info) for info in infos]  # copies: callers may add entries to theirs
         return obs, reward, terminated, infos
 
     def observe(self) -> np.ndarray:
