@@ -1,8 +1,10 @@
 """Samples per second of DnC (4 contexts) against sb3-contrib TRPO with the same batch, n_envs and network.
 
 Runs are alternated in one process session (TRPO, DnC, TRPO, DnC, ...) so that machine load affects both
-alike. Each run times ``learn`` over a fixed number of iterations after construction (DnC's one-off
-partition sampling is reported on its own line). The DnC run distils once per ``--distillation-period``
+alike. Every figure is given per wall-clock second and per second of this process's CPU time: on a machine
+shared with other jobs the CPU-time figures measure the cost per sample, the wall-clock ones also the load.
+Each run times ``learn`` over a fixed number of iterations after construction (DnC's one-off partition
+sampling is reported on its own line). The DnC run distils once per ``--distillation-period``
 iterations with the default distillation settings, so set the period to the number of iterations to
 include one full distillation per run; with the authors' schedule (the shipped configuration's) the central
 policy also takes one distillation epoch every other iteration. The distillation's share of DnC's time is
@@ -28,40 +30,48 @@ from sb3_dnc import DnC
 NET = dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]))
 
 
-class Stopwatch:
+class Seconds:
+    """Wall-clock and CPU (process) seconds, measured together."""
+
+    def __init__(self) -> None:
+        self.wall = 0.0
+        self.cpu = 0.0
+
+    def add(self, function: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
+        """Call ``function`` and add its seconds."""
+        wall, cpu = time.perf_counter(), time.process_time()
+        try:
+            return function(*args, **kwargs)
+        finally:
+            self.wall += time.perf_counter() - wall
+            self.cpu += time.process_time() - cpu
+
+
+class Stopwatch(Seconds):
     """Wraps a callable and adds up the seconds spent in it."""
 
     def __init__(self, function: Callable[..., Any]) -> None:
+        super().__init__()
         self.function = function
-        self.seconds = 0.0
 
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
-        start = time.perf_counter()
-        try:
-            return self.function(*args, **kwargs)
-        finally:
-            self.seconds += time.perf_counter() - start
+        return self.add(self.function, *args, **kwargs)
 
 
-def time_learn(model, total_timesteps: int) -> float:
-    """Seconds of ``model.learn(total_timesteps)``."""
-    start = time.perf_counter()
-    model.learn(total_timesteps)
-    return time.perf_counter() - start
-
-
-def trpo_run(args, seed: int) -> float:
-    """Samples per second of sb3-contrib TRPO."""
+def trpo_run(args, seed: int) -> tuple[float, float]:
+    """Samples per wall-clock and per CPU second of sb3-contrib TRPO."""
     env = make_vec_env(args.env, n_envs=args.n_envs, seed=seed)
     model = TRPO("MlpPolicy", env, n_steps=args.n_steps, policy_kwargs=NET, seed=seed)
     samples = args.iterations * args.n_steps * args.n_envs
-    speed = samples / time_learn(model, samples)
+    learning = Seconds()
+    learning.add(model.learn, samples)
     env.close()
-    return speed
+    return samples / learning.wall, samples / learning.cpu
 
 
-def dnc_run(args, seed: int) -> tuple[float, float, float]:
-    """Samples per second of DnC, the share of its learn time spent distilling, and its set-up seconds."""
+def dnc_run(args, seed: int) -> tuple[float, float, float, float]:
+    """Samples per wall-clock and per CPU second of DnC, the share of its CPU time spent distilling, and its
+    set-up seconds."""
     env = make_vec_env(args.env, n_envs=args.n_envs, seed=seed)
     start = time.perf_counter()
     model = DnC(
@@ -79,10 +89,11 @@ def dnc_run(args, seed: int) -> tuple[float, float, float]:
     distillation = Stopwatch(model.distiller.distill)  # every distillation, full or one epoch, goes through it
     model.distiller.distill = distillation
     samples = args.iterations * args.n_steps * args.n_envs
-    seconds = time_learn(model, samples)
+    learning = Seconds()
+    learning.add(model.learn, samples)
     assert model.n_distillations == args.iterations // args.distillation_period
     env.close()
-    return samples / seconds, distillation.seconds / seconds, setup
+    return samples / learning.wall, samples / learning.cpu, distillation.cpu / learning.cpu, setup
 
 
 def main() -> None:
@@ -103,21 +114,25 @@ def main() -> None:
     print(f"env {args.env}, n_envs {args.n_envs}, batch {batch} per iteration (DnC: {batch // 4} per context), "
           f"{args.iterations} iterations per run, DnC distils every {args.distillation_period} "
           f"({args.distillation_schedule} schedule)")
-    trpo, dnc, shares, setups = [], [], [], []
+    trpo, dnc, trpo_cpu, dnc_cpu, shares, setups = [], [], [], [], [], []
     for round_ in range(args.rounds):
-        trpo.append(trpo_run(args, seed=round_))
-        speed, share, setup = dnc_run(args, seed=round_)
-        dnc.append(speed)
+        wall, cpu = trpo_run(args, seed=round_)
+        trpo.append(wall)
+        trpo_cpu.append(cpu)
+        wall, cpu, share, setup = dnc_run(args, seed=round_)
+        dnc.append(wall)
+        dnc_cpu.append(cpu)
         shares.append(share)
         setups.append(setup)
-        print(f"round {round_}: TRPO {trpo[-1]:.0f} samples/s, DnC {dnc[-1]:.0f} samples/s, ratio {dnc[-1] / trpo[-1]:.3f}, "
-              f"distillation {100 * share:.1f}% of DnC's time")
-    print(f"TRPO samples_per_s: {np.median(trpo):.0f} (median of {args.rounds})")
-    print(f"DnC samples_per_s: {np.median(dnc):.0f} (median of {args.rounds})")
+        print(f"round {round_}: TRPO {trpo[-1]:.0f} samples/s ({trpo_cpu[-1]:.0f} per CPU s), DnC {dnc[-1]:.0f} "
+              f"samples/s ({dnc_cpu[-1]:.0f} per CPU s), ratio {dnc[-1] / trpo[-1]:.3f} "
+              f"(CPU {dnc_cpu[-1] / trpo_cpu[-1]:.3f}), distillation {100 * share:.1f}% of DnC's CPU time")
+    print(f"TRPO samples_per_s: {np.median(trpo):.0f}, per CPU second {np.median(trpo_cpu):.0f} (medians of {args.rounds})")
+    print(f"DnC samples_per_s: {np.median(dnc):.0f}, per CPU second {np.median(dnc_cpu):.0f} (medians of {args.rounds})")
     print(f"DnC one-off set-up (partition from 10,000 initial states): {np.median(setups):.1f} s")
-    print(f"DnC distillation share of learn time: {100 * np.median(shares):.1f}% (median of {args.rounds})")
+    print(f"DnC distillation share of learn time (CPU): {100 * np.median(shares):.1f}% (median of {args.rounds})")
+    print(f"ratio DnC/TRPO samples per CPU second: {np.median(dnc_cpu) / np.median(trpo_cpu):.3f}")
     print(f"ratio DnC/TRPO samples_per_s: {np.median(dnc) / np.median(trpo):.3f}")
-
 
 if __name__ == "__main__":
     main()
