@@ -213,7 +213,6 @@ class StairLayouts:
 
     def __init__(self, model: mujoco.MjModel, n: int, n_stairs: int) -> None:
         self._n_stairs = n_stairs
-        self._ngeom, self._nbvh = model.ngeom, model.nbvh
         names = [f"stair_{i}" for i in range(n_stairs)] + ["landing"]
         self._geoms = np.array([model.geom(f"{name}_geom").id for name in names])
         body = model.body("stairs").id
@@ -221,17 +220,25 @@ class StairLayouts:
         assert np.allclose(model.body_ipos[body], 0) and np.allclose(model.body_iquat[body], [1, 0, 0, 0])
         adr, num = model.body_bvhadr[body], model.body_bvhnum[body]
         self._bvh_nodes = np.arange(adr, adr + num)
-        child = model.bvh_child[adr : adr + num]
-        leaf = child[:, 0] < 0
-        # leaves map to geoms; inner nodes are refitted bottom-up, one tree level at a time
-        self._bvh_leaves = self._bvh_nodes[leaf]
-        self._bvh_leaf_geoms = model.bvh_nodeid[self._bvh_leaves]  # absolute geom ids
-        depth = model.bvh_depth[adr : adr + num]
-        self._bvh_levels = [
-            (self._bvh_nodes[inner], adr + child[inner])
-            for d in range(int(depth.max()), -1, -1)
-            if (inner := (~leaf) & (depth == d)).any()
-        ]
+        # A node's box is the union of the boxes of the stair geoms below it. Listed in depth-first order,
+        # the leaves below any node are a contiguous run [start, end): record each node's run.
+        child = model.bvh_child[adr : adr + num]  # indices relative to the body's first node; -1 at leaves
+        position = {int(geom): k for k, geom in enumerate(self._geoms)}
+        leaf_order: list[int] = []
+        runs = np.zeros((num, 2), dtype=np.int64)
+
+        def visit(node: int) -> None:
+            runs[node, 0] = len(leaf_order)
+            if child[node, 0] < 0:
+                leaf_order.append(position[int(model.bvh_nodeid[adr + node])])
+            else:
+                for below in child[node]:
+                    visit(int(below))
+            runs[node, 1] = len(leaf_order)
+
+        visit(0)
+        self._leaf_order = np.array(leaf_order)
+        self._runs = runs.ravel()  # start, end, start, end, ...: np.minimum.reduceat reduces each run
         self.heights = np.zeros((n, n_stairs))
         self.lengths = np.zeros((n, n_stairs))
         self.starts = np.zeros((n, n_stairs))
@@ -249,25 +256,34 @@ class StairLayouts:
         :param sim: the simulation whose model gets the stairs; None to set the layout only (it must then
             already be the model's, as the compiled mid-range stairs are)
         """
-        starts = FIRST_STAIR_X + np.concatenate(([0.0], np.cumsum(lengths)[:-1]))
+        k = self._n_stairs
+        starts = np.empty(k + 1)  # the stairs' front edges, then the landing's
+        starts[0] = 0.0
+        np.cumsum(lengths, out=starts[1:])
+        starts += FIRST_STAIR_X
         tops = np.cumsum(heights)
-        landing_start = starts[-1] + lengths[-1]
-        self.heights[slot], self.lengths[slot], self.starts[slot] = heights, lengths, starts
-        self.edges[slot] = np.append(starts, landing_start + LANDING_LENGTH)
-        self.edge_values[slot] = np.concatenate(([0.0], tops, [0.0]))
+        self.heights[slot], self.lengths[slot], self.starts[slot] = heights, lengths, starts[:k]
+        self.edges[slot, :k], self.edges[slot, k] = starts[:k], starts[k] + LANDING_LENGTH
+        self.edge_values[slot, 1:-1] = tops  # the floor (0) before the first edge and past the landing
         if sim is None:
             return
-        x0 = np.append(starts, landing_start)
-        length = np.append(lengths, LANDING_LENGTH)
-        top = np.append(tops, tops[-1])
-        # zero-height boxes are invalid; a 0.1 mm sliver stands in for a flat stair
-        half = np.column_stack((length / 2, np.full(len(length), STAIR_HALF_WIDTH), np.maximum(top / 2, 5e-5)))
-        center = np.column_stack((x0 + half[:, 0], np.zeros(len(x0)), half[:, 2]))
+        # one box per stair and one for the landing, from the floor up to their tops; zero-height boxes are
+        # invalid, so a 0.1 mm sliver stands in for a flat stair
+        half = np.empty((k + 1, 3))
+        half[:k, 0], half[k, 0] = lengths / 2, LANDING_LENGTH / 2
+        half[:, 1] = STAIR_HALF_WIDTH
+        half[:k, 2] = np.maximum(tops / 2, 5e-5)
+        half[k, 2] = half[k - 1, 2]
+        center = np.zeros((k + 1, 3))
+        center[:, 0] = starts + half[:, 0]
+        center[:, 2] = half[:, 2]
+        aabb = np.zeros((k + 1, 6))
+        aabb[:, 3:] = half
         geoms = self._geoms
         sim.set_model_field(slot, "geom_pos", geoms, center)
         sim.set_model_field(slot, "geom_size", geoms, half)
-        sim.set_model_field(slot, "geom_rbound", geoms, np.linalg.norm(half, axis=1))
-        sim.set_model_field(slot, "geom_aabb", geoms, np.column_stack((np.zeros_like(half), half)))
+        sim.set_model_field(slot, "geom_rbound", geoms, np.sqrt(np.einsum("ij,ij->i", half, half)))
+        sim.set_model_field(slot, "geom_aabb", geoms, aabb)
         sim.set_model_field(slot, "bvh_aabb", self._bvh_nodes, self._refit_bvh(center, half))
 
     def _refit_bvh(self, center: np.ndarray, half: np.ndarray) -> np.ndarray:
@@ -278,17 +294,10 @@ class StairLayouts:
         :param half: half-sizes of the stair geoms
         :return: ``bvh_aabb`` rows (centre, half-size) of the body's nodes
         """
-        centers, halves = np.zeros((self._ngeom, 3)), np.zeros((self._ngeom, 3))
-        centers[self._geoms], halves[self._geoms] = center, half
-        lo, hi = np.zeros((self._nbvh, 3)), np.zeros((self._nbvh, 3))
-        leaf_geoms = self._bvh_leaf_geoms
-        lo[self._bvh_leaves] = centers[leaf_geoms] - halves[leaf_geoms]
-        hi[self._bvh_leaves] = centers[leaf_geoms] + halves[leaf_geoms]
-        for nodes, children in self._bvh_levels:
-            lo[nodes] = np.minimum(lo[children[:, 0]], lo[children[:, 1]])
-            hi[nodes] = np.maximum(hi[children[:, 0]], hi[children[:, 1]])
-        nodes = self._bvh_nodes
-        return np.column_stack(((lo[nodes] + hi[nodes]) / 2, (hi[nodes] - lo[nodes]) / 2))
+        order, pad = self._leaf_order, np.zeros((1, 3))  # reduceat needs a row at each run's end index
+        lo = np.minimum.reduceat(np.vstack((center[order] - half[order], pad)), self._runs, axis=0)[::2]
+        hi = np.maximum.reduceat(np.vstack((center[order] + half[order], pad)), self._runs, axis=0)[::2]
+        return np.column_stack(((lo + hi) / 2, (hi - lo) / 2))
 
     def terrain(self, slots: Slots, qpos: np.ndarray) -> np.ndarray:
         """:func:`terrain_lookup` of some slots, (k, 27), from their positions (k, nq)."""
