@@ -4,12 +4,12 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Callable
-from typing import Any, TypeVar
+from typing import Any, ClassVar, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.buffers import DictRolloutBuffer, RolloutBuffer
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import RolloutBufferSamples
@@ -18,6 +18,22 @@ from stable_baselines3.common.type_aliases import RolloutBufferSamples
 PenaltyCallback = Callable[[ActorCriticPolicy], th.Tensor]
 
 SelfLocalLearner = TypeVar("SelfLocalLearner", bound="LocalLearner")
+
+# the action distributions the penalties compare (diagonal Gaussian, categorical)
+SUPPORTED_ACTION_SPACES = (spaces.Box, spaces.Discrete)
+# the buffers DnC fills (it adds one step of every slot at a time, as SB3's collect_rollouts does)
+SUPPORTED_BUFFERS = (None, RolloutBuffer, DictRolloutBuffer)
+
+
+@runtime_checkable
+class SubsampledPenalty(Protocol):
+    """A penalty callback that can also be evaluated on a random part of its states (DnC's penalties can)."""
+
+    def __call__(self, policy: ActorCriticPolicy) -> th.Tensor: ...
+
+    def subsample(self, fraction: float) -> PenaltyCallback:
+        """The penalty on a uniform random ``fraction`` of its states: an unbiased estimate of it."""
+        ...
 
 
 class LocalLearner(OnPolicyAlgorithm):
@@ -28,10 +44,26 @@ class LocalLearner(OnPolicyAlgorithm):
 
     A learner also works on its own, as the algorithm it extends (``learn`` on an env, then ``train()`` with
     no arguments fetches its own buffer and uses no penalty). Subclasses implement ``_update``.
+
+    Refused with a ``ValueError``, for every learner: gSDE (``use_sde=True``), rollout buffer classes other than
+    SB3's ``RolloutBuffer`` and ``DictRolloutBuffer``, and action spaces other than ``Box`` and ``Discrete``.
     """
 
     policy: ActorCriticPolicy
     rollout_buffer: RolloutBuffer
+    #: whether ``_update`` reads the whole batch; a learner that draws its minibatches from its buffer itself
+    #: (PPO) gets ``rollout=None`` when ``train`` is called without one, and no batch is fetched for it
+    uses_whole_batch: ClassVar[bool] = True
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        _refuse_unsupported(type(self).__name__, kwargs)
+        super().__init__(*args, **kwargs)
+
+    def _setup_model(self) -> None:
+        if not isinstance(self.action_space, SUPPORTED_ACTION_SPACES):
+            raise ValueError(f"{type(self).__name__} supports Box and Discrete action spaces, got {self.action_space} "
+                             "(the penalties compare diagonal Gaussian or categorical action distributions)")
+        super()._setup_model()
 
     @classmethod
     def for_context(
@@ -77,12 +109,17 @@ class LocalLearner(OnPolicyAlgorithm):
         """
         if progress_remaining is not None:
             self._current_progress_remaining = progress_remaining
-        if rollout is None:
+        if rollout is None and self.uses_whole_batch:
             rollout = next(self.rollout_buffer.get(batch_size=None))
         self._update(rollout, penalty)
 
-    def _update(self, rollout: RolloutBufferSamples, penalty: PenaltyCallback | None) -> None:
-        """The algorithm's update on a batch of its buffer, with the penalty in its policy objective."""
+    def _update(self, rollout: RolloutBufferSamples | None, penalty: PenaltyCallback | None) -> None:
+        """
+        The algorithm's update on its buffer, with the penalty in its policy objective.
+
+        :param rollout: the whole buffer as one batch (None only if ``uses_whole_batch`` is False)
+        :param penalty: the penalty callback (None: none)
+        """
         raise NotImplementedError
 
     def record_episodes(self, infos: list[dict[str, Any]], dones: np.ndarray) -> None:
@@ -98,3 +135,13 @@ class LocalLearner(OnPolicyAlgorithm):
         """Forget the recorded episodes (a new ``learn`` without continuing the timestep count)."""
         self.ep_info_buffer.clear()
         self.ep_success_buffer.clear()
+
+
+def _refuse_unsupported(learner: str, kwargs: dict[str, Any]) -> None:
+    """Refuse the options of the extended algorithm that a local learner does not carry over."""
+    if kwargs.get("use_sde", False):
+        raise ValueError(f"{learner} does not support gSDE (use_sde=True): its penalties and DnC's batched rollouts "
+                         "assume state-independent Gaussian noise; expected use_sde=False")
+    if kwargs.get("rollout_buffer_class") not in SUPPORTED_BUFFERS:
+        raise ValueError(f"{learner} supports SB3's RolloutBuffer and DictRolloutBuffer (chosen by default), "
+                         f"got rollout_buffer_class={kwargs['rollout_buffer_class']!r}")

@@ -1,8 +1,11 @@
-"""KL penalties handed to the local TRPO learners as penalty callbacks.
+"""KL penalties handed to the local learners as penalty callbacks.
 
 A penalty callback is called with the learner's current policy and returns a differentiable scalar that the
 learner subtracts from its surrogate objective. The other policies are fixed targets for the duration of
 one update, so their distributions are computed once, when the callback is built.
+
+Both penalties can also be evaluated on a random part of their states (``subsample``): a minibatch learner
+(PPO) takes a fresh, unbiased estimate of the penalty at every minibatch step instead of the whole batch.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs
 from torch.distributions import Categorical, Normal
 from torch.distributions import Distribution as TorchDistribution
 
-from sb3_dnc.dnc.observations import concat_observations, n_observations
+from sb3_dnc.dnc.observations import concat_observations, index_observations, n_observations
 
 
 def action_distribution(policy: ActorCriticPolicy, observations: PyTorchObs) -> Distribution:
@@ -93,6 +96,21 @@ def means_by_part(values: th.Tensor, sizes: Sequence[int]) -> th.Tensor:
     return th.stack([part.mean() for part in values.split(list(sizes))])
 
 
+def sample_rows(sizes: Sequence[int], fraction: float) -> list[th.Tensor]:
+    """
+    A uniform random subset of the rows of each consecutive part of a batch, without replacement.
+
+    :param sizes: the sizes of the parts
+    :param fraction: the share of each part's rows to keep, in (0, 1]; at least one row per part
+    :return: per part, the kept rows as indices into the whole batch (sorted)
+    """
+    if not 0 < fraction <= 1:
+        raise ValueError(f"The subsampled fraction of a penalty's states must be in (0, 1], got {fraction!r}")
+    offsets = np.cumsum([0, *sizes[:-1]]).tolist()
+    return [offset + th.randperm(size)[: max(1, round(fraction * size))].sort().values
+            for offset, size in zip(offsets, sizes)]
+
+
 class PairwiseKLPenalty:
     """
     The DnC penalty of local policy pi_i (paper, Eq. 5, the terms of Eq. 4 that depend on pi_i)::
@@ -126,7 +144,8 @@ class PairwiseKLPenalty:
         self.scale = alpha * float(weights[context])
         with th.no_grad():
             # pi_j on D_i (own context) and pi_j on D_j (theirs), fixed during the update of pi_i
-            self.targets_on_own = [action_distribution(policies[j], observations[context]) for j in others]
+            self.targets_on_own = [action_distribution(policies[j], observations[context]).distribution
+                                   for j in others]
             self.targets_on_theirs = concat_distributions(
                 [action_distribution(policies[j], observations[j]) for j in others]
             )
@@ -145,6 +164,22 @@ class PairwiseKLPenalty:
         own_context = th.stack([kl_per_state(own, target).mean() for target in self.targets_on_own])
         other_context = means_by_part(kl_per_state(self.targets_on_theirs, on_theirs), self.their_sizes)
         return self.scale * (self.their_weights * (own_context + other_context)).sum()
+
+    def subsample(self, fraction: float) -> PairwiseKLPenalty:
+        """
+        The same penalty on a uniform random ``fraction`` of D_i and of every D_j: an unbiased estimate of it.
+
+        :param fraction: the share of each context's states to keep, in (0, 1]
+        :return: a penalty of its own (this one is unchanged)
+        """
+        own, *theirs = sample_rows([self.n_own, *self.their_sizes], fraction)
+        their_rows = th.cat(theirs) - self.n_own  # rows of targets_on_theirs, which has no D_i part
+        sampled = copy.copy(self)
+        sampled.observations = index_observations(self.observations, th.cat([own, *theirs]))
+        sampled.n_own, sampled.their_sizes = len(own), [len(rows) for rows in theirs]
+        sampled.targets_on_own = [distribution_rows(target, own) for target in self.targets_on_own]
+        sampled.targets_on_theirs = distribution_rows(self.targets_on_theirs, their_rows)
+        return sampled
 
 
 class CentralKLPenalty:
@@ -169,7 +204,7 @@ class CentralKLPenalty:
         self.observations = observations
         self.scale = alpha * float(weight)
         with th.no_grad():
-            self.target = action_distribution(central, observations)
+            self.target = action_distribution(central, observations).distribution
 
     @classmethod
     def for_context(cls, context: int, iteration: Iteration, alpha: float) -> CentralKLPenalty:
@@ -177,7 +212,20 @@ class CentralKLPenalty:
         return cls(context, iteration.central, iteration.observations[context], iteration.weights[context], alpha)
 
     def __call__(self, policy: ActorCriticPolicy) -> th.Tensor:
-        return self.scale * mean_kl(action_distribution(policy, self.observations), self.target)
+        return self.scale * kl_per_state(policy.get_distribution(self.observations), self.target).mean()
+
+    def subsample(self, fraction: float) -> CentralKLPenalty:
+        """
+        The same penalty on a uniform random ``fraction`` of D_i: an unbiased estimate of it.
+
+        :param fraction: the share of the states to keep, in (0, 1]
+        :return: a penalty of its own (this one is unchanged)
+        """
+        (rows,) = sample_rows([n_observations(self.observations)], fraction)
+        sampled = copy.copy(self)
+        sampled.observations = index_observations(self.observations, rows)
+        sampled.target = distribution_rows(self.target, rows)
+        return sampled
 
 
 def pairwise_kl_matrix(policies: Sequence[ActorCriticPolicy], observations: Sequence[PyTorchObs]) -> np.ndarray:
