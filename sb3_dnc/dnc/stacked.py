@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import torch as th
@@ -53,7 +54,10 @@ class StackedPolicies:
         self.critic.append(StackedLayer([p.value_net for p in policies]))
         self.gaussian = isinstance(self.template.action_dist, DiagGaussianDistribution)
         if self.gaussian:
-            self.std = th.stack([p.log_std.detach() for p in policies]).exp().unsqueeze(1)  # (n_contexts, 1, act)
+            log_std = th.stack([p.log_std.detach() for p in policies]).unsqueeze(1)  # (n_contexts, 1, act)
+            self.std = log_std.exp()
+            # log N(mean + std * z; mean, std) summed over dimensions = -|z|^2 / 2 + this constant
+            self.log_prob_constant = -(log_std.sum(-1) + 0.5 * log_std.shape[-1] * math.log(2 * math.pi))
 
     @classmethod
     def build(cls, policies: Sequence[ActorCriticPolicy]) -> StackedPolicies | None:
@@ -86,9 +90,10 @@ class StackedPolicies:
         values = self._run(self.critic, features).squeeze(-1)
         head = self._run(self.actor, features)
         if self.gaussian:
-            distribution = th.distributions.Normal(head, self.std.expand_as(head), validate_args=False)
-            actions = distribution.sample()
-            log_probs = distribution.log_prob(actions).sum(-1)
+            # the Gaussian in closed form: cheaper per step than building torch.distributions objects
+            noise = th.randn_like(head)
+            actions = head + self.std * noise
+            log_probs = self.log_prob_constant - 0.5 * noise.square().sum(-1)
         else:
             distribution = th.distributions.Categorical(logits=head, validate_args=False)
             actions = distribution.sample()
