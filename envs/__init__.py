@@ -29,7 +29,7 @@ register_envs()
 
 def __getattr__(name: str):
     # the batched VecEnv needs Stable-Baselines3, imported only when asked for
-    if name in ("make_batched_vec_env", "BatchedVecEnv"):
+    if name in ("make_batched_vec_env", "make_any_vec_env", "BatchedVecEnv"):
         from . import batched
 
         return getattr(batched, name)

@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
+from functools import partial
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.envs.registration import EnvSpec
 from gymnasium.utils import seeding
-from stable_baselines3.common.env_util import is_wrapped
+from stable_baselines3.common.env_util import is_wrapped, make_vec_env
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
@@ -243,7 +245,7 @@ class BatchedVecEnv(VecEnv):
 
 
 def make_batched_vec_env(
-    task_id: str,
+    task_id: str | EnvSpec,
     n_envs: int = 1,
     seed: int | None = None,
     n_threads: int | None = None,
@@ -252,7 +254,7 @@ def make_batched_vec_env(
     """
     A task as a :class:`BatchedVecEnv` under SB3's ``VecMonitor``: ``make_vec_env`` for the project's tasks.
 
-    :param task_id: a task id of :data:`dnc_envs.TASKS` (e.g. ``"AntPosition-v0"``)
+    :param task_id: a task id of :data:`dnc_envs.TASKS` (e.g. ``"AntPosition-v0"``), or an ``EnvSpec`` of one
     :param n_envs: number of slots
     :param seed: slot ``k`` starts from ``seed + k`` (as ``make_vec_env``); None for random seeds
     :param n_threads: threads of MuJoCo's pool (1 to ``n_envs``); None for ``min(n_envs, usable cores)``
@@ -260,13 +262,46 @@ def make_batched_vec_env(
         ``render_mode`` defaults to ``"rgb_array"``, as in ``make_vec_env``
     :return: the VecEnv, whose episode returns, lengths and times ``VecMonitor`` puts in ``info["episode"]``
     """
-    from . import TASKS  # the package registers the ids
-
-    if task_id not in TASKS:
-        raise ValueError(f"Unknown task id {task_id!r}; expected one of {', '.join(TASKS)}")
+    if not is_task(task_id):
+        name = task_id.id if isinstance(task_id, EnvSpec) else task_id
+        raise ValueError(f"Unknown task id {name!r}; expected one of {', '.join(_task_ids())}")
     env = gym.make(task_id, **{"render_mode": "rgb_array", **(env_kwargs or {})})
     venv = BatchedVecEnv(env, n_envs, n_threads)
     venv.seed(seed)
     if seed is not None:
         venv.action_space.seed(seed)
     return VecMonitor(venv)
+
+
+def make_any_vec_env(
+    env_id: str | EnvSpec,
+    n_envs: int = 1,
+    seed: int | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    n_threads: int | None = None,
+) -> VecEnv:
+    """
+    The VecEnv the project makes for an id: :func:`make_batched_vec_env` for its tasks, SB3's ``make_vec_env``
+    (a DummyVecEnv of monitored envs) for any other Gymnasium id.
+
+    :param env_id: a Gymnasium id or ``EnvSpec``
+    :param n_envs: number of environments
+    :param seed: environment ``k`` starts from ``seed + k``
+    :param env_kwargs: keyword arguments for ``gymnasium.make``
+    :param n_threads: the batched env's threads (see :func:`make_batched_vec_env`)
+    """
+    if is_task(env_id):
+        return make_batched_vec_env(env_id, n_envs, seed=seed, n_threads=n_threads, env_kwargs=env_kwargs)
+    return make_vec_env(env_id if isinstance(env_id, str) else partial(gym.make, env_id), n_envs=n_envs, seed=seed,
+                        env_kwargs=env_kwargs)
+
+
+def is_task(env_id: str | EnvSpec) -> bool:
+    """Whether an id (or an ``EnvSpec``) is one of the project's tasks, which have a batched definition."""
+    return (env_id.id if isinstance(env_id, EnvSpec) else env_id) in _task_ids()
+
+
+def _task_ids() -> tuple[str, ...]:
+    from . import TASKS  # the package registers the ids; imported here, as it imports this module lazily
+
+    return tuple(TASKS)

@@ -12,14 +12,15 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede th
 
 import numpy as np
 import pytest
-from dnc_envs import TASKS, make_batched_vec_env
+from dnc_envs import TASKS, make_any_vec_env, make_batched_vec_env
 from dnc_envs.batched import BatchedVecEnv, usable_cores
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import EvalCallback
 from stable_baselines3.common.env_util import make_vec_env
-from stable_baselines3.common.vec_env import VecNormalize
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-from sb3_dnc.dnc.contexts import build_partition, restrict_to_contexts
+from sb3_dnc import DnC
+from sb3_dnc.dnc.contexts import build_partition, restrict_to_contexts, unrestricted
 
 # episode limits short enough that a few hundred random steps reach them
 LIMITS = {"Picking-v0": 25, "Lobbing-v0": 25, "Catching-v0": 30, "AntPosition-v0": 60, "Stairs-v0": 15}
@@ -234,3 +235,11 @@ def test_sb3_training_and_evaluation_are_the_same():
     np.testing.assert_allclose([r for r, _ in episodes_b], [r for r, _ in episodes_d], atol=1e-4)
     np.testing.assert_allclose(evals_b, evals_d, rtol=1e-5)
     np.testing.assert_allclose(params_b, params_d, rtol=1e-5, atol=1e-6)
+
+
+def test_dnc_and_the_grid_make_the_batched_env_for_the_tasks():
+    model = DnC("Stairs-v0", n_steps=16, n_partition_samples=40, n_critic_updates=1, distillation_epochs=1, seed=0)
+    assert isinstance(unrestricted(model.env), BatchedVecEnv) and model.env.num_envs == 4
+    model.learn(64 * 4)
+    assert len(model.ep_info_buffer) > 0  # VecMonitor's episode statistics reach SB3
+    assert isinstance(make_any_vec_env("Pendulum-v1", 2, seed=0), DummyVecEnv)

@@ -12,7 +12,6 @@ from typing import Any
 import numpy as np
 import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
@@ -110,7 +109,8 @@ def is_dnc(method: str) -> bool:
 
 def make_env(spec: TaskSpec, n_envs: int, seed: int, schedule: Budget) -> VecEnv:
     """
-    A DummyVecEnv of ``n_envs`` monitored copies of the task.
+    ``n_envs`` monitored copies of the task: the project's tasks as one VecEnv stepped by MuJoCo's threads
+    (``dnc_envs.make_batched_vec_env``), other ids as a DummyVecEnv.
 
     :param spec: the task
     :param n_envs: number of copies
@@ -118,14 +118,15 @@ def make_env(spec: TaskSpec, n_envs: int, seed: int, schedule: Budget) -> VecEnv
     :param schedule: the budget (its ``max_episode_steps`` caps the episode length)
     :return: the VecEnv
     """
-    import dnc_envs  # noqa: F401  (registers the paper's tasks in this worker process)
+    from dnc_envs import make_any_vec_env  # also registers the paper's tasks in this worker process
 
     kwargs = dict(spec.env_kwargs)
     caps = [steps for steps in (spec.max_episode_steps, schedule.max_episode_steps) if steps is not None]
     if caps:
         steps = min(caps)
         kwargs["max_episode_steps"] = steps
-    return make_vec_env(spec.env_id, n_envs=n_envs, seed=seed, env_kwargs=kwargs)
+    # one thread: Tune gives every trial one core
+    return make_any_vec_env(spec.env_id, n_envs=n_envs, seed=seed, env_kwargs=kwargs, n_threads=1)
 
 
 def n_train_envs(settings: TrialSettings) -> int:

@@ -3,16 +3,15 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from functools import partial
 from typing import Any, ClassVar, TypeVar
 
 import gymnasium as gym
 import numpy as np
 import torch as th
+from dnc_envs.batched import make_any_vec_env
 from gymnasium import spaces
 from sb3_contrib.trpo.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, PyTorchObs, RolloutBufferSamples, Schedule
@@ -54,8 +53,9 @@ class DnC(OnPolicyAlgorithm):
 
     :param policy: the policy model (MlpPolicy, MultiInputPolicy, CnnPolicy), or the env when given alone
     :param env: the environment: an id or an Env with a spec (DnC makes ``n_contexts * n_envs_per_context``
-        copies), or a VecEnv whose ``n_envs`` is a multiple of ``n_contexts`` (slots are tied to contexts in
-        consecutive blocks), possibly under VecNormalize
+        slots: for the project's tasks one VecEnv stepped by MuJoCo's threads, ``dnc_envs.make_batched_vec_env``;
+        for other ids a DummyVecEnv), or a VecEnv whose ``n_envs`` is a multiple of ``n_contexts`` (slots are tied
+        to contexts in consecutive blocks), possibly under VecNormalize, used as given
     :param n_contexts: number of contexts (local policies)
     :param penalty: the penalty coefficient alpha (>= 0)
     :param distillation_period: R, iterations between distillations (and resets) of the local policies
@@ -524,9 +524,12 @@ def _is_policy(policy: Any, aliases: dict[str, type[BasePolicy]]) -> bool:
 
 
 def _make_context_env(env: GymEnv | str, n_envs: int, seed: int | None) -> GymEnv:
-    """Make the VecEnv from an env id or an Env with a spec; other envs are used as given."""
+    """
+    Make the VecEnv from an env id or an Env with a spec (the project's tasks as one batched VecEnv stepped by
+    MuJoCo's threads, other ids as a DummyVecEnv); other envs are used as given.
+    """
     if isinstance(env, str):
-        return make_vec_env(env, n_envs=n_envs, seed=seed)
+        return make_any_vec_env(env, n_envs=n_envs, seed=seed)
     if isinstance(env, gym.Env) and env.spec is not None:
-        return make_vec_env(partial(gym.make, env.spec), n_envs=n_envs, seed=seed)
+        return make_any_vec_env(env.spec, n_envs=n_envs, seed=seed)
     return env
