@@ -1,11 +1,12 @@
-"""The stacked rollout forward gives each context exactly what its own policy gives."""
+"""The stacked rollout forward and the stacked critic fit give each context exactly what its own policy gives."""
 
+import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
 from sb3_contrib.trpo.policies import MlpPolicy
 
-from sb3_dnc.dnc.stacked import StackedPolicies, forward_each
+from sb3_dnc.dnc.stacked import StackedCritics, StackedPolicies, forward_each
 
 
 @pytest.mark.parametrize("action_space", [spaces.Box(-1, 1, (3,)), spaces.Discrete(4)])
@@ -64,3 +65,83 @@ def test_policies_with_parametrized_extractors_are_not_stacked():
         for _ in range(2)
     ]
     assert StackedPolicies.build(policies) is None
+
+
+def _buffers_and_policies(n_contexts=3, size=32, seed=0):
+    from stable_baselines3.common.buffers import RolloutBuffer
+
+    th.manual_seed(seed)
+    obs_space, action_space = spaces.Box(-5, 5, (6,)), spaces.Box(-1, 1, (2,))
+    policies = [MlpPolicy(obs_space, action_space, lambda _: 3e-3, net_arch=[16, 8]) for _ in range(n_contexts)]
+    rng = np.random.default_rng(seed)
+    buffers = []
+    for _ in range(n_contexts):
+        buffer = RolloutBuffer(size, obs_space, action_space, n_envs=1)
+        for _ in range(size):
+            buffer.add(rng.normal(size=(1, 6)), rng.normal(size=(1, 2)), rng.normal(size=1), np.zeros(1),
+                       th.zeros(1), th.zeros(1))
+        buffer.compute_returns_and_advantage(th.zeros(1), np.zeros(1))
+        buffer.returns[:] = rng.normal(2.0, 1.0, size=buffer.returns.shape)
+        next(buffer.get(None))  # as DnC leaves it: flattened
+        buffers.append(buffer)
+    return policies, buffers
+
+
+def _critic_epochs_one_by_one(policies, buffers, n_epochs, batch_size):
+    """The reference: each policy's own critic regression with its own optimizer, minibatches drawn as the
+    stacked fit draws them (every context's permutation of an epoch in turn)."""
+    for _ in range(n_epochs):
+        for batches in zip(*(buffer.get(batch_size) for buffer in buffers)):
+            for policy, batch in zip(policies, batches):
+                loss = ((policy.predict_values(batch.observations).flatten() - batch.returns) ** 2).mean()
+                policy.optimizer.zero_grad()
+                loss.backward()
+                for name, param in policy.named_parameters():
+                    if "value" not in name:
+                        param.grad = None
+                policy.optimizer.step()
+
+
+def test_stacked_critics_fit_as_each_critic_alone():
+    import copy
+
+    policies, buffers = _buffers_and_policies()
+    reference = copy.deepcopy(policies)
+    # a first round one by one on both, so that the Adam states are carried in and out of the stacked fit
+    np.random.seed(1)
+    _critic_epochs_one_by_one(policies, buffers, 1, 8)
+    np.random.seed(1)
+    _critic_epochs_one_by_one(reference, buffers, 1, 8)
+    actor_before = [p.action_net.weight.detach().clone() for p in policies]
+    np.random.seed(2)
+    losses = StackedCritics.build(policies).fit(buffers, n_epochs=3, batch_size=8)
+    np.random.seed(2)
+    _critic_epochs_one_by_one(reference, buffers, 3, 8)
+    for policy, expected, actor in zip(policies, reference, actor_before):
+        for (name, param), (_, value) in zip(policy.named_parameters(), expected.named_parameters()):
+            th.testing.assert_close(param, value, rtol=1e-5, atol=1e-6, msg=name)
+            if param in expected.optimizer.state or param in policy.optimizer.state:
+                for key in ("exp_avg", "exp_avg_sq"):
+                    th.testing.assert_close(policy.optimizer.state[param][key], expected.optimizer.state[value][key],
+                                            rtol=1e-5, atol=1e-8)
+                assert float(policy.optimizer.state[param]["step"]) == float(expected.optimizer.state[value]["step"])
+        th.testing.assert_close(policy.action_net.weight, actor)  # the actor is untouched
+    assert len(losses) == 3 and all(np.isfinite(losses))
+
+
+def test_stacked_critics_skip_a_nonfinite_step_for_every_context():
+    policies, buffers = _buffers_and_policies(n_contexts=2, size=8)
+    buffers[1].returns[3] = np.nan
+    before = [[param.detach().clone() for param in policy.parameters()] for policy in policies]
+    with pytest.warns(RuntimeWarning, match="Non-finite value loss"):
+        losses = StackedCritics.build(policies).fit(buffers, n_epochs=1, batch_size=8)
+    for policy, params in zip(policies, before):
+        for param, old in zip(policy.parameters(), params):
+            th.testing.assert_close(param, old)
+    assert all(np.isnan(losses))
+
+
+def test_critics_with_optimizers_at_different_steps_are_not_stacked():
+    policies, buffers = _buffers_and_policies(n_contexts=2, size=8)
+    _critic_epochs_one_by_one(policies[:1], buffers[:1], 1, 8)
+    assert StackedCritics.build(policies) is None

@@ -80,10 +80,17 @@ class PenalizedTRPO(LocalLearner, TRPO):
     ``cg_damping`` (the conjugate gradient runs in sb3-contrib's per-dimension scale, where the damping means
     what it means there).
 
+    The critic's regression (:meth:`fit_critic`) is separate from the policy step; ``train`` runs it after the
+    step unless ``fit_critic_in_train`` is False, which DnC sets to fit all contexts' critics together
+    (:class:`~sb3_dnc.dnc.stacked.StackedCritics`).
+
     All constructor arguments are those of :class:`sb3_contrib.TRPO`. Not carried over: gSDE (``use_sde``),
     rollout buffer classes other than SB3's ``RolloutBuffer`` and ``DictRolloutBuffer``, and action spaces
     other than ``Box`` and ``Discrete`` (``MultiDiscrete``, ``MultiBinary``); each raises a ``ValueError``.
     """
+
+    #: run :meth:`fit_critic` in ``train`` (DnC turns it off where it fits the critics of all contexts itself)
+    fit_critic_in_train: bool = True
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         _check_unsupported(kwargs)
@@ -117,7 +124,7 @@ class PenalizedTRPO(LocalLearner, TRPO):
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
         objective, accepted = self._update_actor(self._actor_batch(rollout), penalty)
-        value_loss = self._update_critic()
+        value_loss = self.fit_critic() if self.fit_critic_in_train else None
         self._n_updates += 1
         self._record(objective, accepted, value_loss)
 
@@ -187,8 +194,13 @@ class PenalizedTRPO(LocalLearner, TRPO):
             [grad.shape for grad in kl_grads],
         )
 
-    def _update_critic(self) -> float:
-        """Regress the value function on the returns; non-finite losses are skipped, not applied."""
+    def fit_critic(self) -> float:
+        """
+        Regress the value function on the buffer's returns (``n_critic_updates`` epochs in minibatches of
+        ``batch_size``); non-finite losses are skipped, not applied.
+
+        :return: the mean minibatch loss (NaN if every step was skipped)
+        """
         actor_params = [param for name, param in self.policy.named_parameters() if "value" not in name]
         losses = []
         for _ in range(self.n_critic_updates):
@@ -210,14 +222,16 @@ class PenalizedTRPO(LocalLearner, TRPO):
         warnings.warn(message, RuntimeWarning, stacklevel=2)
         self.logger.record("train/nonfinite_rejections", 1)
 
-    def _record(self, objective: Objective, accepted: bool, value_loss: float) -> None:
+    def _record(self, objective: Objective, accepted: bool, value_loss: float | None) -> None:
+        """Log the update; ``value_loss`` is None where the critic is fitted elsewhere (which logs it)."""
         values, returns = self.rollout_buffer.values.flatten(), self.rollout_buffer.returns.flatten()
         self.logger.record("train/policy_objective", objective.value.item())
         self.logger.record("train/surrogate", objective.surrogate.item())
         self.logger.record("train/penalty", objective.penalty.item())
         self.logger.record("train/kl_divergence_loss", objective.kl.item() if accepted else 0.0)
         self.logger.record("train/is_line_search_success", float(accepted))
-        self.logger.record("train/value_loss", value_loss)
+        if value_loss is not None:
+            self.logger.record("train/value_loss", value_loss)
         self.logger.record("train/explained_variance", explained_variance(values, returns))
         if hasattr(self.policy, "log_std"):
             self.logger.record("train/std", th.exp(self.policy.log_std).mean().item())

@@ -1,11 +1,14 @@
-"""All local policies in one batched forward, for collecting the rollouts of every context in one pass."""
+"""All local policies in one batched network: the rollout forward of every context in one pass, and the
+critics of every context fitted together."""
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+import warnings
+from collections.abc import Iterator, Sequence
 
 import torch as th
+from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.distributions import CategoricalDistribution, DiagGaussianDistribution
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import PyTorchObs
@@ -19,15 +22,41 @@ def _has_parameters(module: nn.Module) -> bool:
     return any(True for _ in module.parameters())
 
 
-class StackedLayer:
-    """One layer of every local network: stacked Linear weights applied with one ``baddbmm``, or a parameter-free module."""
+def _features(policy: ActorCriticPolicy, observations: PyTorchObs) -> th.Tensor:
+    """The features of a policy with parameter-free extractors (a separate actor and critic extractor agree)."""
+    features = policy.extract_features(observations)
+    return features[0] if isinstance(features, tuple) else features
 
-    def __init__(self, modules: Sequence[nn.Module]) -> None:
+
+def stackable(policies: Sequence[ActorCriticPolicy]) -> bool:
+    """Whether policies are plain MLP actor-critics that :class:`StackedPolicies` and :class:`StackedCritics` take."""
+    policy = policies[0]
+    layers = [*policy.mlp_extractor.policy_net, *policy.mlp_extractor.value_net]
+    return (
+        not _has_parameters(policy.features_extractor)
+        and not _has_parameters(policy.pi_features_extractor)
+        and not _has_parameters(policy.vf_features_extractor)
+        and all(isinstance(layer, nn.Linear) or not _has_parameters(layer) for layer in layers)
+        and isinstance(policy.action_dist, DiagGaussianDistribution | CategoricalDistribution)
+        and not policy.squash_output
+    )
+
+
+class StackedLayer:
+    """
+    One layer of every local network: stacked Linear weights applied with one ``baddbmm``, or a parameter-free module.
+
+    :param modules: the layer of each network, one per context
+    :param trainable: make the stacked weights leaf tensors that take gradients (for :class:`StackedCritics`)
+    """
+
+    def __init__(self, modules: Sequence[nn.Module], trainable: bool = False) -> None:
         first = modules[0]
+        self.modules = list(modules)
         self.module = None if isinstance(first, nn.Linear) else first
         if self.module is None:
-            self.weight = th.stack([m.weight.detach().T for m in modules])  # (n_contexts, in, out)
-            self.bias = th.stack([m.bias.detach() for m in modules]).unsqueeze(1)  # (n_contexts, 1, out)
+            self.weight = th.stack([m.weight.detach().T for m in modules]).requires_grad_(trainable)  # (n, in, out)
+            self.bias = th.stack([m.bias.detach() for m in modules]).unsqueeze(1).requires_grad_(trainable)  # (n, 1, out)
 
     def __call__(self, x: th.Tensor) -> th.Tensor:
         return self.module(x) if self.module is not None else th.baddbmm(self.bias, x, self.weight)
@@ -62,16 +91,7 @@ class StackedPolicies:
     @classmethod
     def build(cls, policies: Sequence[ActorCriticPolicy]) -> StackedPolicies | None:
         """The stacked policies, or None if their architecture is not a plain MLP actor-critic."""
-        policy = policies[0]
-        layers = [*policy.mlp_extractor.policy_net, *policy.mlp_extractor.value_net]
-        supported = (
-            not _has_parameters(policy.features_extractor)
-            and not _has_parameters(policy.pi_features_extractor)
-            and all(isinstance(layer, nn.Linear) or not _has_parameters(layer) for layer in layers)
-            and isinstance(policy.action_dist, DiagGaussianDistribution | CategoricalDistribution)
-            and not policy.squash_output
-        )
-        return cls(policies) if supported else None
+        return cls(policies) if stackable(policies) else None
 
     def _run(self, layers: list[StackedLayer], x: th.Tensor) -> th.Tensor:
         for layer in layers:
@@ -83,9 +103,7 @@ class StackedPolicies:
         :param observations: observations of all slots, slot-ordered in consecutive blocks per context
         :return: sampled actions, values and log-probabilities
         """
-        features = self.template.extract_features(observations)
-        if isinstance(features, tuple):  # separate (parameter-free) extractors give the same features
-            features = features[0]
+        features = _features(self.template, observations)
         features = features.reshape(self.n_contexts, -1, features.shape[-1])
         values = self._run(self.critic, features).squeeze(-1)
         head = self._run(self.actor, features)
@@ -108,3 +126,127 @@ def forward_each(policies: Sequence[ActorCriticPolicy], observations: Sequence[P
     values = th.stack([v.flatten() for _, v, _ in outputs])
     log_probs = th.stack([lp.flatten() for _, _, lp in outputs])
     return actions, values, log_probs
+
+
+class StackedCritics:
+    """
+    The critics of all local policies fitted together: each context regresses its own value network on its own
+    returns, in its own minibatches and with its own Adam state, exactly the arithmetic of one critic epoch
+    loop per context (``PenalizedTRPO.fit_critic``), in one batched forward and backward per minibatch step.
+
+    The weights and Adam states are read from the policies and their optimizers, and written back by
+    :meth:`fit`. Use :meth:`build`, which returns None where that is not possible.
+
+    :param policies: the local policies, one per context
+    """
+
+    def __init__(self, policies: Sequence[ActorCriticPolicy]) -> None:
+        self.policies = list(policies)
+        self.template = policies[0]
+        networks = [[*p.mlp_extractor.value_net, p.value_net] for p in policies]
+        self.layers = [StackedLayer(layer, trainable=True) for layer in zip(*networks)]
+        self.linears = [layer for layer in self.layers if layer.module is None]
+        group = policies[0].optimizer.param_groups[0]
+        self.optimizer = th.optim.Adam(self._parameters(), **{k: v for k, v in group.items() if k != "params"})
+        self._load_optimizer_state()
+
+    @classmethod
+    def build(cls, policies: Sequence[ActorCriticPolicy]) -> StackedCritics | None:
+        """
+        The stacked critics, or None: for policies that are not plain MLP actor-critics, optimizers other than
+        Adam (or with differing settings, or AMSGrad), or Adam states at different step counts.
+        """
+        if not stackable(policies):
+            return None
+        optimizers = [policy.optimizer for policy in policies]
+        settings = [{k: v for k, v in o.param_groups[0].items() if k != "params"} for o in optimizers]
+        if any(type(o) is not th.optim.Adam or len(o.param_groups) != 1 for o in optimizers) or settings[0]["amsgrad"]:
+            return None
+        if any(setting != settings[0] for setting in settings):
+            return None
+        steps = {float(o.state[p]["step"]) if p in o.state else 0.0 for o, pol in zip(optimizers, policies)
+                 for p in _critic_parameters(pol)}
+        return cls(policies) if len(steps) == 1 else None
+
+    def _parameters(self) -> Iterator[th.Tensor]:
+        for layer in self.linears:
+            yield layer.weight
+            yield layer.bias
+
+    def _pairs(self) -> Iterator[tuple[th.Tensor, list[th.Tensor], bool]]:
+        """(stacked parameter, the parameter of each context, whether it is a transposed weight)."""
+        for layer in self.linears:
+            yield layer.weight, [m.weight for m in layer.modules], True
+            yield layer.bias, [m.bias for m in layer.modules], False
+
+    def _load_optimizer_state(self) -> None:
+        for stacked, params, transposed in self._pairs():
+            states = [policy.optimizer.state.get(param) for policy, param in zip(self.policies, params)]
+            if any(not state for state in states):
+                continue  # no step taken yet: Adam starts fresh, as each optimizer would
+            self.optimizer.state[stacked] = {"step": states[0]["step"].clone()} | {
+                key: th.stack([_stacked_view(state[key], transposed) for state in states]).reshape(stacked.shape)
+                for key in ("exp_avg", "exp_avg_sq")
+            }
+
+    def _write_back(self) -> None:
+        with th.no_grad():
+            for stacked, params, transposed in self._pairs():
+                state = self.optimizer.state.get(stacked)
+                for i, (policy, param) in enumerate(zip(self.policies, params)):
+                    param.copy_(_context_view(stacked[i], param, transposed))
+                    if state:
+                        policy.optimizer.state[param] = {"step": state["step"].clone()} | {
+                            key: _context_view(state[key][i], param, transposed).contiguous()
+                            for key in ("exp_avg", "exp_avg_sq")
+                        }
+
+    def _values(self, observations: list[PyTorchObs]) -> th.Tensor:
+        x = th.stack([_features(self.template, obs) for obs in observations])  # (n_contexts, batch, features)
+        for layer in self.layers:
+            x = layer(x)
+        return x.squeeze(-1)
+
+    def fit(self, buffers: Sequence[RolloutBuffer], n_epochs: int, batch_size: int) -> list[float]:
+        """
+        ``n_epochs`` passes over every context's buffer in minibatches, all contexts in one step each.
+
+        A step whose loss is not finite in some context is skipped for every context, with a warning, so that
+        nothing non-finite reaches the weights.
+
+        :param buffers: each context's rollout buffer (of one size), in the order of the policies
+        :param n_epochs: the critic epochs
+        :param batch_size: the minibatch size
+        :return: each context's mean minibatch loss (NaN where no step was taken)
+        """
+        losses = []
+        for _ in range(n_epochs):
+            for batches in zip(*(buffer.get(batch_size) for buffer in buffers), strict=True):
+                returns = th.stack([batch.returns for batch in batches])
+                context_losses = (self._values([batch.observations for batch in batches]) - returns).square().mean(1)
+                if not th.isfinite(context_losses).all():
+                    warnings.warn("Non-finite value loss in the critic update: step skipped, parameters unchanged",
+                                  RuntimeWarning, stacklevel=2)
+                    continue
+                self.optimizer.zero_grad()
+                context_losses.sum().backward()  # each context's parameters get its own loss's gradient
+                self.optimizer.step()
+                losses.append(context_losses.detach())
+        self._write_back()
+        if not losses:
+            return [float("nan")] * len(self.policies)
+        return th.stack(losses).mean(0).tolist()
+
+
+def _stacked_view(tensor: th.Tensor, transposed: bool) -> th.Tensor:
+    """A context's weight (out, in) as the stacked layer holds it, (in, out); a bias as it is."""
+    return tensor.T if transposed else tensor
+
+
+def _context_view(row: th.Tensor, param: th.Tensor, transposed: bool) -> th.Tensor:
+    """A context's row of a stacked tensor in the shape of its own parameter."""
+    return row.T if transposed else row.reshape(param.shape)
+
+
+def _critic_parameters(policy: ActorCriticPolicy) -> list[th.Tensor]:
+    return [param for module in (*policy.mlp_extractor.value_net, policy.value_net) for param in module.parameters()]
