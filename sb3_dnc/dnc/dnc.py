@@ -23,9 +23,9 @@ from sb3_dnc.dnc.context_logger import ContextLogger
 from sb3_dnc.dnc.contexts import ContextPartition, FeatureSpec, PartitionSpec, build_partition, restrict_to_contexts
 from sb3_dnc.dnc.distillation import Distiller, get_schedule, reset_actor
 from sb3_dnc.dnc.ensemble import LocalEnsemble
+from sb3_dnc.dnc.learners import LEARNER_ARGUMENTS, LocalAlgorithm, get_local_algorithm
 from sb3_dnc.dnc.local_learner import LocalLearner
 from sb3_dnc.dnc.observations import index_observations
-from sb3_dnc.dnc.penalized_trpo import PenalizedTRPO
 from sb3_dnc.dnc.penalty import Iteration, pairwise_kl_matrix
 from sb3_dnc.dnc.shipped import shipped_timesteps, task_id
 from sb3_dnc.dnc.stacked import RolloutOutputs, StackedCritics, StackedPolicies, forward_each, stackable
@@ -42,8 +42,9 @@ class DnC(OnPolicyAlgorithm):
 
     Paper: https://arxiv.org/abs/1711.09874 (Ghosh, Singh, Rajeswaran, Kumar, Levine, ICLR 2018)
 
-    The initial states are partitioned into contexts; one TRPO learner per context collects its own
-    trajectories and optimizes its local policy with a KL penalty towards the other local policies (Eq. 5);
+    The initial states are partitioned into contexts; one learner per context (TRPO as in the paper, or PPO)
+    collects its own trajectories and optimizes its local policy with a KL penalty towards the other local
+    policies (Eq. 5);
     every ``distillation_period`` iterations the local policies are distilled into the central policy (Eq. 6)
     and the local actors are reset to it. ``predict`` acts with the central policy, which needs no context.
 
@@ -61,6 +62,12 @@ class DnC(OnPolicyAlgorithm):
     :param distillation_period: R, iterations between distillations (and resets) of the local policies
     :param variant: "dnc", "centralized", "distral", "unconstrained" or "no_distillation" (paper, Section 5);
         None: the class's ``default_variant``
+    :param local_algorithm: the learner of each context: "trpo" (the paper's, :class:`PenalizedTRPO`), "ppo"
+        (:class:`PenalizedPPO`) or a :class:`~sb3_dnc.dnc.local_learner.LocalLearner` subclass; None: the class's
+        ``default_local_algorithm``
+    :param local_kwargs: the learner's own hyperparameters (PPO's ``n_epochs``, ``clip_range``, ``ent_coef``,
+        ``penalty_fraction``, ...); those DnC sets itself (``n_steps``, ``gamma``, ``learning_rate``, ...) are
+        DnC's arguments
     :param distillation_schedule: "paper" (Algorithm 1: the central policy is trained every R iterations only,
         and the reset copies it whole) or "authors" (the authors' code: also one distillation epoch on the
         current iteration's states after every other iteration, and the reset keeps each local log-std)
@@ -73,9 +80,9 @@ class DnC(OnPolicyAlgorithm):
     :param n_envs_per_context: slots per context when DnC makes the VecEnv
     :param max_context_resets: bound on rejection-sampling resets for one initial state in a context; past it
         a ``RuntimeError`` names the context
-    :param learning_rate: learning rate of the local critics (Adam), can be a schedule
+    :param learning_rate: learning rate of the local learners' Adam (TRPO: its critic), can be a schedule
     :param n_steps: steps per slot per iteration (a context's batch is ``n_steps * n_envs_per_context``)
-    :param batch_size: minibatch size of the critic updates
+    :param batch_size: minibatch size of the local learners (TRPO: of its critic updates)
     :param gamma: discount factor
     :param gae_lambda: GAE lambda
     :param target_kl: the TRPO step size of every local policy, the paper's D_KL: the KL of the full action
@@ -88,6 +95,8 @@ class DnC(OnPolicyAlgorithm):
     :param n_critic_updates: critic epochs per iteration
     :param normalize_advantage: normalize advantages per context
     :param sub_sampling_factor: sub-sample each context's batch in the TRPO step
+        (``target_kl`` to ``sub_sampling_factor`` except ``normalize_advantage`` are the TRPO learner's: None
+        leaves the learner's default, 0.01, 15, 0.1, 0.8, 10, 10 and 1; with another learner they must stay None)
     :param distillation_lr: Adam learning rate of the distillation
     :param distillation_batch_size: minibatch size of the distillation
     :param distillation_epochs: epochs over the recorded states per (full) distillation
@@ -110,8 +119,8 @@ class DnC(OnPolicyAlgorithm):
     }
     #: the variant this class trains when ``variant`` is not given (each method of sb3_dnc.methods declares its own)
     default_variant: ClassVar[str] = "dnc"
-    #: the learner of each context
-    learner_class: ClassVar[type[LocalLearner]] = PenalizedTRPO
+    #: the learner of each context when ``local_algorithm`` is not given
+    default_local_algorithm: ClassVar[str] = "trpo"
     policy: ActorCriticPolicy
 
     def __init__(
@@ -123,6 +132,8 @@ class DnC(OnPolicyAlgorithm):
         distillation_period: int = 100,
         variant: str | None = None,
         distillation_schedule: str = "paper",
+        local_algorithm: str | type[LocalLearner] | None = None,
+        local_kwargs: dict[str, Any] | None = None,
         partition: PartitionSpec = None,
         context_features: FeatureSpec | str = "auto",
         n_partition_samples: int = 10_000,
@@ -133,14 +144,14 @@ class DnC(OnPolicyAlgorithm):
         batch_size: int = 128,
         gamma: float = 0.99,
         gae_lambda: float = 0.95,
-        target_kl: float = 0.01,
-        cg_max_steps: int = 15,
-        cg_damping: float = 0.1,
-        line_search_shrinking_factor: float = 0.8,
-        line_search_max_iter: int = 10,
-        n_critic_updates: int = 10,
+        target_kl: float | None = None,
+        cg_max_steps: int | None = None,
+        cg_damping: float | None = None,
+        line_search_shrinking_factor: float | None = None,
+        line_search_max_iter: int | None = None,
+        n_critic_updates: int | None = None,
         normalize_advantage: bool = True,
-        sub_sampling_factor: int = 1,
+        sub_sampling_factor: int | None = None,
         distillation_lr: float = 1e-3,
         distillation_batch_size: int = 1000,
         distillation_epochs: int = 30,
@@ -156,6 +167,8 @@ class DnC(OnPolicyAlgorithm):
     ) -> None:
         variant = self.default_variant if variant is None else variant
         get_variant(variant)
+        local_algorithm = self.default_local_algorithm if local_algorithm is None else local_algorithm
+        get_local_algorithm(local_algorithm)
         get_schedule(distillation_schedule)
         _check_hyperparameters(n_contexts, penalty, distillation_period, n_envs_per_context, n_partition_samples)
         if env is None and not _is_policy(policy, self.policy_aliases):
@@ -191,6 +204,8 @@ class DnC(OnPolicyAlgorithm):
         self.distillation_period = distillation_period
         self.variant = variant
         self.distillation_schedule = distillation_schedule
+        self.local_algorithm = local_algorithm
+        self.local_kwargs = dict(local_kwargs or {})
         self.partition_spec = partition
         self.context_features = context_features
         self.n_partition_samples = n_partition_samples
@@ -212,6 +227,7 @@ class DnC(OnPolicyAlgorithm):
         self.distillation_loss = distillation_loss
         self.partition: ContextPartition | None = None
         self.n_distillations = 0
+        self._learner_kwargs()  # a misplaced learner hyperparameter is an error now, not at set-up
         if _init_setup_model:
             if self.env is not None:
                 self._check_slots(self.env)
@@ -221,6 +237,11 @@ class DnC(OnPolicyAlgorithm):
     def variant_settings(self) -> Variant:
         """The settings of the variant this model trains (penalty, distillation, reset)."""
         return get_variant(self.variant)
+
+    @property
+    def local_algorithm_settings(self) -> LocalAlgorithm:
+        """The learner of each context and the DnC arguments it takes."""
+        return get_local_algorithm(self.local_algorithm)
 
     # ------------------------------------------------------------------ set-up
 
@@ -271,28 +292,27 @@ class DnC(OnPolicyAlgorithm):
         self.env = restrict_to_contexts(env, self.partition, slot_contexts, self.max_context_resets)
 
     def _make_learner(self) -> LocalLearner:
-        return self.learner_class.for_context(
-            self.policy_class,
-            self.observation_space,
-            self.action_space,
-            self.n_envs_per_context,
-            learning_rate=self.learning_rate,
-            n_steps=self.n_steps,
-            batch_size=self.batch_size,
-            gamma=self.gamma,
-            gae_lambda=self.gae_lambda,
-            cg_max_steps=self.cg_max_steps,
-            cg_damping=self.cg_damping,
-            line_search_shrinking_factor=self.line_search_shrinking_factor,
-            line_search_max_iter=self.line_search_max_iter,
-            n_critic_updates=self.n_critic_updates,
-            normalize_advantage=self.normalize_advantage,
-            target_kl=self.target_kl,
-            sub_sampling_factor=self.sub_sampling_factor,
-            stats_window_size=self._stats_window_size,
-            policy_kwargs=self.policy_kwargs,
-            device=self.device,
-        )
+        learner_class = self.local_algorithm_settings.learner_class
+        return learner_class.for_context(self.policy_class, self.observation_space, self.action_space,
+                                         self.n_envs_per_context, **self._learner_kwargs())
+
+    def _learner_kwargs(self) -> dict[str, Any]:
+        """The learner's hyperparameters: DnC's shared ones, those of its own DnC takes, then ``local_kwargs``."""
+        algorithm = self.local_algorithm_settings
+        shared = dict(learning_rate=self.learning_rate, n_steps=self.n_steps, batch_size=self.batch_size,
+                      gamma=self.gamma, gae_lambda=self.gae_lambda, normalize_advantage=self.normalize_advantage,
+                      stats_window_size=self._stats_window_size, policy_kwargs=self.policy_kwargs, device=self.device)
+        own = {name: getattr(self, name) for name in LEARNER_ARGUMENTS if getattr(self, name) is not None}
+        foreign = sorted(set(own) - set(algorithm.dnc_arguments))
+        if foreign:
+            raise ValueError(f"{', '.join(foreign)}: not hyperparameters of the {algorithm.learner_class.__name__} "
+                             f"learner (local_algorithm={self.local_algorithm!r}); leave them None and pass its "
+                             "own hyperparameters in local_kwargs")
+        twice = sorted(set(self.local_kwargs) & (set(shared) | set(own)))
+        if twice:
+            raise ValueError(f"{', '.join(twice)} in local_kwargs: already set by DnC's argument of the same name; "
+                             "pass each hyperparameter once")
+        return {**shared, **own, **self.local_kwargs}
 
     def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
         super().set_env(env, force_reset)
@@ -503,7 +523,11 @@ class DnC(OnPolicyAlgorithm):
         if total_timesteps is None:
             if self.env is None:
                 raise ValueError("learn() needs an environment: DnC.load(path, env=...) or set_env(env) first")
-            total_timesteps = shipped_timesteps(self.variant_settings.method, task_id(self.env))
+            method = self.local_algorithm_settings.method(self.variant_settings.method)
+            if method is None:
+                raise ValueError(f"learn() needs total_timesteps: the {self.local_algorithm_settings.learner_class.__name__} "
+                                 "learner has no shipped hyperparameter files")
+            total_timesteps = shipped_timesteps(method, task_id(self.env))
         return super().learn(
             total_timesteps=total_timesteps,
             callback=callback,
