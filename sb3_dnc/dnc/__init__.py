@@ -1,10 +1,13 @@
 from sb3_dnc.dnc.contexts import ContextPartition, FunctionPartition, GridPartition, KMeansPartition
 from sb3_dnc.dnc.dnc import DnC
 from sb3_dnc.dnc.ensemble import LocalEnsemble
+from sb3_dnc.dnc.learners import LOCAL_ALGORITHMS
+from sb3_dnc.dnc.penalized_ppo import PenalizedPPO
 from sb3_dnc.dnc.penalized_trpo import PenalizedTRPO
 from sb3_dnc.dnc.variants import VARIANTS
 
 __all__ = [
+    "LOCAL_ALGORITHMS",
     "VARIANTS",
     "ContextPartition",
     "DnC",
@@ -12,5 +15,6 @@ __all__ = [
     "GridPartition",
     "KMeansPartition",
     "LocalEnsemble",
+    "PenalizedPPO",
     "PenalizedTRPO",
 ]
