@@ -3,6 +3,9 @@
 Each DnC variant is a subclass of :class:`DnC` that declares its variant, so tools that look algorithms up by
 name (rl-zoo3's ``ALGOS``, the benchmark grid) create and load it, and read what it is from the class. The TRPO
 baseline is sb3-contrib's ``TRPO``, given the paper's step size.
+
+Every variant also exists with PPO local learners (``dnc_ppo``, ``centralized_dnc_ppo``, ...: the class
+declares ``default_local_algorithm = "ppo"``), beside SB3's ``PPO`` as their baseline (``ppo``).
 """
 
 from __future__ import annotations
@@ -10,6 +13,7 @@ from __future__ import annotations
 from typing import Any
 
 from sb3_contrib import TRPO
+from stable_baselines3 import PPO
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_dnc.dnc import DnC
@@ -40,6 +44,36 @@ class DnCNoDistillation(DnC):
     default_variant = "no_distillation"
 
 
+class DnCPPO(DnC):
+    """DnC with PPO local learners (see :class:`sb3_dnc.DnC` and :class:`sb3_dnc.PenalizedPPO`)."""
+
+    default_local_algorithm = "ppo"
+
+
+class CentralizedDnCPPO(CentralizedDnC):
+    """Centralized DnC with PPO local learners."""
+
+    default_local_algorithm = "ppo"
+
+
+class DistralPPO(Distral):
+    """Distral with PPO local learners."""
+
+    default_local_algorithm = "ppo"
+
+
+class UnconstrainedDnCPPO(UnconstrainedDnC):
+    """Unconstrained DnC with PPO local learners."""
+
+    default_local_algorithm = "ppo"
+
+
+class DnCNoDistillationPPO(DnCNoDistillation):
+    """DnC without distillation, with PPO local learners."""
+
+    default_local_algorithm = "ppo"
+
+
 class PaperTRPO(TRPO):
     """
     sb3-contrib's TRPO, unchanged, with the step size given as the paper's D_KL.
@@ -68,4 +102,21 @@ METHODS: dict[str, type[BaseAlgorithm]] = {
     "unconstrained_dnc": UnconstrainedDnC,
     "dnc_no_distillation": DnCNoDistillation,
     "trpo": PaperTRPO,
+    "dnc_ppo": DnCPPO,
+    "centralized_dnc_ppo": CentralizedDnCPPO,
+    "distral_ppo": DistralPPO,
+    "unconstrained_dnc_ppo": UnconstrainedDnCPPO,
+    "dnc_no_distillation_ppo": DnCNoDistillationPPO,
+    "ppo": PPO,
 }
+
+
+def local_algorithm_of(method: str) -> str:
+    """
+    The algorithm that makes a method's policy steps: its learner for the DnC variants, the baseline itself otherwise.
+
+    :param method: a key of :data:`METHODS`
+    :return: "trpo" or "ppo" for the project's methods
+    """
+    algorithm = METHODS[method]
+    return algorithm.default_local_algorithm if issubclass(algorithm, DnC) else method

@@ -26,7 +26,7 @@ from sb3_dnc.benchmark.budgets import (
 )
 from sb3_dnc.dnc import DnC
 from sb3_dnc.dnc.variants import get_variant
-from sb3_dnc.methods import METHODS
+from sb3_dnc.methods import METHODS, local_algorithm_of
 
 # Keys of the last step's info recorded at the end of every evaluation episode (whichever the task reports).
 INFO_KEYS = ("is_success", "distance_to_target", "distance_to_goal", "forward_progress", "distance_to_hand")
@@ -37,6 +37,9 @@ CHECKPOINT_MODEL = "model.zip"
 CHECKPOINT_VECNORMALIZE = "vecnormalize.pkl"
 # the central policy as the authors trained it: also one distillation epoch every iteration (never R iterations stale)
 DISTILLATION_SCHEDULE = "authors"
+# PPO-based methods (the baseline and DnC's PPO learners): SB3's PPO defaults, rl-zoo3's entry for the MuJoCo tasks
+# (10 epochs, clip 0.2), with the learning rate and minibatch given since DnC's defaults are its TRPO critic's
+PPO_SETTINGS = dict(learning_rate=3e-4, batch_size=64)
 
 
 @dataclass(frozen=True)
@@ -148,7 +151,9 @@ def build_model(settings: TrialSettings, tensorboard_log: str | None) -> BaseAlg
     the 4-context reference) and train the central policy on the authors' schedule (one distillation epoch
     on every iteration's states), so every evaluation scores a central policy distilled from the local
     policies of that iteration. TRPO gets all the samples in one batch from ``REFERENCE_CONTEXTS`` env copies.
-    Every method is given the paper's step size D_KL (``METHODS["trpo"]`` hands sb3-contrib ``D_KL / |A|``).
+    Every TRPO-based method is given the paper's step size D_KL (``METHODS["trpo"]`` hands sb3-contrib
+    ``D_KL / |A|``); PPO and DnC's PPO learners get :data:`PPO_SETTINGS`, so at equal samples per iteration
+    they take the same number of minibatch steps of the same size.
 
     :param settings: the trial
     :param tensorboard_log: TensorBoard folder (None: none)
@@ -156,7 +161,8 @@ def build_model(settings: TrialSettings, tensorboard_log: str | None) -> BaseAlg
     """
     schedule = settings.schedule
     total = schedule.samples_per_iteration
-    common = dict(target_kl=schedule.target_kl, seed=settings.seed, tensorboard_log=tensorboard_log, device="cpu")
+    steps = PPO_SETTINGS if local_algorithm_of(settings.method) == "ppo" else dict(target_kl=schedule.target_kl)
+    common = dict(seed=settings.seed, tensorboard_log=tensorboard_log, device="cpu", **steps)
     env = make_train_env(settings)
     if is_dnc(settings.method):
         if total % settings.n_contexts:
