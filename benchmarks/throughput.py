@@ -11,13 +11,31 @@ policy also takes one distillation epoch every other iteration. The distillation
 printed on its own line; the last line is the requirement's figure.
 
     python benchmarks/throughput.py --env Ant-v5 --n-envs 8 --n-steps 512 --iterations 10 --rounds 3
+
+``--compare-batched`` instead measures DnC on one of the project's tasks (default AntPosition-v0) three
+ways, each run in a fresh process, alternated per round: the ``--baseline`` revision's code (the project
+before the batched env and the learner-side speed-ups, extracted with ``git archive``) on a DummyVecEnv,
+today's code on a DummyVecEnv, and today's code on the batched VecEnv (``dnc_envs.make_batched_vec_env``,
+``--threads`` threads). It prints where each run's time goes (environment steps, the rollout policy
+forward, the rest of the rollouts, the local TRPO updates, the critics fitted together, the distillation);
+the last line is that requirement's figure, batched against the baseline's DummyVecEnv path.
+
+    python benchmarks/throughput.py --compare-batched --rounds 3
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import subprocess
+import sys
+import tarfile
+import tempfile
 import time
 from collections.abc import Callable
+from functools import partial
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -28,6 +46,13 @@ from stable_baselines3.common.env_util import make_vec_env
 from sb3_dnc import DnC
 
 NET = dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]))
+#: the project before the batched env and the learner-side speed-ups (the parent of their first commit)
+BASELINE = "f51cceb"
+#: the batched env's required speed-up of DnC over the baseline's DummyVecEnv path (target 1.6)
+BATCHED_BOUND = 1.35
+#: the parts of a DnC run timed by --compare-batched, in print order
+PARTS = ("env steps", "policy forward", "rollouts, the rest", "TRPO updates", "critics together", "distillation",
+         "other")
 
 
 class Seconds:
@@ -96,6 +121,110 @@ def dnc_run(args, seed: int) -> tuple[float, float, float, float]:
     return samples / learning.wall, samples / learning.cpu, distillation.cpu / learning.cpu, setup
 
 
+def timed_dnc_run(args, seed: int, batched: bool) -> dict[str, Any]:
+    """
+    One DnC run on the task with the env stepped by a DummyVecEnv or the batched VecEnv, with each part timed.
+
+    Works with older revisions of the code too: parts they lack (the critics fitted together) count 0.
+
+    :return: samples per wall-clock and per CPU second, and the wall-clock and CPU seconds of each part
+    """
+    import dnc_envs
+
+    env = (dnc_envs.make_batched_vec_env(args.env, args.n_envs, seed=seed, n_threads=args.threads) if batched
+           else make_vec_env(args.env, n_envs=args.n_envs, seed=seed))
+    model = DnC("MlpPolicy", env, n_contexts=4, n_steps=args.n_steps, penalty=args.penalty,
+                distillation_period=args.distillation_period, distillation_schedule=args.distillation_schedule,
+                policy_kwargs=NET, seed=seed)
+    watches = {part: Seconds() for part in PARTS}
+    model.env.step = partial(watches["env steps"].add, model.env.step)
+    make_policy = model._rollout_policy
+
+    def timed_policy() -> Callable[..., Any]:
+        return partial(watches["policy forward"].add, make_policy())
+
+    model._rollout_policy = timed_policy
+    for learner in model.learners:
+        learner.train = partial(watches["TRPO updates"].add, learner.train)
+    if hasattr(model, "_fit_critics"):
+        model._fit_critics = partial(watches["critics together"].add, model._fit_critics)
+    model.distiller.distill = partial(watches["distillation"].add, model.distiller.distill)
+    rollouts = Seconds()
+    model.collect_rollouts = partial(rollouts.add, model.collect_rollouts)
+    samples = args.iterations * args.n_steps * args.n_envs
+    learning = Seconds()
+    learning.add(model.learn, samples)
+    env.close()
+    for clock in ("wall", "cpu"):
+        inside = sum(getattr(watches[part], clock) for part in ("env steps", "policy forward"))
+        setattr(watches["rollouts, the rest"], clock, getattr(rollouts, clock) - inside)
+        timed = getattr(rollouts, clock) + sum(getattr(watches[p], clock) for p in PARTS[3:6])
+        setattr(watches["other"], clock, getattr(learning, clock) - timed)
+    return {"wall": samples / learning.wall, "cpu": samples / learning.cpu,
+            "parts": {part: (watch.wall, watch.cpu) for part, watch in watches.items()}}
+
+
+def baseline_tree(revision: str, folder: str) -> str:
+    """Extract the packages of a revision of this repository into ``folder``; return the path to put first."""
+    repository = Path(__file__).resolve().parents[1]
+    archive = subprocess.run(["git", "-C", str(repository), "archive", revision, "sb3_dnc", "envs"],
+                             check=True, capture_output=True).stdout
+    archive_path = Path(folder) / "code.tar"
+    archive_path.write_bytes(archive)
+    with tarfile.open(archive_path) as tar:
+        tar.extractall(folder, filter="data")
+    os.symlink("envs", Path(folder) / "dnc_envs")  # setup.cfg maps the package dnc_envs to the folder envs
+    return folder
+
+
+def run_worker(args, kind: str, seed: int, pythonpath: str | None = None) -> dict[str, Any]:
+    """A :func:`timed_dnc_run` in a fresh process (with an older revision's packages first on the path)."""
+    command = [sys.executable, __file__, "--worker", kind, "--seed", str(seed), "--env", args.env, "--n-envs",
+               str(args.n_envs), "--n-steps", str(args.n_steps), "--iterations", str(args.iterations),
+               "--distillation-period", str(args.distillation_period), "--distillation-schedule",
+               args.distillation_schedule, "--penalty", str(args.penalty), "--threads", str(args.threads)]
+    environment = dict(os.environ)
+    if pythonpath is not None:
+        environment["PYTHONPATH"] = os.pathsep.join([pythonpath, environment.get("PYTHONPATH", "")])
+    output = subprocess.run(command, check=True, capture_output=True, text=True, env=environment).stdout
+    return json.loads(output.strip().splitlines()[-1])
+
+
+def compare_batched(args) -> None:
+    """Baseline DummyVecEnv, today's DummyVecEnv and today's batched env, alternated; print speeds and parts."""
+    kinds = {f"baseline {args.baseline}, DummyVecEnv": "dummy", "DnC now, DummyVecEnv": "dummy",
+             f"DnC now, batched ({args.threads} threads)": "batched"}
+    print(f"DnC on {args.env}: {args.n_envs} slots, batch {args.n_steps * args.n_envs} per iteration, {args.iterations} "
+          f"iterations per run, distillation every {args.distillation_period} ({args.distillation_schedule} schedule); "
+          f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    results: dict[str, list[dict[str, Any]]] = {name: [] for name in kinds}
+    with tempfile.TemporaryDirectory() as folder:
+        old = baseline_tree(args.baseline, folder)
+        for round_ in range(args.rounds):
+            for name, kind in kinds.items():
+                results[name].append(run_worker(args, kind, round_, old if name.startswith("baseline") else None))
+            print(f"round {round_}: " + ", ".join(f"{name} {runs[-1]['wall']:.0f} samples/s ({runs[-1]['cpu']:.0f} per "
+                                                   f"CPU s)" for name, runs in results.items()), flush=True)
+    medians = {name: (np.median([r["wall"] for r in runs]), np.median([r["cpu"] for r in runs]))
+               for name, runs in results.items()}
+    print(f"\nmedians of {args.rounds} rounds, samples per second (per CPU second):")
+    for name, (wall, cpu) in medians.items():
+        print(f"  {name:<40} {wall:7.0f} ({cpu:.0f})")
+    print("\nwhere the time goes, median seconds per run, wall-clock (CPU):")
+    print(f"  {'':<20}" + "".join(f"{name[:28]:>32}" for name in kinds))
+    for part in PARTS:
+        cells = [f"{np.median([r['parts'][part][0] for r in runs]):.1f} ({np.median([r['parts'][part][1] for r in runs]):.1f})"
+                 for runs in results.values()]
+        print(f"  {part:<20}" + "".join(f"{cell:>32}" for cell in cells))
+    names = list(kinds)
+    now_dummy = medians[names[2]][0] / medians[names[1]][0]
+    print(f"\nbatched env / DummyVecEnv, today's code: {now_dummy:.2f}x")
+    ratio = medians[names[2]][0] / medians[names[0]][0]
+    verdict = "OK" if ratio >= BATCHED_BOUND else "TOO SLOW"
+    print(f"requirement: DnC batched / baseline DummyVecEnv samples_per_s: {ratio:.2f}x (bound {BATCHED_BOUND}, "
+          f"target 1.6) {verdict}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="Ant-v5")
@@ -106,9 +235,24 @@ def main() -> None:
     parser.add_argument("--distillation-schedule", default="authors", choices=["authors", "paper"])
     parser.add_argument("--penalty", type=float, default=0.1)
     parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--compare-batched", action="store_true",
+                        help="DnC: the baseline revision's DummyVecEnv path against today's batched env")
+    parser.add_argument("--baseline", default=BASELINE, help="--compare-batched: the revision to compare with")
+    parser.add_argument("--threads", type=int, default=2, help="--compare-batched: threads of the batched env")
+    parser.add_argument("--worker", choices=["dummy", "batched"], help=argparse.SUPPRESS)
+    parser.add_argument("--seed", type=int, default=0, help=argparse.SUPPRESS)
     args = parser.parse_args()
     th.set_num_threads(1)
     import dnc_envs  # noqa: F401  (the project's task ids)
+
+    if args.worker is not None:
+        print(json.dumps(timed_dnc_run(args, args.seed, batched=args.worker == "batched")))
+        return
+    if args.compare_batched:
+        if args.env == "Ant-v5":
+            args.env = "AntPosition-v0"  # the requirement's task
+        compare_batched(args)
+        return
 
     batch = args.n_steps * args.n_envs
     print(f"env {args.env}, n_envs {args.n_envs}, batch {batch} per iteration (DnC: {batch // 4} per context), "
