@@ -8,6 +8,11 @@ number of environments is fixed by the hyperparameter file and DnC needs it to b
 ``n_contexts``, so only the context counts that divide ``n_envs`` are offered (all three when ``n_envs`` is a
 multiple of 8, as in the shipped files). With a fixed ``n_envs * n_steps`` the samples per iteration stay
 constant whatever the number of contexts, as in the paper's comparison of 2, 4 and 8 contexts.
+
+The variants with PPO learners (``dnc_ppo``, ...) tune the same DnC hyperparameters, and PPO's step instead of
+TRPO's: the learning rate (log scale), the epochs and the clip range, from rl-zoo3's PPO sampler's ranges. The
+learner's two go in ``local_kwargs``, which rl-zoo3 replaces whole: the shipped files' ``local_kwargs`` hold
+exactly these two, so nothing of a file is lost. ``ppo`` keeps rl-zoo3's own PPO sampler.
 """
 
 from __future__ import annotations
@@ -21,6 +26,10 @@ CONTEXT_CHOICES = (2, 4, 8)
 TARGET_KL_CHOICES = (0.0025, 0.005, 0.01, 0.02, 0.04)  # the paper's TRPO step-size grid (Appendix A)
 DISTILLATION_PERIOD_CHOICES = (5, 10, 25, 50, 100)
 PENALTY_RANGE = (1e-4, 1.0)
+PPO_LEARNING_RATE_RANGE = (1e-5, 2e-3)  # rl-zoo3's PPO sampler's
+PPO_EPOCH_CHOICES = (5, 10, 20)
+PPO_CLIP_RANGE_CHOICES = (0.1, 0.2, 0.3)
+PPO_LOCAL_KWARGS = ("n_epochs", "clip_range")  # the PPO learner's own: DnC passes them on in local_kwargs
 
 Sampler = Callable[[optuna.Trial, int, int, dict], dict[str, Any]]
 
@@ -62,14 +71,71 @@ def sample_dnc_params(
     """
     params: dict[str, Any] = {
         "target_kl": trial.suggest_categorical("target_kl", list(TARGET_KL_CHOICES)),
-        "n_contexts": trial.suggest_categorical("n_contexts", context_choices(n_envs)),
+        **sample_context_params(trial, n_envs, tune_penalty, tune_distillation_period),
     }
+    return params
+
+
+def sample_context_params(
+    trial: optuna.Trial, n_envs: int, tune_penalty: bool = True, tune_distillation_period: bool = True
+) -> dict[str, Any]:
+    """
+    Sample what every DnC variant shares, whatever its learner: the contexts, the penalty, the period.
+
+    :param trial: the Optuna trial
+    :param n_envs: number of environments of the trial
+    :param tune_penalty: sample the penalty
+    :param tune_distillation_period: sample the period
+    :return: keyword arguments of the algorithm
+    """
+    params: dict[str, Any] = {"n_contexts": trial.suggest_categorical("n_contexts", context_choices(n_envs))}
     if tune_penalty:
         params["penalty"] = trial.suggest_float("penalty", *PENALTY_RANGE, log=True)
     if tune_distillation_period:
         params["distillation_period"] = trial.suggest_categorical(
             "distillation_period", list(DISTILLATION_PERIOD_CHOICES)
         )
+    return params
+
+
+def sample_dnc_ppo_params(
+    trial: optuna.Trial,
+    n_actions: int,
+    n_envs: int,
+    additional_args: dict,
+    tune_penalty: bool = True,
+    tune_distillation_period: bool = True,
+) -> dict[str, Any]:
+    """
+    Sample the hyperparameters of a DnC variant with PPO learners.
+
+    :param trial: the Optuna trial
+    :param n_actions: action dimension (unused, part of rl-zoo3's signature)
+    :param n_envs: number of environments of the trial
+    :param additional_args: rl-zoo3's extra arguments (unused)
+    :param tune_penalty: sample the penalty (False for variants without one)
+    :param tune_distillation_period: sample the period (False for variants that do not use it)
+    :return: keyword arguments of the algorithm (the learner's own in ``local_kwargs``)
+    """
+    sampled = {
+        "learning_rate": trial.suggest_float("learning_rate", *PPO_LEARNING_RATE_RANGE, log=True),
+        "n_epochs": trial.suggest_categorical("n_epochs", list(PPO_EPOCH_CHOICES)),
+        "clip_range": trial.suggest_categorical("clip_range", list(PPO_CLIP_RANGE_CHOICES)),
+        **sample_context_params(trial, n_envs, tune_penalty, tune_distillation_period),
+    }
+    return convert_dnc_ppo_params(sampled)
+
+
+def convert_dnc_ppo_params(sampled_params: dict[str, Any]) -> dict[str, Any]:
+    """
+    Convert the parameters of a stored trial of a PPO-learner variant to algorithm arguments: the learner's
+    own (``n_epochs``, ``clip_range``) into ``local_kwargs``, the others as they are.
+
+    :param sampled_params: ``trial.params``
+    :return: keyword arguments of the algorithm
+    """
+    params = {key: value for key, value in sampled_params.items() if key not in PPO_LOCAL_KWARGS}
+    params["local_kwargs"] = {key: sampled_params[key] for key in PPO_LOCAL_KWARGS if key in sampled_params}
     return params
 
 
@@ -85,18 +151,34 @@ def convert_dnc_params(sampled_params: dict[str, Any]) -> dict[str, Any]:
     return dict(sampled_params)
 
 
-def _sampler(tune_penalty: bool, tune_distillation_period: bool) -> Sampler:
+def _sampler(tune_penalty: bool, tune_distillation_period: bool, sampler: Callable[..., dict[str, Any]]) -> Sampler:
+    if tune_penalty and tune_distillation_period:
+        return sampler
+
     def sample(trial: optuna.Trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
-        return sample_dnc_params(trial, n_actions, n_envs, additional_args, tune_penalty, tune_distillation_period)
+        return sampler(trial, n_actions, n_envs, additional_args, tune_penalty, tune_distillation_period)
 
     return sample
 
 
+# per variant: (tune the penalty, tune the distillation period)
+VARIANT_TUNING = {
+    "dnc": (True, True),
+    "centralized_dnc": (True, True),
+    "distral": (True, False),  # distils every iteration
+    "unconstrained_dnc": (False, True),  # no penalty
+    "dnc_no_distillation": (True, False),  # never distils
+}
+# per learner: the suffix of its methods' names, their sampler and the converter of their stored trials
+LEARNER_TUNING = {"": (sample_dnc_params, convert_dnc_params), "_ppo": (sample_dnc_ppo_params, convert_dnc_ppo_params)}
+
 #: sampler of each DnC method of :data:`sb3_dnc.methods.METHODS`
 DNC_SAMPLERS: dict[str, Sampler] = {
-    "dnc": sample_dnc_params,
-    "centralized_dnc": sample_dnc_params,
-    "distral": _sampler(tune_penalty=True, tune_distillation_period=False),  # distils every iteration
-    "unconstrained_dnc": _sampler(tune_penalty=False, tune_distillation_period=True),  # no penalty
-    "dnc_no_distillation": _sampler(tune_penalty=True, tune_distillation_period=False),  # never distils
+    variant + suffix: _sampler(*tuning, sampler)
+    for variant, tuning in VARIANT_TUNING.items()
+    for suffix, (sampler, _) in LEARNER_TUNING.items()
+}
+#: converter of the stored trials of each method of :data:`DNC_SAMPLERS` (rl-zoo3's ``--trial-id``)
+DNC_CONVERTERS: dict[str, Callable[[dict[str, Any]], dict[str, Any]]] = {
+    variant + suffix: converter for variant in VARIANT_TUNING for suffix, (_, converter) in LEARNER_TUNING.items()
 }

@@ -21,7 +21,7 @@ from sb3_contrib.trpo.policies import MlpPolicy, MultiInputPolicy
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 from sb3_dnc.dnc.shipped import hyperparams_file
-from sb3_dnc.hyperparams_opt import DNC_SAMPLERS, convert_dnc_params
+from sb3_dnc.hyperparams_opt import DNC_CONVERTERS, DNC_SAMPLERS
 from sb3_dnc.methods import METHODS
 
 
@@ -77,5 +77,5 @@ def register() -> None:
     ALGOS.update(METHODS)
     for name, sampler in DNC_SAMPLERS.items():
         HYPERPARAMS_SAMPLER[name] = sampler
-        HYPERPARAMS_CONVERTER[name] = convert_dnc_params
-    # "trpo" keeps rl-zoo3's own TRPO sampler and converter
+        HYPERPARAMS_CONVERTER[name] = DNC_CONVERTERS[name]
+    # "trpo" and "ppo" keep rl-zoo3's own samplers and converters

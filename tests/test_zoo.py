@@ -28,7 +28,7 @@ from sb3_dnc import DnC
 from sb3_dnc.enjoy import has_display
 from sb3_dnc.enjoy import main as enjoy_main
 from sb3_dnc.hyperparams_opt import context_choices, sample_dnc_params
-from sb3_dnc.methods import METHODS
+from sb3_dnc.methods import METHODS, local_algorithm_of
 from sb3_dnc.train import train, unknown_hyperparameters
 from sb3_dnc.zoo import AutoPolicy, hyperparams_path, register
 
@@ -200,7 +200,7 @@ def test_bad_hyperparameter_is_a_usage_error(capsys) -> None:
     assert "unknown hyperparameter(s) for --algo distral: 'penaltty' (did you mean 'penalty'?)" in err
 
 
-@pytest.mark.parametrize("algo", sorted(METHODS))
+@pytest.mark.parametrize("algo", sorted(m for m in METHODS if local_algorithm_of(m) == "trpo"))  # PPO: test_zoo_ppo
 def test_hyperparameter_files_follow_appendix_a(algo: str) -> None:
     entries = yaml.safe_load(hyperparams_path(algo).read_text())
     assert set(entries) == {*TASKS, "default"}
