@@ -9,7 +9,7 @@ released, ``n_threads`` threads) instead of a Python loop over ``n_envs`` enviro
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from functools import partial
 from typing import Any
 
@@ -17,7 +17,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.envs.registration import EnvSpec
 from gymnasium.utils import seeding
-from stable_baselines3.common.env_util import is_wrapped, make_vec_env
+from gymnasium.wrappers import TimeLimit
+from stable_baselines3.common.env_util import is_wrapped, make_vec_env, unwrap_wrapper
+from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
@@ -217,8 +219,14 @@ class BatchedVecEnv(VecEnv):
         return attr_name in self._task.episode_attributes or hasattr(self._env, attr_name)
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
-        # the slots follow the prototype's wrappers (its time limit); episode statistics come from VecMonitor
-        return [is_wrapped(self._wrapped, wrapper_class) for _ in self._get_indices(indices)]
+        # of the prototype's wrappers only its time limit acts on the slots (episode statistics: VecMonitor's)
+        wrapped = is_wrapped(self._wrapped, wrapper_class) and issubclass(TimeLimit, wrapper_class)
+        return [wrapped for _ in self._get_indices(indices)]
+
+    @property
+    def spec(self) -> EnvSpec | None:
+        """The task's spec (``VecMonitor`` writes its id into the monitor file)."""
+        return self._wrapped.spec
 
     # ---------------------------------------------------------------------------------------- rendering
     def render(self, mode: str | None = None) -> np.ndarray | None:
@@ -241,7 +249,7 @@ class BatchedVecEnv(VecEnv):
         return [self.render()]
 
     def close(self) -> None:
-        self._env.close()
+        self._wrapped.close()
 
 
 def make_batched_vec_env(
@@ -271,6 +279,26 @@ def make_batched_vec_env(
     if seed is not None:
         venv.action_space.seed(seed)
     return VecMonitor(venv)
+
+
+def batched_vec_env_cls(env_fns: Sequence[Callable[[], gym.Env]], n_threads: int | None = None) -> VecMonitor:
+    """
+    A ``vec_env_cls`` for SB3's ``make_vec_env`` (and so for rl-zoo3): the batched VecEnv of the task the env
+    functions make, one slot per function, under ``VecMonitor``.
+
+    Only the first function is called: its env is the prototype. The ``Monitor`` that ``make_vec_env`` wraps it
+    in sees no step; ``VecMonitor`` takes over its file (``monitor_dir``) and its ``info_keywords``, so the
+    episode statistics reach the same CSV file (all slots' episodes in it) and ``info["episode"]``.
+
+    :param env_fns: the functions ``make_vec_env`` builds, one per slot
+    :param n_threads: threads of MuJoCo's pool (``vec_env_kwargs=dict(n_threads=...)``); None for one per core
+    :return: the VecEnv
+    """
+    env = env_fns[0]()
+    monitor = unwrap_wrapper(env, Monitor)
+    filename = monitor.results_writer.file_handler.name if monitor is not None and monitor.results_writer else None
+    keywords = monitor.info_keywords if monitor is not None else ()
+    return VecMonitor(BatchedVecEnv(env, len(env_fns), n_threads), filename=filename, info_keywords=keywords)
 
 
 def make_any_vec_env(

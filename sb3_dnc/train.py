@@ -7,8 +7,10 @@ Usage (every rl-zoo3 flag works)::
     sb3-dnc-train --algo dnc --env Pendulum-v1 -optimize --n-trials 20 --storage dnc.log --study-name pendulum
 
 Without ``--conf-file`` the project's ``sb3_dnc/hyperparams/<algo>.yml`` is used for the project's methods
-(rl-zoo3 itself would look in its own folder, which has no ``dnc.yml``). Hyperparameter names are checked
-against the algorithm's constructor before rl-zoo3 builds the model, so a typo is reported as a usage error.
+(rl-zoo3 itself would look in its own folder, which has no ``dnc.yml``). The hyperparameter ``batched_env: true``
+(set for the project's tasks in the shipped files) steps a task in one batched VecEnv (``dnc_envs``).
+Hyperparameter names are checked against the algorithm's constructor before rl-zoo3 builds the model, so a typo
+is reported as a usage error.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from rl_zoo3.train import train as zoo_train
 from rl_zoo3.utils import StoreDict
 
 from sb3_dnc.methods import METHODS
-from sb3_dnc.zoo import command_line, hyperparams_path, register
+from sb3_dnc.zoo import command_line, hyperparams_path, project_experiment_manager, register
 
 # keys rl-zoo3 consumes itself (ExperimentManager._preprocess_hyperparams); the rest go to the constructor
 ZOO_KEYS = frozenset(
@@ -43,6 +45,7 @@ ZOO_KEYS = frozenset(
         "callback",
         "noise_type",
         "noise_std",
+        "batched_env",  # the project's: sb3_dnc.zoo.ProjectExperimentManager
     }
 )
 # constructor arguments rl-zoo3 sets from its own flags (a hyperparameter of the same name would clash)
@@ -163,7 +166,8 @@ def train(argv: Sequence[str] | None = None) -> None:
     :param argv: command-line arguments without the program name (default: ``sys.argv[1:]``)
     """
     register()  # before rl-zoo3 builds its parser: the --algo choices are the keys of ALGOS
-    with command_line("train.py", with_project_defaults(sys.argv[1:] if argv is None else argv)):
+    with command_line("train.py", with_project_defaults(sys.argv[1:] if argv is None else argv)), \
+            project_experiment_manager():
         zoo_train()
 
 

@@ -3,6 +3,7 @@
 rl-zoo3 looks algorithms up in the plain dict ``rl_zoo3.ALGOS`` and samplers in
 ``rl_zoo3.hyperparams_opt.HYPERPARAMS_SAMPLER``; :func:`register` fills both, so that rl-zoo3's own
 ``train()`` and ``enjoy()`` accept ``--algo dnc`` (and the other methods of :data:`sb3_dnc.methods.METHODS`).
+:class:`ProjectExperimentManager` adds the hyperparameter ``batched_env``, which the project's ``train.py`` reads.
 """
 
 from __future__ import annotations
@@ -14,8 +15,11 @@ from pathlib import Path
 from typing import Any
 
 import dnc_envs  # noqa: F401  (registers Picking-v0, ... with Gymnasium)
+import rl_zoo3.train
+from dnc_envs.batched import batched_vec_env_cls, is_task
 from gymnasium import spaces
 from rl_zoo3 import ALGOS
+from rl_zoo3.exp_manager import ExperimentManager
 from rl_zoo3.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
 from sb3_contrib.trpo.policies import MlpPolicy, MultiInputPolicy
 from stable_baselines3.common.policies import ActorCriticPolicy
@@ -79,3 +83,31 @@ def register() -> None:
         HYPERPARAMS_SAMPLER[name] = sampler
         HYPERPARAMS_CONVERTER[name] = DNC_CONVERTERS[name]
     # "trpo" and "ppo" keep rl-zoo3's own samplers and converters
+
+
+class ProjectExperimentManager(ExperimentManager):
+    """
+    rl-zoo3's ``ExperimentManager`` with one more hyperparameter: ``batched_env: true`` makes the training and
+    evaluation envs of one of the project's tasks one batched VecEnv stepped by MuJoCo's threads
+    (``dnc_envs.batched.batched_vec_env_cls``) instead of the ``--vec-env`` class. Its monitor file, VecNormalize
+    and wrappers are rl-zoo3's as usual.
+    """
+
+    def _preprocess_hyperparams(self, hyperparams: dict[str, Any]) -> tuple[Any, ...]:
+        if hyperparams.pop("batched_env", False):
+            if not is_task(self.env_name.gym_id):
+                raise ValueError(f"batched_env: true needs one of the project's tasks ({', '.join(dnc_envs.TASKS)}), "
+                                 f"got --env {self.env_name.gym_id}")
+            self.vec_env_class = batched_vec_env_cls
+        return super()._preprocess_hyperparams(hyperparams)
+
+
+@contextmanager
+def project_experiment_manager() -> Iterator[None]:
+    """rl-zoo3's ``train()`` builds a :class:`ProjectExperimentManager` while in this context."""
+    saved = rl_zoo3.train.ExperimentManager
+    rl_zoo3.train.ExperimentManager = ProjectExperimentManager
+    try:
+        yield
+    finally:
+        rl_zoo3.train.ExperimentManager = saved

@@ -243,3 +243,16 @@ def test_dnc_and_the_grid_make_the_batched_env_for_the_tasks():
     model.learn(64 * 4)
     assert len(model.ep_info_buffer) > 0  # VecMonitor's episode statistics reach SB3
     assert isinstance(make_any_vec_env("Pendulum-v1", 2, seed=0), DummyVecEnv)
+
+
+def test_zoo_training_steps_the_tasks_batched(tmp_path):
+    """The shipped files say batched_env: true; the project's train.py then makes one batched VecEnv of the 8
+    slots, whose VecMonitor writes one monitor file (a DummyVecEnv of monitored envs would write 8)."""
+    from sb3_dnc.train import train
+
+    train(["--algo", "trpo", "--env", "Stairs-v0", "-n", "512", "--log-folder", str(tmp_path), "--seed", "0",
+           "--eval-freq", "-1", "-params", "n_steps:64", "batch_size:64"])
+    files = list(tmp_path.rglob("*.monitor.csv"))
+    assert [file.name for file in files] == ["0.monitor.csv"]
+    lines = files[0].read_text().splitlines()
+    assert '"env_id": "Stairs-v0"' in lines[0] and lines[1] == "r,l,t" and len(lines) > 10  # episodes of all slots

@@ -10,11 +10,13 @@
 # iteration's states after every iteration, distillation_epochs (30) and the reset every R iterations; the
 # reset keeps each local log-std. Every iteration's central policy is thus distilled from that iteration's
 # local policies, which is what the paper's curves evaluate.
+# batched_env (the project's train.py): the task's slots are one VecEnv stepped by MuJoCo's threads.
 
 # B = 30000 per context, 1000 iterations, R = 100, D_KL = 0.01
 Picking-v0:
   policy: MlpPolicy
   n_envs: 8
+  batched_env: true
   n_timesteps: 120000000
   normalize: true
   n_contexts: 4
@@ -34,6 +36,7 @@ Picking-v0:
 Lobbing-v0:
   policy: MlpPolicy
   n_envs: 8
+  batched_env: true
   n_timesteps: 120000000
   normalize: true
   n_contexts: 4
@@ -53,6 +56,7 @@ Lobbing-v0:
 Catching-v0:
   policy: MlpPolicy
   n_envs: 8
+  batched_env: true
   n_timesteps: 90000000
   normalize: true
   n_contexts: 4
@@ -72,6 +76,7 @@ Catching-v0:
 AntPosition-v0:
   policy: MlpPolicy
   n_envs: 8
+  batched_env: true
   n_timesteps: 150000000
   normalize: true
   n_contexts: 4
@@ -91,6 +96,7 @@ AntPosition-v0:
 Stairs-v0:
   policy: MlpPolicy
   n_envs: 8
+  batched_env: true
   n_timesteps: 200000000
   normalize: true
   n_contexts: 4

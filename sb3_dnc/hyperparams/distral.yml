@@ -8,11 +8,13 @@
 # (rllab's TRPO), averaged over the states of a context; the local learners bound exactly that.
 # Distral distils every iteration (distillation_epochs: 1 per iteration, as the authors' code) and never
 # resets, so distillation_schedule changes nothing for it.
+# batched_env (the project's train.py): the task's slots are one VecEnv stepped by MuJoCo's threads.
 
 # B = 30000 per context, 1000 iterations, R = 100, D_KL = 0.01
 Picking-v0:
   policy: MlpPolicy
   n_envs: 8
+  batched_env: true
   n_timesteps: 120000000
   normalize: true
   n_contexts: 4
@@ -31,6 +33,7 @@ Picking-v0:
 Lobbing-v0:
   policy: MlpPolicy
   n_envs: 8
+  batched_env: true
   n_timesteps: 120000000
   normalize: true
   n_contexts: 4
@@ -49,6 +52,7 @@ Lobbing-v0:
 Catching-v0:
   policy: MlpPolicy
   n_envs: 8
+  batched_env: true
   n_timesteps: 90000000
   normalize: true
   n_contexts: 4
@@ -67,6 +71,7 @@ Catching-v0:
 AntPosition-v0:
   policy: MlpPolicy
   n_envs: 8
+  batched_env: true
   n_timesteps: 150000000
   normalize: true
   n_contexts: 4
@@ -85,6 +90,7 @@ AntPosition-v0:
 Stairs-v0:
   policy: MlpPolicy
   n_envs: 8
+  batched_env: true
   n_timesteps: 200000000
   normalize: true
   n_contexts: 4

@@ -7,11 +7,13 @@
 # target_kl is the paper's D_KL: the KL of the full action distribution, summed over the action dimensions
 # (rllab's TRPO), averaged over the states of a context; the local learners bound exactly that.
 # The central policy is never trained, so distillation_schedule changes nothing.
+# batched_env (the project's train.py): the task's slots are one VecEnv stepped by MuJoCo's threads.
 
 # B = 30000 per context, 1000 iterations, R = 100, D_KL = 0.01
 Picking-v0:
   policy: MlpPolicy
   n_envs: 8
+  batched_env: true
   n_timesteps: 120000000
   normalize: true
   n_contexts: 4
@@ -29,6 +31,7 @@ Picking-v0:
 Lobbing-v0:
   policy: MlpPolicy
   n_envs: 8
+  batched_env: true
   n_timesteps: 120000000
   normalize: true
   n_contexts: 4
@@ -46,6 +49,7 @@ Lobbing-v0:
 Catching-v0:
   policy: MlpPolicy
   n_envs: 8
+  batched_env: true
   n_timesteps: 90000000
   normalize: true
   n_contexts: 4
@@ -63,6 +67,7 @@ Catching-v0:
 AntPosition-v0:
   policy: MlpPolicy
   n_envs: 8
+  batched_env: true
   n_timesteps: 150000000
   normalize: true
   n_contexts: 4
@@ -80,6 +85,7 @@ AntPosition-v0:
 Stairs-v0:
   policy: MlpPolicy
   n_envs: 8
+  batched_env: true
   n_timesteps: 200000000
   normalize: true
   n_contexts: 4

@@ -6,11 +6,13 @@
 # target_kl is the paper's D_KL (the KL summed over the action dimensions, averaged over states); the method
 # `trpo` (sb3_dnc.methods.PaperTRPO) hands sb3-contrib's TRPO target_kl = D_KL / |A|, the same constraint
 # in its convention (it averages over action dimensions too).
+# batched_env (the project's train.py): the task's slots are one VecEnv stepped by MuJoCo's threads.
 
 # B = 30000 per context, 1000 iterations, R = 100, D_KL = 0.01
 Picking-v0:
   policy: MlpPolicy
   n_envs: 8
+  batched_env: true
   n_timesteps: 120000000
   normalize: true
   n_steps: 15000
@@ -25,6 +27,7 @@ Picking-v0:
 Lobbing-v0:
   policy: MlpPolicy
   n_envs: 8
+  batched_env: true
   n_timesteps: 120000000
   normalize: true
   n_steps: 15000
@@ -39,6 +42,7 @@ Lobbing-v0:
 Catching-v0:
   policy: MlpPolicy
   n_envs: 8
+  batched_env: true
   n_timesteps: 90000000
   normalize: true
   n_steps: 15000
@@ -53,6 +57,7 @@ Catching-v0:
 AntPosition-v0:
   policy: MlpPolicy
   n_envs: 8
+  batched_env: true
   n_timesteps: 150000000
   normalize: true
   n_steps: 25000
@@ -67,6 +72,7 @@ AntPosition-v0:
 Stairs-v0:
   policy: MlpPolicy
   n_envs: 8
+  batched_env: true
   n_timesteps: 200000000
   normalize: true
   n_steps: 25000
