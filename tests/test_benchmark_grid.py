@@ -214,7 +214,7 @@ def test_report_keeps_only_the_selected_tasks():
         select_tasks(trials, curves, ["C-v0"])
 
 
-@pytest.mark.parametrize("method", ["trpo", "dnc"])
+@pytest.mark.parametrize("method", ["trpo", "dnc", "ppo", "dnc_ppo"])
 def test_checkpoint_round_trip_continues_the_trial(method, tmp_path):
     import numpy as np
 
