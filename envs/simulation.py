@@ -13,6 +13,7 @@ A GPU backend (MuJoCo Warp) would be a third subclass: the tasks only see the ar
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -184,6 +185,14 @@ class DataSimulation(Simulation):
 
     def _warning_counts(self) -> np.ndarray:
         return self._warnings.sum(keepdims=True)
+
+    def unstable(self) -> np.ndarray:
+        # the same test on Python numbers: for one slot a fraction of the cost of the array operations
+        count = int(self._warnings.sum())
+        warned = count != self._last_warnings[0]
+        self._last_warnings[0] = count
+        qpos, qvel = self.data.qpos, self.data.qvel
+        return np.array([warned or not math.isfinite(float(np.dot(qpos, qpos)) + float(np.dot(qvel, qvel)))])
 
 
 class BatchSimulation(Simulation):

@@ -12,6 +12,7 @@ batched VecEnv (:mod:`dnc_envs.batched`) is ``n`` slots on MuJoCo's batch. Both 
 
 from __future__ import annotations
 
+import contextlib
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -162,7 +163,9 @@ class Episodes:
         qpos_before = sim.qpos.copy()
         records = sim.step(ctrl)
         unstable = sim.unstable()
-        with np.errstate(invalid="ignore", over="ignore"):  # a blown-up slot's figures are replaced below
+        # a blown-up slot's figures are replaced below: silence numpy's warnings about them
+        quiet = np.errstate(invalid="ignore", over="ignore") if unstable.any() else contextlib.nullcontext()
+        with quiet:
             obs, reward, terminated, columns = self.task.evaluate(sim, records, ctrl, qpos_before)
         columns["physics_unstable"] = np.zeros(sim.n, dtype=bool)
         infos = _info_dicts(columns, sim.n)
