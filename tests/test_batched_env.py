@@ -199,6 +199,20 @@ def test_attributes_per_slot_and_shared():
     assert_same_info(expected_info, info, "env_method reset")
 
 
+def test_seeds_and_options_apply_at_the_next_reset():
+    dummy, batched = pair("Catching-v0", n=3)
+    for venv in (dummy, batched):
+        venv.seed(21)
+        venv.set_options({"unused": 1})  # the tasks take no reset options, as their Gymnasium envs
+    np.testing.assert_array_equal(batched.reset(), dummy.reset())
+    np.testing.assert_array_equal(batched.reset(), dummy.reset())  # unseeded: each slot's generator goes on
+    first = batched.reset()
+    batched.seed(21)
+    assert not np.array_equal(first, batched.reset())  # the seeds start the generators anew
+    dummy.seed(21)
+    np.testing.assert_array_equal(batched.reset(), (dummy.reset(), dummy.reset())[1])
+
+
 def test_stairs_slots_have_their_own_staircases():
     dummy, batched = pair("Stairs-v0", n=3)
     batched.reset(), dummy.reset()
