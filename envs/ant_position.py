@@ -88,7 +88,7 @@ def ant_observation(
     :return: the observation (..., 148)
     """
     batch = qpos.shape[:-1]
-    contact = np.clip(cfrc_ext, -1.0, 1.0).reshape(*batch, -1)
+    contact = clipped_contact(cfrc_ext).reshape(*batch, -1)
     return np.concatenate(
         (qpos, qvel, contact, np.reshape(torso_xmat, (*batch, 9)), goal, ant_com, ant_com[..., :2] - goal), axis=-1
     )
@@ -115,13 +115,23 @@ def ant_reward_terms(
     :param contact_cost_weight: weight of ``sum(clip(cfrc_ext, -1, 1)^2)``
     :return: ``reward_distance`` = 1 - d / goal_radius, ``reward_ctrl`` and ``reward_contact`` (both <= 0)
     """
-    distance = np.linalg.norm(ant_com[..., :2] - goal, axis=-1)
-    contact = np.clip(cfrc_ext, -1.0, 1.0)
+    distance = planar_distance(ant_com, goal)
+    contact = clipped_contact(cfrc_ext)
     return {
         "reward_distance": 1.0 - distance / goal_radius,
-        "reward_ctrl": -ctrl_cost_weight * np.sum(np.square(action), axis=-1),
-        "reward_contact": -contact_cost_weight * np.sum(np.square(contact), axis=(-2, -1)),
+        "reward_ctrl": -ctrl_cost_weight * np.square(action).sum(axis=-1),
+        "reward_contact": -contact_cost_weight * np.square(contact).sum(axis=(-2, -1)),
     }
+
+
+def clipped_contact(cfrc_ext: np.ndarray) -> np.ndarray:
+    """The authors' ``clip(cfrc_ext, -1, 1)`` (as two bounds: ``np.clip`` costs more per call)."""
+    return np.minimum(np.maximum(cfrc_ext, -1.0), 1.0)
+
+
+def planar_distance(ant_com: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """Planar distance from the ant's centre of mass (..., 3) to the goal (..., 2), as ``np.linalg.norm`` computes it."""
+    return np.sqrt(np.square(ant_com[..., :2] - goal).sum(axis=-1))
 
 
 def ant_terminated(
@@ -210,7 +220,7 @@ class AntPositionTask(Task):
         )
 
     def state_info(self, slots: Slots, sim: Simulation) -> Columns:
-        distance = np.linalg.norm(sim.field("subtree_com")[slots, self._torso, :2] - self._goals[slots], axis=-1)
+        distance = planar_distance(sim.field("subtree_com")[slots, self._torso], self._goals[slots])
         return {
             "goal": self._goals[slots].copy(),
             "distance_to_goal": distance,

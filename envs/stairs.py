@@ -132,7 +132,7 @@ def stairs_reward_terms(
     """
     return {
         "reward_forward": forward_reward_weight * x_velocity,
-        "reward_ctrl": -ctrl_cost_weight * np.einsum("...i,...i->...", action, action),
+        "reward_ctrl": -ctrl_cost_weight * np.square(action).sum(axis=-1),
         "reward_alive": alive_bonus,
     }
 
