@@ -44,23 +44,34 @@ class DnCNoDistillation(DnC):
     default_variant = "no_distillation"
 
 
-def with_ppo_learners(method: type[DnC]) -> type[DnC]:
-    """
-    The same DnC method with PPO local learners: a subclass that declares ``default_local_algorithm = "ppo"``.
+class DnCPPO(DnC):
+    """DnC with PPO local learners (see :class:`sb3_dnc.DnC` and :class:`sb3_dnc.PenalizedPPO`)."""
 
-    :param method: a DnC method class
-    :return: the subclass, named ``<method>PPO``
-    """
-    doc = f"{method.__name__} with PPO local learners (see :class:`sb3_dnc.DnC` and :class:`sb3_dnc.PenalizedPPO`)."
-    return type(f"{method.__name__}PPO", (method,), {"default_local_algorithm": "ppo", "__doc__": doc,
-                                                      "__module__": __name__})
+    default_local_algorithm = "ppo"
 
 
-DnCPPO = with_ppo_learners(DnC)
-CentralizedDnCPPO = with_ppo_learners(CentralizedDnC)
-DistralPPO = with_ppo_learners(Distral)
-UnconstrainedDnCPPO = with_ppo_learners(UnconstrainedDnC)
-DnCNoDistillationPPO = with_ppo_learners(DnCNoDistillation)
+class CentralizedDnCPPO(CentralizedDnC):
+    """Centralized DnC with PPO local learners (see :class:`sb3_dnc.DnC` and :class:`sb3_dnc.PenalizedPPO`)."""
+
+    default_local_algorithm = "ppo"
+
+
+class DistralPPO(Distral):
+    """Distral with PPO local learners (see :class:`sb3_dnc.DnC` and :class:`sb3_dnc.PenalizedPPO`)."""
+
+    default_local_algorithm = "ppo"
+
+
+class UnconstrainedDnCPPO(UnconstrainedDnC):
+    """Unconstrained DnC with PPO local learners (see :class:`sb3_dnc.DnC` and :class:`sb3_dnc.PenalizedPPO`)."""
+
+    default_local_algorithm = "ppo"
+
+
+class DnCNoDistillationPPO(DnCNoDistillation):
+    """DnC without distillation, with PPO local learners (see :class:`sb3_dnc.DnC` and :class:`sb3_dnc.PenalizedPPO`)."""
+
+    default_local_algorithm = "ppo"
 
 
 class PaperTRPO(TRPO):
