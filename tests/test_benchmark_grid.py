@@ -364,3 +364,22 @@ def test_legend_columns_fit_the_figure_width():
               "DnC [local ensemble]", "DnC (4 Contexts (Manual))", "DnC (2 Contexts)", "DnC (8 Contexts)"]
     assert legend_columns(labels) == 2
     assert legend_columns(["x" * 80, "y"]) == 1 and legend_columns(["TRPO"]) == 1
+
+
+def test_report_says_which_methods_rise_above_the_untrained_policy():
+    from sb3_dnc.benchmark.report import markdown, summarize
+
+    # untrained 1, 2, 3 (sd 1) in both; DnC ends at 5, 6, 7 (gain 4 > sd 1), TRPO at 1.5, 2.5, 3.5 (gain 0.5).
+    rows = [dict(task="Lobbing-v0", method=method, label=label, penalty=0.1 if method == "dnc" else 0.0,
+                 partition_name="kmeans4" if method == "dnc" else "none", evaluate="central", seed=seed,
+                 status="TERMINATED", final_return=final + seed, untrained_return=1.0 + seed, final_success_rate=0.0,
+                 final_metric=0.0, error="")
+            for method, label, final in (("dnc", "DnC", 5.0), ("trpo", "TRPO", 1.5)) for seed in (0, 1, 2)]
+    table = _parse_table(markdown(pd.DataFrame(rows), summarize(pd.DataFrame(rows))).split(
+        "## Against the untrained policy", 1)[1], "at least 3 seeds.").set_index("Method")
+    assert table.loc["DnC", "rises by more than the sds"] == "yes"
+    assert table.loc["TRPO", "rises by more than the sds"] == "no"
+    assert table.loc["DnC", "untrained"] == "2.00 ± 1.00" and table.loc["DnC", "gain"] == "4.00"
+    two_seeds = [row for row in rows if row["seed"] < 2]  # the same gain with 2 seeds is not enough
+    text = markdown(pd.DataFrame(two_seeds), summarize(pd.DataFrame(two_seeds)))
+    assert "| Lobbing-v0 | DnC | 1.50 ± 0.71 | 5.50 ± 0.71 | 4.00 | 2 | no |" in text

@@ -29,6 +29,7 @@ CURVE_COLUMNS = ["iteration", "timesteps", "eval_return", "eval_return_std", "ev
                  "wall_time_s", "cpu_time_s"]
 FINAL_COLUMNS = {"eval_return": "final_return", "eval_success_rate": "final_success_rate",
                  "eval_metric": "final_metric"}
+UNTRAINED = "untrained_return"  # the trial's evaluation at 0 samples: the policy before any update
 FINISHED = "TERMINATED"
 
 
@@ -72,6 +73,8 @@ def load_grid(out: str) -> tuple[pd.DataFrame, pd.DataFrame]:
             last = frame.iloc[-1]
             row.update({final: float(last[key]) for key, final in FINAL_COLUMNS.items()})
             row.update(final_iteration=int(last["iteration"]), final_timesteps=int(last["timesteps"]))
+            first = frame.iloc[0]
+            row[UNTRAINED] = float(first["eval_return"]) if int(first["timesteps"]) == 0 else np.nan
         trial_rows.append(row)
     trials = pd.DataFrame(trial_rows)
     curves = pd.concat(curve_frames, ignore_index=True) if curve_frames else pd.DataFrame(columns=CURVE_COLUMNS)
@@ -110,8 +113,8 @@ def summarize(trials: pd.DataFrame) -> pd.DataFrame:
     rows = []
     for key, group in done.groupby(keys, sort=False):
         row = dict(zip(keys, key), n=len(group))
-        for column in FINAL_COLUMNS.values():
-            values = group[column].astype(float)
+        for column in [*FINAL_COLUMNS.values(), UNTRAINED]:
+            values = group[column].astype(float) if column in group else pd.Series(np.nan, index=group.index)
             row[f"{column}_mean"] = values.mean()
             row[f"{column}_sd"] = values.std(ddof=1)  # NaN for a single seed: there is no spread to show
         rows.append(row)
@@ -217,9 +220,9 @@ def markdown(trials: pd.DataFrame, summary: pd.DataFrame, title: str | None = No
         prow = partition_rows(summary)
         parts.append(f"## Partitions (Appendix C)\n\nFinal average return\n\n{table(summary, prow, tasks, header='DnC')}"
                      f"\n\nBest penalty\n\n{table(summary, prow, tasks, 'penalty', header='DnC')}")
-    comparison = dnc_vs_trpo(summary, tasks)
-    if comparison:
-        parts.append(comparison)
+    for comparison in (against_untrained(summary, rows, tasks), dnc_vs_trpo(summary, tasks)):
+        if comparison:
+            parts.append(comparison)
     oracle = oracle_tables(summary, tasks)
     if oracle:
         parts.append("## Oracle-based ablations (Appendix D)\n\n" + "\n\n".join(oracle))
@@ -230,6 +233,36 @@ def markdown(trials: pd.DataFrame, summary: pd.DataFrame, title: str | None = No
                   for r in failed.itertuples()]
         parts.append("## Failed trials\n\n" + "\n".join(lines))
     return "\n\n".join(parts) + "\n"
+
+
+def against_untrained(summary: pd.DataFrame, rows: list[tuple[str, str]], tasks: list[str]) -> str:
+    """
+    Per task and method, whether the final return rises above the untrained policy's (the same trials' evaluation
+    at 0 samples) by more than the seeds' spread (both sds), with at least 3 seeds.
+
+    :param summary: from :func:`summarize`
+    :param rows: (row name shown, label in the summary)
+    :param tasks: the tasks
+    :return: a Markdown table, or "" when no trial was evaluated at 0 samples
+    """
+    best = summary[summary["best"]] if len(summary) else summary
+    lines = ["| Task | Method | untrained | final | gain | seeds | rises by more than the sds |",
+             "|---|---|---:|---:|---:|---:|---|"]
+    for task in tasks:
+        for shown, label in rows:
+            match = best[(best["task"] == task) & (best["label"] == label)]
+            if not len(match) or not np.isfinite(match.iloc[0].get(f"{UNTRAINED}_mean", np.nan)):
+                continue
+            row = match.iloc[0]
+            gain = row["final_return_mean"] - row[f"{UNTRAINED}_mean"]
+            rises = gain > max(row["final_return_sd"], row[f"{UNTRAINED}_sd"]) and row["n"] >= 3
+            lines.append(f"| {task} | {shown} | {fmt(row[f'{UNTRAINED}_mean'])} ± {fmt(row[f'{UNTRAINED}_sd'])} | "
+                         f"{fmt(row['final_return_mean'])} ± {fmt(row['final_return_sd'])} | {fmt(gain)} | "
+                         f"{int(row['n'])} | {'yes' if rises else 'no'} |")
+    if len(lines) == 2:
+        return ""
+    return ("## Against the untrained policy\n\nFinal average return against the same trials' evaluation at 0 "
+            "samples, best penalty; yes needs at least 3 seeds.\n\n" + "\n".join(lines))
 
 
 def dnc_vs_trpo(summary: pd.DataFrame, tasks: list[str]) -> str:
