@@ -375,11 +375,15 @@ def test_report_says_which_methods_rise_above_the_untrained_policy():
                  status="TERMINATED", final_return=final + seed, untrained_return=1.0 + seed, final_success_rate=0.0,
                  final_metric=0.0, error="")
             for method, label, final in (("dnc", "DnC", 5.0), ("trpo", "TRPO", 1.5)) for seed in (0, 1, 2)]
-    table = _parse_table(markdown(pd.DataFrame(rows), summarize(pd.DataFrame(rows))).split(
-        "## Against the untrained policy", 1)[1], "at least 3 seeds.").set_index("Method")
+
+    def text_of(rows: list[dict]) -> str:
+        return markdown(pd.DataFrame(rows), summarize(pd.DataFrame(rows)))
+
+    table = _parse_table(text_of(rows).split("## Against the untrained policy", 1)[1], "at least 3 seeds.").set_index("Method")
     assert table.loc["DnC", "rises by more than the sds"] == "yes"
     assert table.loc["TRPO", "rises by more than the sds"] == "no"
     assert table.loc["DnC", "untrained"] == "2.00 ± 1.00" and table.loc["DnC", "gain"] == "4.00"
+    assert "| Lobbing-v0 | DnC | TRPO | 3.50 | 1.00 | 1.00 | 3 | yes |" in text_of(rows)  # means 6 and 2.5
     two_seeds = [row for row in rows if row["seed"] < 2]  # the same gain with 2 seeds is not enough
-    text = markdown(pd.DataFrame(two_seeds), summarize(pd.DataFrame(two_seeds)))
+    text = text_of(two_seeds)
     assert "| Lobbing-v0 | DnC | 1.50 ± 0.71 | 5.50 ± 0.71 | 4.00 | 2 | no |" in text

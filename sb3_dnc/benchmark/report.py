@@ -14,6 +14,9 @@ import pandas as pd
 
 from sb3_dnc.benchmark.budgets import TASK_METRICS, resolve_task
 from sb3_dnc.benchmark.grid import DEFAULT_PARTITION, TABLE1_METHODS, experiment_dir
+from sb3_dnc.dnc import DnC
+from sb3_dnc.dnc.variants import get_variant
+from sb3_dnc.methods import METHODS
 
 METHOD_NAMES = {
     "trpo": "TRPO",
@@ -22,6 +25,12 @@ METHOD_NAMES = {
     "centralized_dnc": "Centralized DnC",
     "dnc": "DnC",
     "dnc_no_distillation": "DnC without distillation",
+    "ppo": "PPO",
+    "distral_ppo": "Distral-PPO",
+    "unconstrained_dnc_ppo": "Unconstrained-PPO",
+    "centralized_dnc_ppo": "Centralized DnC-PPO",
+    "dnc_ppo": "DnC-PPO",
+    "dnc_no_distillation_ppo": "DnC-PPO without distillation",
 }
 PARTITION_NAMES = {"kmeans2": "2 Contexts", "kmeans4": "4 Contexts", "grid4": "4 Contexts (Manual)", "kmeans8": "8 Contexts"}
 CONFIG_COLUMNS = ["budget", "task", "method", "label", "penalty", "partition_name", "n_contexts", "evaluate", "seed"]
@@ -158,14 +167,18 @@ def table(summary: pd.DataFrame, rows: list[tuple[str, str]], tasks: list[str], 
 
 def _cell(row: pd.Series, column: str, n_max: int) -> str:
     if column == "penalty":
-        return f"{row['penalty']:g}" if METHOD_PENALTY.get(row["method"], True) else "–"
+        return f"{row['penalty']:g}" if uses_penalty(row["method"]) else "–"
     if not np.isfinite(row[f"{column}_mean"]):
         return "n/a"
     text = f"{fmt(row[f'{column}_mean'])} ± {fmt(row[f'{column}_sd'])}"
     return text if row["n"] >= n_max else f"{text} (n={int(row['n'])})"
 
 
-METHOD_PENALTY = {"trpo": False, "unconstrained_dnc": False}
+def uses_penalty(method: str) -> bool:
+    """Whether a method's penalty coefficient acts: a DnC variant with a penalty (not the baselines, not unconstrained)."""
+    algorithm = METHODS.get(method)
+    return isinstance(algorithm, type) and issubclass(algorithm, DnC) and (
+        get_variant(algorithm.default_variant).penalty is not None)
 
 
 def main_rows(summary: pd.DataFrame) -> list[tuple[str, str]]:
@@ -220,7 +233,7 @@ def markdown(trials: pd.DataFrame, summary: pd.DataFrame, title: str | None = No
         prow = partition_rows(summary)
         parts.append(f"## Partitions (Appendix C)\n\nFinal average return\n\n{table(summary, prow, tasks, header='DnC')}"
                      f"\n\nBest penalty\n\n{table(summary, prow, tasks, 'penalty', header='DnC')}")
-    for comparison in (against_untrained(summary, rows, tasks), dnc_vs_trpo(summary, tasks)):
+    for comparison in (against_untrained(summary, rows, tasks), dnc_vs_baseline(summary, tasks)):
         if comparison:
             parts.append(comparison)
     oracle = oracle_tables(summary, tasks)
@@ -265,29 +278,34 @@ def against_untrained(summary: pd.DataFrame, rows: list[tuple[str, str]], tasks:
             "samples, best penalty; yes needs at least 3 seeds.\n\n" + "\n".join(lines))
 
 
-def dnc_vs_trpo(summary: pd.DataFrame, tasks: list[str]) -> str:
+def dnc_vs_baseline(summary: pd.DataFrame, tasks: list[str]) -> str:
     """
-    Per task, whether DnC's central policy beats TRPO at equal samples by more than both standard deviations.
+    Per task, whether DnC's central policy beats its learner's baseline (DnC against TRPO, DnC-PPO against PPO)
+    at equal samples by more than both standard deviations.
 
     :param summary: from :func:`summarize`
     :param tasks: the tasks
-    :return: a Markdown table, or "" when DnC or TRPO was not run
+    :return: a Markdown table, or "" when no such pair was run
     """
     best = summary[summary["best"]] if len(summary) else summary
-    lines = ["| Task | DnC − TRPO | sd DnC | sd TRPO | seeds | beats by more than the sds |", "|---|---:|---:|---:|---:|---|"]
+    lines = ["| Task | Method | Baseline | gap | sd method | sd baseline | seeds | beats by more than the sds |",
+             "|---|---|---|---:|---:|---:|---:|---|"]
     for task in tasks:
-        dnc, trpo = (best[(best["task"] == task) & (best["label"] == label)] for label in ("DnC", "TRPO"))
-        if not (len(dnc) and len(trpo)):
-            continue
-        dnc, trpo = dnc.iloc[0], trpo.iloc[0]
-        gap = dnc["final_return_mean"] - trpo["final_return_mean"]
-        beats = gap > max(dnc["final_return_sd"], trpo["final_return_sd"]) and min(dnc["n"], trpo["n"]) >= 3
-        lines.append(f"| {task} | {fmt(gap)} | {fmt(dnc['final_return_sd'])} | {fmt(trpo['final_return_sd'])} | "
-                     f"{int(min(dnc['n'], trpo['n']))} | {'yes' if beats else 'no'} |")
+        for method, baseline in (("dnc", "trpo"), ("dnc_ppo", "ppo")):
+            ours, theirs = (best[(best["task"] == task) & (best["label"] == METHOD_NAMES[name])]
+                            for name in (method, baseline))
+            if not (len(ours) and len(theirs)):
+                continue
+            ours, theirs = ours.iloc[0], theirs.iloc[0]
+            gap = ours["final_return_mean"] - theirs["final_return_mean"]
+            n = int(min(ours["n"], theirs["n"]))
+            beats = gap > max(ours["final_return_sd"], theirs["final_return_sd"]) and n >= 3
+            lines.append(f"| {task} | {ours['label']} | {theirs['label']} | {fmt(gap)} | {fmt(ours['final_return_sd'])} | "
+                         f"{fmt(theirs['final_return_sd'])} | {n} | {'yes' if beats else 'no'} |")
     if len(lines) == 2:
         return ""
-    return "## DnC against TRPO at equal samples\n\nFinal average return, best penalty; yes needs at least 3 seeds.\n\n" + (
-        "\n".join(lines))
+    return ("## DnC against its baseline at equal samples\n\nFinal average return, best penalty; yes needs at least 3 "
+            "seeds.\n\n" + "\n".join(lines))
 
 
 def plot_task(curves: pd.DataFrame, summary: pd.DataFrame, task: str, path: str) -> str:
