@@ -146,8 +146,8 @@ def timed_dnc_run(args, seed: int, batched: bool) -> dict[str, Any]:
     model._rollout_policy = timed_policy
     for learner in model.learners:
         learner.train = partial(watches["TRPO updates"].add, learner.train)
-    if hasattr(model, "_fit_critics"):
-        model._fit_critics = partial(watches["critics together"].add, model._fit_critics)
+    if hasattr(model, "_finish_critic_fit"):  # the wall the critics add after the policy updates
+        model._finish_critic_fit = partial(watches["critics together"].add, model._finish_critic_fit)
     model.distiller.distill = partial(watches["distillation"].add, model.distiller.distill)
     rollouts = Seconds()
     model.collect_rollouts = partial(rollouts.add, model.collect_rollouts)

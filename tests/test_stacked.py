@@ -145,3 +145,53 @@ def test_critics_with_optimizers_at_different_steps_are_not_stacked():
     policies, buffers = _buffers_and_policies(n_contexts=2, size=8)
     _critic_epochs_one_by_one(policies[:1], buffers[:1], 1, 8)
     assert StackedCritics.build(policies) is None
+
+
+def _dnc_after_two_iterations(**kwargs):
+    from sb3_dnc import DnC
+
+    model = DnC("MlpPolicy", "Pendulum-v1", n_contexts=2, n_envs_per_context=1, n_steps=64, batch_size=16,
+                n_partition_samples=100, seed=3, policy_kwargs=dict(net_arch=[16]), **kwargs)
+    model.learn(2 * 128)
+    return model
+
+
+def test_critics_fitted_beside_the_policy_updates_give_the_same_weights(monkeypatch):
+    import threading
+
+    threads = []
+    fit = StackedCritics.fit
+
+    def recording_fit(self, *args, **kwargs):
+        threads.append(threading.current_thread() is threading.main_thread())
+        return fit(self, *args, **kwargs)
+
+    monkeypatch.setattr(StackedCritics, "fit", recording_fit)
+    concurrent = _dnc_after_two_iterations(concurrent_critics=True)
+    sequential = _dnc_after_two_iterations(concurrent_critics=False)
+    assert threads == [False, False, True, True]  # two iterations on another thread, then two on the main one
+    for ours, theirs in zip(concurrent.local_policies, sequential.local_policies):
+        for (name, param), (_, value) in zip(ours.named_parameters(), theirs.named_parameters()):
+            assert th.equal(param, value), name
+    for ours, theirs in zip(concurrent.policy.parameters(), sequential.policy.parameters()):
+        assert th.equal(ours, theirs)
+
+
+def test_stacked_critics_use_the_learning_rate_the_schedule_gives_the_update(monkeypatch):
+    from sb3_dnc import DnC
+
+    rates = []
+    build = StackedCritics.build.__func__
+
+    def recording_build(cls, policies, learning_rate=None):
+        critics = build(cls, policies, learning_rate)
+        rates.append(critics.optimizer.param_groups[0]["lr"])
+        return critics
+
+    monkeypatch.setattr(StackedCritics, "build", classmethod(recording_build))
+    model = DnC("MlpPolicy", "Pendulum-v1", n_contexts=2, n_envs_per_context=1, n_steps=64, batch_size=16,
+                n_partition_samples=100, seed=3, policy_kwargs=dict(net_arch=[16]),
+                learning_rate=lambda progress: 1e-2 * progress)
+    model.learn(3 * 128)
+    # updates after 128, 256 and 384 of 384 samples: progress remaining 2/3, 1/3 and 0 (SB3's definition)
+    np.testing.assert_allclose(rates, [1e-2 * 2 / 3, 1e-2 / 3, 0.0], atol=1e-12)

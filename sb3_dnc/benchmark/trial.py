@@ -170,7 +170,8 @@ def build_model(settings: TrialSettings, tensorboard_log: str | None) -> BaseAlg
         return METHODS[settings.method](
             "MlpPolicy", env, n_contexts=settings.n_contexts, penalty=settings.penalty, partition=settings.partition,
             distillation_period=schedule.distillation_period, distillation_schedule=DISTILLATION_SCHEDULE,
-            n_steps=total // settings.n_contexts, n_partition_samples=schedule.n_partition_samples, **common,
+            n_steps=total // settings.n_contexts, n_partition_samples=schedule.n_partition_samples,
+            concurrent_critics=False, **common,  # one core per trial
         )
     policy_kwargs = dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]))  # Appendix A, as DnC's default
     return METHODS[settings.method]("MlpPolicy", env, n_steps=total // REFERENCE_CONTEXTS,

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
 from typing import Any, ClassVar, TypeVar
 
 import gymnasium as gym
@@ -80,6 +83,9 @@ class DnC(OnPolicyAlgorithm):
     :param n_envs_per_context: slots per context when DnC makes the VecEnv
     :param max_context_resets: bound on rejection-sampling resets for one initial state in a context; past it
         a ``RuntimeError`` names the context
+    :param concurrent_critics: fit the critics of all contexts (one stacked network, TRPO learners) on a second
+        thread while the local policies update, which gives the same weights in less wall time where a second
+        core is free; None: when this process may run on more than one CPU
     :param learning_rate: learning rate of the local learners' Adam (TRPO: its critic), can be a schedule
     :param n_steps: steps per slot per iteration (a context's batch is ``n_steps * n_envs_per_context``)
     :param batch_size: minibatch size of the local learners (TRPO: of its critic updates)
@@ -139,6 +145,7 @@ class DnC(OnPolicyAlgorithm):
         n_partition_samples: int = 10_000,
         n_envs_per_context: int = 1,
         max_context_resets: int = 1000,
+        concurrent_critics: bool | None = None,
         learning_rate: float | Schedule = 1e-3,
         n_steps: int = 2048,
         batch_size: int = 128,
@@ -211,6 +218,7 @@ class DnC(OnPolicyAlgorithm):
         self.n_partition_samples = n_partition_samples
         self.n_envs_per_context = n_envs_per_context
         self.max_context_resets = max_context_resets
+        self.concurrent_critics = concurrent_critics
         self.batch_size = batch_size
         self.target_kl = target_kl
         self.cg_max_steps = cg_max_steps
@@ -413,38 +421,54 @@ class DnC(OnPolicyAlgorithm):
         rollouts = [next(learner.rollout_buffer.get(batch_size=None)) for learner in self.learners]
         states = [rollout.observations for rollout in rollouts]
         iteration = Iteration(self.local_policies, self.policy, states, self.partition.weights)
-        for i, (learner, rollout) in enumerate(zip(self.learners, rollouts)):
-            # built now: the penalty's targets include the local policies already updated in this iteration
-            penalty = variant.penalty_for(i, iteration, self.penalty)
-            learner.train(rollout, penalty=penalty, progress_remaining=self._current_progress_remaining)
-        self._fit_critics()
+        with ThreadPoolExecutor(max_workers=1) as pool:
+            critic_fit = self._start_critic_fit(pool)
+            for i, (learner, rollout) in enumerate(zip(self.learners, rollouts)):
+                # built now: the penalty's targets include the local policies already updated in this iteration
+                penalty = variant.penalty_for(i, iteration, self.penalty)
+                learner.train(rollout, penalty=penalty, progress_remaining=self._current_progress_remaining)
+            self._finish_critic_fit(critic_fit)
         self._n_updates += 1
         self._record_divergences(states)
         if variant.distils:
             self._train_central(variant, rollouts)
 
     def _defer_critics(self) -> None:
-        """Let learners with a separate critic regression (TRPO's) leave it to :meth:`_fit_critics`."""
+        """Let learners with a separate critic regression (TRPO's) leave it to DnC (:meth:`_start_critic_fit`)."""
         if all(hasattr(learner, "fit_critic_in_train") for learner in self.learners) and stackable(self.local_policies):
             for learner in self.learners:
                 learner.fit_critic_in_train = False
 
-    def _fit_critics(self) -> None:
+    def _start_critic_fit(self, pool: ThreadPoolExecutor) -> CriticFit | None:
         """
-        The critic epochs of the learners that left them to DnC, after all policy updates (a critic plays no part
-        in the penalties): every context's at once, in one stacked network, where the critics' Adam states allow.
+        Prepare the critic epochs of the learners that left them to DnC (a critic plays no part in the
+        penalties, so they can run beside the policy updates): every context's at once in one stacked network
+        where the critics' Adam states allow, started on ``pool`` if critics are fitted concurrently.
         """
         deferred = [learner for learner in self.learners if not getattr(learner, "fit_critic_in_train", True)]
         if not deferred:
+            return None
+        # the learning rate the learners' own schedules set for this update
+        learning_rate = deferred[0].lr_schedule(self._current_progress_remaining)
+        critics = StackedCritics.build([learner.policy for learner in deferred], learning_rate=learning_rate)
+        fit = CriticFit(deferred, critics)
+        if critics is not None and self._fits_critics_concurrently():
+            fit.future = pool.submit(fit.run)
+        return fit
+
+    def _finish_critic_fit(self, fit: CriticFit | None) -> None:
+        """Wait for (or run) the critic epochs after the policy updates, and log each context's value loss."""
+        if fit is None:
             return
-        critics = StackedCritics.build([learner.policy for learner in deferred])
-        if critics is None:  # Adam states at different step counts (a model saved so): each fits its own
-            losses = [learner.fit_critic() for learner in deferred]
-        else:
-            buffers = [learner.rollout_buffer for learner in deferred]
-            losses = critics.fit(buffers, n_epochs=deferred[0].n_critic_updates, batch_size=deferred[0].batch_size)
-        for learner, loss in zip(deferred, losses):
+        losses = fit.future.result() if fit.future is not None else fit.run()
+        for learner, loss in zip(fit.learners, losses):
             learner.logger.record("train/value_loss", loss)
+
+    def _fits_critics_concurrently(self) -> bool:
+        if self.concurrent_critics is not None:
+            return self.concurrent_critics
+        usable = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else range(os.cpu_count() or 1)
+        return len(usable) > 1
 
     def _train_central(self, variant: Variant, rollouts: list[RolloutBufferSamples]) -> None:
         for i, rollout in enumerate(rollouts):
@@ -582,3 +606,27 @@ def _make_context_env(env: GymEnv | str, n_envs: int, seed: int | None) -> GymEn
     if isinstance(env, gym.Env) and env.spec is not None:
         return make_any_vec_env(env.spec, n_envs=n_envs, seed=seed)
     return env
+
+
+@dataclass
+class CriticFit:
+    """
+    One iteration's critic epochs of the learners that left them to DnC.
+
+    :param learners: those learners
+    :param critics: their critics stacked, or None (Adam states at different step counts: each fits its own,
+        after the policy updates, since its optimizer also holds the actor's parameters)
+    :param future: the fit running on another thread, if it was started concurrently
+    """
+
+    learners: list[LocalLearner]
+    critics: StackedCritics | None
+    future: Future | None = None
+
+    def run(self) -> list[float]:
+        """Fit the critics; each learner's mean minibatch value loss."""
+        if self.critics is None:
+            return [learner.fit_critic() for learner in self.learners]
+        buffers = [learner.rollout_buffer for learner in self.learners]
+        first = self.learners[0]
+        return self.critics.fit(buffers, n_epochs=first.n_critic_updates, batch_size=first.batch_size)

@@ -72,9 +72,10 @@ class StackedPolicies:
     parameters, layers other than Linear and parameter-free modules, other distributions).
 
     :param policies: the local policies, one per context
+    :param learning_rate: Adam's learning rate (None: the policies' optimizers' own)
     """
 
-    def __init__(self, policies: Sequence[ActorCriticPolicy]) -> None:
+    def __init__(self, policies: Sequence[ActorCriticPolicy], learning_rate: float | None = None) -> None:
         self.template = policies[0]
         self.n_contexts = len(policies)
         self.actor = [StackedLayer(layers) for layers in zip(*(p.mlp_extractor.policy_net for p in policies))]
@@ -138,23 +139,29 @@ class StackedCritics:
     :meth:`fit`. Use :meth:`build`, which returns None where that is not possible.
 
     :param policies: the local policies, one per context
+    :param learning_rate: Adam's learning rate (None: the policies' optimizers' own)
     """
 
-    def __init__(self, policies: Sequence[ActorCriticPolicy]) -> None:
+    def __init__(self, policies: Sequence[ActorCriticPolicy], learning_rate: float | None = None) -> None:
         self.policies = list(policies)
         self.template = policies[0]
         networks = [[*p.mlp_extractor.value_net, p.value_net] for p in policies]
         self.layers = [StackedLayer(layer, trainable=True) for layer in zip(*networks)]
         self.linears = [layer for layer in self.layers if layer.module is None]
-        group = policies[0].optimizer.param_groups[0]
-        self.optimizer = th.optim.Adam(self._parameters(), **{k: v for k, v in group.items() if k != "params"})
+        settings = {k: v for k, v in policies[0].optimizer.param_groups[0].items() if k != "params"}
+        if learning_rate is not None:
+            settings["lr"] = learning_rate
+        self.optimizer = th.optim.Adam(self._parameters(), **settings)
         self._load_optimizer_state()
 
     @classmethod
-    def build(cls, policies: Sequence[ActorCriticPolicy]) -> StackedCritics | None:
+    def build(cls, policies: Sequence[ActorCriticPolicy], learning_rate: float | None = None) -> StackedCritics | None:
         """
         The stacked critics, or None: for policies that are not plain MLP actor-critics, optimizers other than
         Adam (or with differing settings, or AMSGrad), or Adam states at different step counts.
+
+        :param policies: the local policies, one per context
+        :param learning_rate: Adam's learning rate (None: the policies' optimizers' own)
         """
         if not stackable(policies):
             return None
@@ -166,7 +173,7 @@ class StackedCritics:
             return None
         steps = {float(o.state[p]["step"]) if p in o.state else 0.0 for o, pol in zip(optimizers, policies)
                  for p in _critic_parameters(pol)}
-        return cls(policies) if len(steps) == 1 else None
+        return cls(policies, learning_rate) if len(steps) == 1 else None
 
     def _parameters(self) -> Iterator[th.Tensor]:
         for layer in self.linears:
