@@ -185,7 +185,7 @@ def main_rows(summary: pd.DataFrame) -> list[tuple[str, str]]:
     """Table 1's rows: the methods at the default partition, central policy, in the paper's order."""
     order = [m for m in TABLE1_METHODS] + [m for m in METHOD_NAMES if m not in TABLE1_METHODS]
     present = set(summary["label"]) if len(summary) else set()
-    labels = [row_label(m, "none" if m == "trpo" else DEFAULT_PARTITION, "central") for m in order]
+    labels = [row_label(m, DEFAULT_PARTITION, "central") for m in order]  # baselines ("none") get the same label
     return [(label, label) for label in labels if label in present]
 
 

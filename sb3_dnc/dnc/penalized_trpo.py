@@ -6,13 +6,11 @@ import copy
 import warnings
 from dataclasses import dataclass
 from functools import partial
-from typing import Any
 
 import torch as th
 from gymnasium import spaces
 from sb3_contrib import TRPO
 from sb3_contrib.common.utils import conjugate_gradient_solver
-from stable_baselines3.common.buffers import DictRolloutBuffer, RolloutBuffer
 from stable_baselines3.common.distributions import Distribution
 from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.type_aliases import PyTorchObs, RolloutBufferSamples
@@ -24,9 +22,6 @@ from torch.nn.utils import parameters_to_vector, vector_to_parameters
 from sb3_dnc.dnc.local_learner import LocalLearner, PenaltyCallback
 from sb3_dnc.dnc.observations import index_observations
 from sb3_dnc.dnc.penalty import mean_kl
-
-SUPPORTED_ACTION_SPACES = (spaces.Box, spaces.Discrete)
-SUPPORTED_BUFFERS = (None, RolloutBuffer, DictRolloutBuffer)
 
 
 def averaged_action_dims(action_space: spaces.Space) -> int:
@@ -86,23 +81,12 @@ class PenalizedTRPO(LocalLearner, TRPO):
 
     All constructor arguments are those of :class:`sb3_contrib.TRPO`. Not carried over: gSDE (``use_sde``),
     rollout buffer classes other than SB3's ``RolloutBuffer`` and ``DictRolloutBuffer``, and action spaces
-    other than ``Box`` and ``Discrete`` (``MultiDiscrete``, ``MultiBinary``); each raises a ``ValueError``.
+    other than ``Box`` and ``Discrete`` (``MultiDiscrete``, ``MultiBinary``); each raises a ``ValueError``
+    (:class:`~sb3_dnc.dnc.local_learner.LocalLearner` checks them for every learner).
     """
 
     #: run :meth:`fit_critic` in ``train`` (DnC turns it off where it fits the critics of all contexts itself)
     fit_critic_in_train: bool = True
-
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        _check_unsupported(kwargs)
-        super().__init__(*args, **kwargs)
-
-    def _setup_model(self) -> None:
-        if not isinstance(self.action_space, SUPPORTED_ACTION_SPACES):
-            raise ValueError(
-                f"PenalizedTRPO supports Box and Discrete action spaces, got {self.action_space} "
-                "(sb3-contrib's TRPO also takes MultiDiscrete and MultiBinary; the penalized learner does not)"
-            )
-        super()._setup_model()
 
     def objective(self, batch: ActorBatch, penalty: PenaltyCallback | None = None) -> Objective:
         """
@@ -236,13 +220,3 @@ class PenalizedTRPO(LocalLearner, TRPO):
         if hasattr(self.policy, "log_std"):
             self.logger.record("train/std", th.exp(self.policy.log_std).mean().item())
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-
-
-def _check_unsupported(kwargs: dict[str, Any]) -> None:
-    """Refuse the sb3-contrib TRPO options the penalized learner does not carry over."""
-    if kwargs.get("use_sde", False):
-        raise ValueError("PenalizedTRPO does not support gSDE (use_sde=True): its penalties and DnC's batched "
-                         "rollouts assume state-independent Gaussian noise; expected use_sde=False")
-    if kwargs.get("rollout_buffer_class") not in SUPPORTED_BUFFERS:
-        raise ValueError(f"PenalizedTRPO supports SB3's RolloutBuffer and DictRolloutBuffer (chosen by default), "
-                         f"got rollout_buffer_class={kwargs['rollout_buffer_class']!r}")

@@ -72,10 +72,9 @@ class StackedPolicies:
     parameters, layers other than Linear and parameter-free modules, other distributions).
 
     :param policies: the local policies, one per context
-    :param learning_rate: Adam's learning rate (None: the policies' optimizers' own)
     """
 
-    def __init__(self, policies: Sequence[ActorCriticPolicy], learning_rate: float | None = None) -> None:
+    def __init__(self, policies: Sequence[ActorCriticPolicy]) -> None:
         self.template = policies[0]
         self.n_contexts = len(policies)
         self.actor = [StackedLayer(layers) for layers in zip(*(p.mlp_extractor.policy_net for p in policies))]
