@@ -14,7 +14,7 @@ from sb3_dnc.dnc.penalized_ppo import PenalizedPPO
 from sb3_dnc.dnc.penalized_trpo import PenalizedTRPO
 from tests.point_env import PointGoalEnv
 from tests.test_dnc import FAST, actors_equal, goal_quadrant, point_env
-from tests.test_learning import mean_pairwise_kl
+from tests.test_learning import central_returns_before_and_after, mean_pairwise_kl
 
 PPO_FAST = dict(FAST, n_critic_updates=None, local_algorithm="ppo", batch_size=32, local_kwargs=dict(n_epochs=2))
 SMALL = dict(n_steps=200, n_partition_samples=1000, local_algorithm="ppo", batch_size=50, learning_rate=1e-3,
@@ -116,11 +116,7 @@ def test_ppo_penalty_pulls_the_local_policies_together():
 
 
 def test_central_policy_return_improves_with_ppo_learners():
-    model = DnC("MlpPolicy", make_vec_env(PointGoalEnv, n_envs=4, seed=0), distillation_period=4, **SMALL)
-    eval_env = make_vec_env(PointGoalEnv, n_envs=1, seed=123)  # the full goal distribution, no contexts
-    before, _ = evaluate_policy(model, eval_env, n_eval_episodes=30, deterministic=True)
-    model.learn(4 * 200 * 8)
-    after, _ = evaluate_policy(model, eval_env, n_eval_episodes=30, deterministic=True)
+    before, after = central_returns_before_and_after(SMALL, iterations=8)
     # standing still scores -20 (distance 1 for 20 steps); reaching the goal at full speed scores about -5.5
     assert before < -18
     assert after > -14

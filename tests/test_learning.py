@@ -12,12 +12,18 @@ SMALL = dict(n_steps=200, n_partition_samples=1000, target_kl=0.05, n_critic_upd
              policy_kwargs=dict(net_arch=[64, 64]), seed=0)
 
 
-def test_central_policy_return_improves():
-    model = DnC("MlpPolicy", make_vec_env(PointGoalEnv, n_envs=4, seed=0), distillation_period=4, **SMALL)
+def central_returns_before_and_after(settings: dict, iterations: int) -> tuple[float, float]:
+    """The central policy's mean return on the full goal distribution before and after ``iterations`` of DnC."""
+    model = DnC("MlpPolicy", make_vec_env(PointGoalEnv, n_envs=4, seed=0), distillation_period=4, **settings)
     eval_env = make_vec_env(PointGoalEnv, n_envs=1, seed=123)  # the full goal distribution, no contexts
     before, _ = evaluate_policy(model, eval_env, n_eval_episodes=30, deterministic=True)
-    model.learn(4 * 200 * 12)
+    model.learn(4 * 200 * iterations)
     after, _ = evaluate_policy(model, eval_env, n_eval_episodes=30, deterministic=True)
+    return before, after
+
+
+def test_central_policy_return_improves():
+    before, after = central_returns_before_and_after(SMALL, iterations=12)
     # standing still scores -20 (distance 1 for 20 steps); reaching the goal at full speed scores about -5.5
     assert before < -18
     assert after > -12
