@@ -387,3 +387,24 @@ def test_report_says_which_methods_rise_above_the_untrained_policy():
     two_seeds = [row for row in rows if row["seed"] < 2]  # the same gain with 2 seeds is not enough
     text = text_of(two_seeds)
     assert "| Lobbing-v0 | DnC | 1.50 ± 0.71 | 5.50 ± 0.71 | 4.00 | 2 | no |" in text
+
+
+def test_a_resumed_trial_counts_its_time_on_from_the_checkpoint(tmp_path):
+    import time
+
+    from sb3_dnc.benchmark.trial import TrialClock
+
+    assert TrialClock.resume(None).reading()["wall_time_s"] < 5.0  # a new trial starts at 0
+    assert TrialClock.resume(str(tmp_path)).reading()["wall_time_s"] < 5.0  # a checkpoint without a clock too
+    TrialClock.save({"wall_time_s": 1000.0, "cpu_time_s": 400.0}, str(tmp_path))
+    clock = TrialClock.resume(str(tmp_path))
+    cpu_before = time.process_time()
+    first = clock.reading()
+    sum(i * i for i in range(300_000))  # spend some CPU time
+    time.sleep(0.05)
+    second = clock.reading()
+    # wall: the checkpoint's 1000 s plus this process's time since the resume, not since 0
+    assert 1000.0 <= first["wall_time_s"] < 1005.0 and second["wall_time_s"] - first["wall_time_s"] >= 0.05
+    # CPU: the checkpoint's 400 s plus this process's CPU time
+    assert first["cpu_time_s"] == pytest.approx(400.0 + cpu_before, abs=0.5)
+    assert second["cpu_time_s"] > first["cpu_time_s"]

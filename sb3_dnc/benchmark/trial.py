@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import json
 import os
 import tempfile
 import time
@@ -35,6 +36,7 @@ EVAL_SEED_OFFSET = 10_000  # evaluation episodes are seeded apart from the train
 MARKER_FILE = "invocations.txt"  # one line per start of the trainable in a trial dir (for resume checks)
 CHECKPOINT_MODEL = "model.zip"
 CHECKPOINT_VECNORMALIZE = "vecnormalize.pkl"
+CHECKPOINT_CLOCK = "clock.json"
 # the central policy as the authors trained it: also one distillation epoch every iteration (never R iterations stale)
 DISTILLATION_SCHEDULE = "authors"
 # PPO-based methods (the baseline and DnC's PPO learners): SB3's PPO defaults, rl-zoo3's entry for the MuJoCo tasks
@@ -178,6 +180,41 @@ def build_model(settings: TrialSettings, tensorboard_log: str | None) -> BaseAlg
                                     policy_kwargs=policy_kwargs, **common)
 
 
+class TrialClock:
+    """
+    Wall-clock and CPU seconds a trial has run, counted on across the processes that continue it from its
+    checkpoints (the time a checkpoint's reading holds plus this process's own).
+
+    :param wall_offset: wall-clock seconds the trial had run before this process
+    :param cpu_offset: CPU seconds the trial had used before this process
+    """
+
+    def __init__(self, wall_offset: float = 0.0, cpu_offset: float = 0.0) -> None:
+        self.wall_offset, self.cpu_offset = wall_offset, cpu_offset
+        self._started = time.time()
+
+    def reading(self) -> dict[str, float]:
+        """``wall_time_s`` and ``cpu_time_s`` of the trial so far (CPU time of this process since it started)."""
+        return {"wall_time_s": self.wall_offset + time.time() - self._started,
+                "cpu_time_s": self.cpu_offset + time.process_time()}
+
+    @staticmethod
+    def save(reading: dict[str, float], folder: str) -> None:
+        """Store a :meth:`reading` with a checkpoint."""
+        with open(os.path.join(folder, CHECKPOINT_CLOCK), "w") as handle:
+            json.dump(reading, handle)
+
+    @classmethod
+    def resume(cls, folder: str | None) -> TrialClock:
+        """The clock of a trial continued from the checkpoint in ``folder`` (from zero without one)."""
+        path = None if folder is None else os.path.join(folder, CHECKPOINT_CLOCK)
+        if path is None or not os.path.exists(path):
+            return cls()
+        with open(path) as handle:
+            reading = json.load(handle)
+        return cls(float(reading["wall_time_s"]), float(reading["cpu_time_s"]))
+
+
 def save_checkpoint(model: BaseAlgorithm, folder: str) -> None:
     """Save the model and its VecNormalize statistics (if any) into ``folder``."""
     model.save(os.path.join(folder, CHECKPOINT_MODEL))
@@ -277,12 +314,12 @@ def run_trial(config: dict[str, Any]) -> None:
     tensorboard_log = os.path.join(trial_dir, "tensorboard")
     checkpoint = tune.get_checkpoint()
     if checkpoint is None:
-        model = build_model(settings, tensorboard_log)
+        model, clock = build_model(settings, tensorboard_log), TrialClock()
     else:
         with checkpoint.as_directory() as folder:
-            model = load_checkpoint(settings, folder, tensorboard_log)
+            model, clock = load_checkpoint(settings, folder, tensorboard_log), TrialClock.resume(folder)
     eval_env = make_eval_env(settings)
-    report = _reporter(model, eval_env, settings, time.time())
+    report = _reporter(model, eval_env, settings, clock)
     if checkpoint is None:
         report(0)
     for iteration in evaluation_points(schedule):
@@ -306,16 +343,17 @@ def model_iterations(model: BaseAlgorithm, schedule: Budget) -> int:
     return model.num_timesteps // schedule.samples_per_iteration
 
 
-def _reporter(model: BaseAlgorithm, eval_env: VecEnv, settings: TrialSettings, started: float):
+def _reporter(model: BaseAlgorithm, eval_env: VecEnv, settings: TrialSettings, clock: TrialClock):
     from ray import tune
 
     def report(iteration: int) -> None:
         metrics = evaluate(model, eval_env, settings)
-        # CPU time of this process measures the cost per sample even on a machine shared with other jobs.
-        metrics.update(iteration=iteration, timesteps=int(model.num_timesteps), wall_time_s=time.time() - started,
-                       cpu_time_s=time.process_time())
+        # CPU time measures the cost per sample even on a machine shared with other jobs.
+        reading = clock.reading()
+        metrics.update(iteration=iteration, timesteps=int(model.num_timesteps), **reading)
         with tempfile.TemporaryDirectory() as folder:
             save_checkpoint(model, folder)
+            TrialClock.save(reading, folder)
             tune.report(metrics, checkpoint=tune.Checkpoint.from_directory(folder))
 
     return report
