@@ -394,7 +394,7 @@ def test_a_resumed_trial_counts_its_time_on_from_the_checkpoint(tmp_path):
 
     from sb3_dnc.benchmark.trial import TrialClock
 
-    assert TrialClock.resume(None).reading()["wall_time_s"] < 5.0  # a new trial starts at 0
+    assert TrialClock().reading()["wall_time_s"] < 5.0  # a new trial starts at 0
     assert TrialClock.resume(str(tmp_path)).reading()["wall_time_s"] < 5.0  # a checkpoint without a clock too
     TrialClock.save({"wall_time_s": 1000.0, "cpu_time_s": 400.0}, str(tmp_path))
     clock = TrialClock.resume(str(tmp_path))

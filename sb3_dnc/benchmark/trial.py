@@ -205,10 +205,10 @@ class TrialClock:
             json.dump(reading, handle)
 
     @classmethod
-    def resume(cls, folder: str | None) -> TrialClock:
-        """The clock of a trial continued from the checkpoint in ``folder`` (from zero without one)."""
-        path = None if folder is None else os.path.join(folder, CHECKPOINT_CLOCK)
-        if path is None or not os.path.exists(path):
+    def resume(cls, folder: str) -> TrialClock:
+        """The clock of a trial continued from the checkpoint in ``folder`` (from zero if it has no clock)."""
+        path = os.path.join(folder, CHECKPOINT_CLOCK)
+        if not os.path.exists(path):
             return cls()
         with open(path) as handle:
             reading = json.load(handle)
