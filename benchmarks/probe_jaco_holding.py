@@ -9,7 +9,8 @@ the authors' ``picker.xml``, ``lob.xml``, ``catch.xml``). For each task's model 
 the six arm joints uniformly within their ranges (fingers open, the object parked far away), keeps the
 *free-air* poses (no arm geom touching the ground), and calls a pose *holdable* when the static torques at
 zero velocity (gravity on the arm plus the weight of the task's object carried at the finger centre,
-``J^T m g`` through the three finger links) are within every motor's maximum, ``gear x 1``. It prints per
+``J^T m g`` through the three finger links) are within every motor's maximum, gear times the largest
+control. It prints per
 model, for poses with the finger centre 0.08-0.30 m high (where the holding reward counts a box):
 
 * how many of them are holdable,
@@ -17,8 +18,9 @@ model, for poses with the finger centre 0.08-0.30 m high (where the holding rewa
   a lower bound on the true reach), and how many free-air poses were sampled beyond it,
 * among poses that reach as far as the nearest box start (``BOX_START_RADIUS``: the box starts 0.51-0.76 m
   from the base axis, the square (0.6, 0.2) +- 0.1), how many were sampled and the smallest of their
-  largest motor torque ratios (above 1: no such pose can be held). The figures are in
-``docs/environments_jaco.rst``.
+  largest motor torque ratios (above 1: no such pose can be held).
+
+The figures are in ``docs/environments_jaco.rst``.
 """
 
 from __future__ import annotations
@@ -48,7 +50,7 @@ def probe_model(model: mujoco.MjModel, object_mass: float, poses: int, seed: int
     motors = [a for a in range(model.nu) if model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT]
     max_torque = np.zeros(model.nv)
     for a in motors:
-        max_torque[model.jnt_dofadr[model.actuator_trnid[a, 0]]] = model.actuator_gear[a, 0] * 1.0
+        max_torque[model.jnt_dofadr[model.actuator_trnid[a, 0]]] = model.actuator_gear[a, 0] * model.actuator_ctrlrange[a, 1]
     fingers = [model.body(name).id for name in FINGER_BODIES]
     floor = {g for g in range(model.ngeom) if model.geom_bodyid[g] == 0}
     object_qpos = model.joint(model.body("object").jntadr[0]).qposadr[0]
