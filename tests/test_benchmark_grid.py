@@ -408,3 +408,24 @@ def test_a_resumed_trial_counts_its_time_on_from_the_checkpoint(tmp_path):
     # CPU: the checkpoint's 400 s plus this process's CPU time
     assert first["cpu_time_s"] == pytest.approx(400.0 + cpu_before, abs=0.5)
     assert second["cpu_time_s"] > first["cpu_time_s"]
+
+
+def test_every_checkpoint_carries_the_clock_it_reported(grid):
+    from sb3_dnc.benchmark.trial import CHECKPOINT_CLOCK
+
+    finished = 0
+    for trial in sorted(os.listdir(os.path.join(grid["out"], "grid"))):
+        folder = os.path.join(grid["out"], "grid", trial)
+        checkpoints = sorted(name for name in os.listdir(folder) if name.startswith("checkpoint_")) \
+            if os.path.isdir(folder) else []
+        if not checkpoints:
+            continue  # the failing trials never report
+        progress = pd.read_csv(os.path.join(folder, "progress.csv"))
+        with open(os.path.join(folder, checkpoints[-1], CHECKPOINT_CLOCK)) as handle:
+            clock = json.load(handle)
+        # the last report's times are the ones its checkpoint continues from, and they only grow
+        assert clock["wall_time_s"] == pytest.approx(progress["wall_time_s"].iloc[-1])
+        assert clock["cpu_time_s"] == pytest.approx(progress["cpu_time_s"].iloc[-1])
+        assert progress["wall_time_s"].is_monotonic_increasing and progress["cpu_time_s"].is_monotonic_increasing
+        finished += 1
+    assert finished == 4  # trpo and dnc at penalty 0.1, seeds 0 and 1
