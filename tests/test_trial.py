@@ -8,7 +8,15 @@ import pytest
 import torch as th
 from sb3_contrib import TRPO
 
-from sb3_dnc.benchmark.trial import TrialSettings, build_model, evaluation_points, model_iterations
+from sb3_dnc.benchmark.trial import (
+    TrialClock,
+    TrialSettings,
+    build_model,
+    evaluation_points,
+    model_iterations,
+    save_checkpoint,
+    start_trial,
+)
 from sb3_dnc.dnc.distillation import actor_parameters
 from sb3_dnc.dnc.penalty import action_distribution, kl_per_state
 
@@ -60,3 +68,18 @@ def test_every_method_takes_the_papers_step(task, tmp_path):
     dnc = build_model(settings("dnc", task), None)
     assert dnc.target_kl == trial.schedule.target_kl  # the local learners bound the summed KL themselves
     assert dnc.distillation_schedule == "authors"
+
+
+def test_a_trial_continued_from_its_checkpoint_starts_from_its_model_and_clock(tmp_path):
+    trial = settings("trpo")
+    model = build_model(trial, None)
+    model.learn(trial.schedule.samples_per_iteration)
+    save_checkpoint(model, str(tmp_path))
+    TrialClock.save({"wall_time_s": 1000.0, "cpu_time_s": 400.0}, str(tmp_path))
+    continued, clock = start_trial(trial, str(tmp_path), None)
+    assert continued.num_timesteps == trial.schedule.samples_per_iteration
+    assert all(th.equal(a, b) for a, b in zip(model.policy.parameters(), continued.policy.parameters()))
+    reading = clock.reading()
+    assert 1000.0 <= reading["wall_time_s"] < 1100.0 and reading["cpu_time_s"] >= 400.0
+    new, new_clock = start_trial(trial, None, None)  # a new trial: no samples, its clock from 0
+    assert new.num_timesteps == 0 and new_clock.reading()["wall_time_s"] < 100.0

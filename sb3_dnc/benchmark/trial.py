@@ -240,6 +240,21 @@ def load_checkpoint(settings: TrialSettings, folder: str, tensorboard_log: str |
     return model
 
 
+def start_trial(settings: TrialSettings, folder: str | None,
+                tensorboard_log: str | None) -> tuple[BaseAlgorithm, TrialClock]:
+    """
+    The model and clock a trial's process starts from: new ones, or those of the checkpoint it continues.
+
+    :param settings: the trial
+    :param folder: the checkpoint's folder (None: a new trial)
+    :param tensorboard_log: TensorBoard folder of the run
+    :return: the model and the trial's clock
+    """
+    if folder is None:
+        return build_model(settings, tensorboard_log), TrialClock()
+    return load_checkpoint(settings, folder, tensorboard_log), TrialClock.resume(folder)
+
+
 def _maybe_normalize(env: VecEnv, normalize: bool) -> VecEnv:
     return VecNormalize(env, norm_obs=True, norm_reward=True) if normalize else env
 
@@ -314,10 +329,10 @@ def run_trial(config: dict[str, Any]) -> None:
     tensorboard_log = os.path.join(trial_dir, "tensorboard")
     checkpoint = tune.get_checkpoint()
     if checkpoint is None:
-        model, clock = build_model(settings, tensorboard_log), TrialClock()
+        model, clock = start_trial(settings, None, tensorboard_log)
     else:
         with checkpoint.as_directory() as folder:
-            model, clock = load_checkpoint(settings, folder, tensorboard_log), TrialClock.resume(folder)
+            model, clock = start_trial(settings, folder, tensorboard_log)
     eval_env = make_eval_env(settings)
     report = _reporter(model, eval_env, settings, clock)
     if checkpoint is None:
