@@ -442,13 +442,13 @@ def test_target_kl_bounds_the_full_kl_of_each_local_step():
 def test_authors_schedule_trains_the_central_policy_every_iteration_and_resets_every_r(monkeypatch):
     model = DnC("MlpPolicy", point_env(), distillation_schedule="authors", distillation_period=3, **FAST, seed=0)
     log_std_before_reset = []
-    full_distill = model.distill
+    full_distill = model._distill_fully
 
     def distill():  # the local log-stds as the local updates left them, just before the full distillation
         log_std_before_reset.append([local.log_std.detach().clone() for local in model.local_policies])
         return full_distill()
 
-    monkeypatch.setattr(model, "distill", distill)
+    monkeypatch.setattr(model, "_distill_fully", distill)
     iteration = 4 * FAST["n_steps"]
     for done in range(1, 7):
         central = [p.detach().clone() for p in actor_parameters(model.policy)]

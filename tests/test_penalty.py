@@ -6,7 +6,7 @@ import torch as th
 from gymnasium import spaces
 from sb3_contrib.trpo.policies import MlpPolicy
 
-from sb3_dnc.dnc.penalty import CentralKLPenalty, PairwiseKLPenalty, pairwise_kl_matrix
+from sb3_dnc.dnc.penalty import CentralKLPenalty, KLOnOthersPenalty, PairwiseKLPenalty, pairwise_kl_matrix
 
 OBS_DIM, ACT_DIM = 3, 2
 
@@ -148,3 +148,55 @@ def test_categorical_penalty_matches_closed_form():
     rho = np.array([0.4, 0.6])
     value = PairwiseKLPenalty(0, policies, states, rho, alpha=1.0)(policies[0]).item()
     assert value == pytest.approx(0.4 * 0.6 * (kl01 + kl10), rel=1e-5)
+
+
+def expected_on_others(i, params, states, alpha) -> float:
+    """alpha / (K-1) sum_{j != i} 1/2 (E_{D_j} KL(pi_j||pi_i) + E_{D_j} KL(pi_i||pi_j)), by hand."""
+
+    def mean(k, s):
+        weight, bias, _ = params[k]
+        return s @ weight.T + bias
+
+    others = [j for j in range(len(params)) if j != i]
+    total = 0.0
+    for j in others:
+        forward = gaussian_kl(mean(j, states[j]), params[j][2], mean(i, states[j]), params[i][2]).mean()
+        reverse = gaussian_kl(mean(i, states[j]), params[i][2], mean(j, states[j]), params[j][2]).mean()
+        total += 0.5 * (forward + reverse)
+    return alpha * total / len(others)
+
+
+def test_authors_penalty_form_matches_closed_form(setting):
+    params, states, _ = setting
+    policies = [linear_policy(*p) for p in params]
+    tensors = [th.as_tensor(s, dtype=th.float32) for s in states]
+    for i in range(3):
+        penalty = KLOnOthersPenalty(i, policies, tensors, alpha=0.7)
+        assert penalty(policies[i]).item() == pytest.approx(expected_on_others(i, params, states, 0.7), rel=1e-4)
+
+
+def test_eq5_at_alpha_is_the_authors_form_at_0375_alpha_for_four_equal_contexts():
+    # with every context on the same states and rho = 1/4: alpha rho^2 sum_j (KL_ij + KL_ji) = 2 * 3 / 16 * alpha
+    # times the mean symmetrised KL, the authors' form at 0.375 alpha
+    rng = np.random.default_rng(3)
+    params = [(rng.normal(size=(ACT_DIM, OBS_DIM)), rng.normal(size=ACT_DIM), rng.normal(scale=0.3, size=ACT_DIM))
+              for _ in range(4)]
+    shared = th.as_tensor(rng.normal(size=(6, OBS_DIM)), dtype=th.float32)
+    policies = [linear_policy(*p) for p in params]
+    for i in range(4):
+        paper = PairwiseKLPenalty(i, policies, [shared] * 4, np.full(4, 0.25), alpha=1.0)(policies[i]).item()
+        authors = KLOnOthersPenalty(i, policies, [shared] * 4, alpha=0.375)(policies[i]).item()
+        assert paper == pytest.approx(authors, rel=1e-5)
+
+
+def test_authors_penalty_subsample_is_the_penalty_on_the_kept_rows(setting):
+    params, states, _ = setting
+    policies = [linear_policy(*p) for p in params]
+    tensors = [th.as_tensor(s, dtype=th.float32) for s in states]
+    th.manual_seed(0)
+    sampled = KLOnOthersPenalty(0, policies, tensors, alpha=1.0).subsample(0.5)
+    # the kept rows of context j are a subset of D_j, so the sampled penalty is the full one on those rows
+    kept = [sampled.observations[:sampled.their_sizes[0]].numpy(), sampled.observations[sampled.their_sizes[0]:].numpy()]
+    assert [len(k) for k in kept] == [round(0.5 * 7), round(0.5 * 4)]
+    reduced = [states[0], kept[0], kept[1]]
+    assert sampled(policies[0]).item() == pytest.approx(expected_on_others(0, params, reduced, 1.0), rel=1e-4)

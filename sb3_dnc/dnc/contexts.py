@@ -8,7 +8,8 @@ sampling on reset), which is the context-restricted MDP M_omega of Section 4.1.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from typing import Any
 
 import gymnasium as gym
@@ -342,6 +343,19 @@ class ContextRestrictedVecEnv(VecEnv):
         self.partition = partition
         self.slot_contexts = np.asarray(slot_contexts, dtype=int)
         self.max_resets = max_resets
+        self.active = True
+
+    @contextmanager
+    def lifted(self) -> Iterator[None]:
+        """
+        Within the block every slot starts episodes on the full task distribution (no rejection sampling):
+        the central policy's own rollouts. The finiteness checks stay on.
+        """
+        self.active = False
+        try:
+            yield
+        finally:
+            self.active = True
 
     def reset(self) -> VecEnvObs:
         observations = self.venv.reset()
@@ -382,7 +396,7 @@ class ContextRestrictedVecEnv(VecEnv):
     def _restrict(self, observations: VecEnvObs, started: np.ndarray) -> VecEnvObs:
         """Redraw the initial observation of every slot in ``started`` until it lies in the slot's context."""
         slots = np.flatnonzero(started)
-        if slots.size == 0:
+        if slots.size == 0 or not self.active:
             return observations
         wrong = slots[self.partition(index_observations(observations, slots)) != self.slot_contexts[slots]]
         for slot in wrong:
@@ -470,6 +484,13 @@ def restrict_to_contexts(
         venv.venv = restrict_to_contexts(venv.venv, partition, slot_contexts, max_resets)
         return venv
     return ContextRestrictedVecEnv(venv, partition, slot_contexts, max_resets)
+
+
+def find_restriction(venv: VecEnv) -> ContextRestrictedVecEnv | None:
+    """The context restriction in a wrapper chain (None: the chain has none)."""
+    while isinstance(venv, VecEnvWrapper):
+        venv = venv.venv
+    return venv if isinstance(venv, ContextRestrictedVecEnv) else None
 
 
 def unrestricted(venv: VecEnv) -> VecEnv:

@@ -65,6 +65,18 @@ SCHEDULES: dict[str, DistillationSchedule] = {
 }
 
 
+#: the iteration (counted from 1) of the first full distillation and reset, by name: R (Algorithm 1), or the
+#: first iteration (the authors' ``itr % R == 0`` from itr = 0: the locals start from a distilled central policy)
+RESET_SCHEDULES: dict[str, int | None] = {"paper": None, "authors": 1}
+
+
+def first_reset(name: str) -> int | None:
+    """The first full-distillation iteration of a reset schedule (None: R), or a ValueError listing the names."""
+    if name not in RESET_SCHEDULES:
+        raise ValueError(f"Unknown reset_schedule {name!r}; expected one of {sorted(RESET_SCHEDULES)}")
+    return RESET_SCHEDULES[name]
+
+
 def get_schedule(name: str) -> DistillationSchedule:
     """A distillation schedule by name, or a ValueError listing the valid names."""
     if name not in SCHEDULES:

@@ -23,8 +23,15 @@ from stable_baselines3.common.vec_env import VecEnv
 from torch import nn
 
 from sb3_dnc.dnc.context_logger import ContextLogger
-from sb3_dnc.dnc.contexts import ContextPartition, FeatureSpec, PartitionSpec, build_partition, restrict_to_contexts
-from sb3_dnc.dnc.distillation import Distiller, get_schedule, reset_actor
+from sb3_dnc.dnc.contexts import (
+    ContextPartition,
+    FeatureSpec,
+    PartitionSpec,
+    build_partition,
+    find_restriction,
+    restrict_to_contexts,
+)
+from sb3_dnc.dnc.distillation import Distiller, first_reset, get_schedule, reset_actor
 from sb3_dnc.dnc.ensemble import LocalEnsemble
 from sb3_dnc.dnc.learners import LEARNER_ARGUMENTS, LocalAlgorithm, get_local_algorithm
 from sb3_dnc.dnc.local_learner import LocalLearner
@@ -74,6 +81,18 @@ class DnC(OnPolicyAlgorithm):
     :param distillation_schedule: "paper" (Algorithm 1: the central policy is trained every R iterations only,
         and the reset copies it whole) or "authors" (the authors' code: also one distillation epoch on the
         current iteration's states after every other iteration, and the reset keeps each local log-std)
+    :param reset_schedule: when the full distillations and resets fall: "paper" (after iterations R, 2R, ...,
+        Algorithm 1) or "authors" (after iterations 1, R + 1, 2R + 1, ...: the authors' ``itr % R == 0`` from
+        ``itr = 0``, so the local policies start from the central policy's first distillation)
+    :param penalty_form: the pairwise penalty's form: "paper" (Eq. 5) or "authors" (their code's ``kl_on_others``:
+        alpha times the mean over the other contexts of the symmetrised KL on their states; with 4 equal contexts
+        Eq. 5 at alpha is about this form at 0.375 alpha). Only the pairwise variants take "authors"
+    :param central_rl: also train the central policy by RL, as the authors' code does: after the local updates
+        and the distillation of every iteration, the central policy collects its own rollouts on the
+        unrestricted task (every slot, episodes started anew) and takes one step of the local learner's
+        algorithm on them, at the same step size. Those samples count in ``num_timesteps``
+    :param central_n_steps: steps per slot of the central policy's rollouts with ``central_rl`` (None:
+        ``n_steps // n_contexts``, one context's batch, as the authors' central sampler)
     :param partition: None for k-means on ``context_features``; "grid" for the manual 2 x 2 grid the env declares
         (``context_grid``); a :class:`ContextPartition`; or a callable from observations to context ids
     :param context_features: what k-means clusters on: "auto" (the env's declared ``context_features`` if it has
@@ -138,6 +157,10 @@ class DnC(OnPolicyAlgorithm):
         distillation_period: int = 100,
         variant: str | None = None,
         distillation_schedule: str = "paper",
+        reset_schedule: str = "paper",
+        penalty_form: str = "paper",
+        central_rl: bool = False,
+        central_n_steps: int | None = None,
         local_algorithm: str | type[LocalLearner] | None = None,
         local_kwargs: dict[str, Any] | None = None,
         partition: PartitionSpec = None,
@@ -177,6 +200,10 @@ class DnC(OnPolicyAlgorithm):
         local_algorithm = self.default_local_algorithm if local_algorithm is None else local_algorithm
         get_local_algorithm(local_algorithm)
         get_schedule(distillation_schedule)
+        first_reset(reset_schedule)
+        get_variant(variant).penalty_class(penalty_form)
+        if central_n_steps is not None and central_n_steps < 1:
+            raise ValueError(f"central_n_steps must be >= 1 step per slot (or None), got {central_n_steps!r}")
         _check_hyperparameters(n_contexts, penalty, distillation_period, n_envs_per_context, n_partition_samples)
         if env is None and not _is_policy(policy, self.policy_aliases):
             policy, env = None, policy  # DnC(env): the policy follows the observation space
@@ -211,6 +238,10 @@ class DnC(OnPolicyAlgorithm):
         self.distillation_period = distillation_period
         self.variant = variant
         self.distillation_schedule = distillation_schedule
+        self.reset_schedule = reset_schedule
+        self.penalty_form = penalty_form
+        self.central_rl = central_rl
+        self.central_n_steps = central_n_steps
         self.local_algorithm = local_algorithm
         self.local_kwargs = dict(local_kwargs or {})
         self.partition_spec = partition
@@ -266,9 +297,13 @@ class DnC(OnPolicyAlgorithm):
                 self._restrict(self.env)
         elif self.partition is None:
             raise ValueError("DnC needs an environment to partition its initial states (got env=None)")
-        self.policy = self.policy_class(
-            self.observation_space, self.action_space, self.lr_schedule, **self.policy_kwargs
-        ).to(self.device)
+        self.central_learner = self._make_central_learner() if self.central_rl else None
+        if self.central_learner is not None:
+            self.policy = self.central_learner.policy  # the central policy is the one its RL step trains
+        else:
+            self.policy = self.policy_class(
+                self.observation_space, self.action_space, self.lr_schedule, **self.policy_kwargs
+            ).to(self.device)
         self.policy.set_training_mode(False)
         self.learners = [self._make_learner() for _ in range(self.n_contexts)]
         self.local_policies = nn.ModuleList([learner.policy for learner in self.learners])
@@ -304,6 +339,17 @@ class DnC(OnPolicyAlgorithm):
         return learner_class.for_context(self.policy_class, self.observation_space, self.action_space,
                                          self.n_envs_per_context, **self._learner_kwargs())
 
+    def _make_central_learner(self) -> LocalLearner:
+        """The learner of the central policy's RL step (``central_rl``): every slot, one context's batch."""
+        learner_class = self.local_algorithm_settings.learner_class
+        kwargs = {**self._learner_kwargs(), "n_steps": self._central_steps()}
+        return learner_class.for_context(self.policy_class, self.observation_space, self.action_space,
+                                         self.n_contexts * self.n_envs_per_context, **kwargs)
+
+    def _central_steps(self) -> int:
+        """Steps per slot of the central policy's rollouts."""
+        return self.central_n_steps if self.central_n_steps is not None else max(1, self.n_steps // self.n_contexts)
+
     def _learner_kwargs(self) -> dict[str, Any]:
         """The learner's hyperparameters: DnC's shared ones, those of its own DnC takes, then ``local_kwargs``."""
         algorithm = self.local_algorithm_settings
@@ -335,6 +381,10 @@ class DnC(OnPolicyAlgorithm):
             learner.set_logger(ContextLogger(self.logger, f"context_{i}"))
             if reset_num_timesteps:
                 learner.clear_episodes()
+        if self.central_learner is not None:
+            self.central_learner.set_logger(ContextLogger(self.logger, "central"))
+            if reset_num_timesteps:
+                self.central_learner.clear_episodes()
         return result
 
     # ---------------------------------------------------------------- rollouts
@@ -425,7 +475,7 @@ class DnC(OnPolicyAlgorithm):
             critic_fit = self._start_critic_fit(pool)
             for i, (learner, rollout) in enumerate(zip(self.learners, rollouts)):
                 # built now: the penalty's targets include the local policies already updated in this iteration
-                penalty = variant.penalty_for(i, iteration, self.penalty)
+                penalty = variant.penalty_for(i, iteration, self.penalty, self.penalty_form)
                 learner.train(rollout, penalty=penalty, progress_remaining=self._current_progress_remaining)
             self._finish_critic_fit(critic_fit)
         self._n_updates += 1
@@ -471,14 +521,24 @@ class DnC(OnPolicyAlgorithm):
         return len(usable) > 1
 
     def _train_central(self, variant: Variant, rollouts: list[RolloutBufferSamples]) -> None:
+        """
+        Distil (fully every R iterations, else as the schedule says), take the central policy's own RL step if
+        ``central_rl``, then reset the locals after a full distillation (the authors' order: the locals restart
+        from the central policy its RL step improved).
+        """
         for i, rollout in enumerate(rollouts):
             self.distiller.add(i, rollout.observations, rollout.actions)
         epochs_every_iteration = get_schedule(self.distillation_schedule).epochs_every_iteration
-        if variant.distils_at(self._n_updates, self.distillation_period):
-            self.distill()
+        full = variant.distils_at(self._n_updates, self.distillation_period, first_reset(self.reset_schedule))
+        if full:
+            self._distill_fully()
         elif epochs_every_iteration > 0:
             self._record_distillation(self.distiller.distill(list(self.local_policies), self.partition.weights,
                                                              n_epochs=epochs_every_iteration, n_recent=1))
+        if self.central_learner is not None:
+            self._central_rl_step()
+        if full:
+            self._reset_locals()
 
     def distill(self) -> dict[str, float]:
         """
@@ -487,15 +547,62 @@ class DnC(OnPolicyAlgorithm):
 
         :return: the distillation statistics (also logged)
         """
+        stats = self._distill_fully()
+        self._reset_locals()
+        return stats
+
+    def _distill_fully(self) -> dict[str, float]:
         stats = self.distiller.distill(list(self.local_policies), self.partition.weights)
         self.n_distillations += 1
+        self._record_distillation(stats)
+        self.logger.record("distillation/count", self.n_distillations)
+        return stats
+
+    def _reset_locals(self) -> None:
+        """Set the local actors to the central one, if the variant resets them."""
         if self.variant_settings.reset_locals:
             log_std = get_schedule(self.distillation_schedule).reset_log_std
             for local in self.local_policies:
                 reset_actor(local, self.policy, log_std=log_std)
-        self._record_distillation(stats)
-        self.logger.record("distillation/count", self.n_distillations)
-        return stats
+
+    def _central_rl_step(self) -> None:
+        """
+        The central policy's rollouts on the unrestricted task, then one update of its learner on them.
+
+        The episodes the local policies had under way are cut (their buffers were bootstrapped at the cut), and
+        every slot starts anew in its context afterwards, as rllab's samplers start new paths every iteration.
+        """
+        learner = self.central_learner
+        restriction = find_restriction(self.env)
+        if restriction is None:
+            raise RuntimeError("central_rl needs DnC's context-restricted env (it lifts the restriction for the "
+                               "central policy's rollouts); none is in the env's wrapper chain")
+        learner.policy.set_training_mode(False)
+        with restriction.lifted():
+            self._collect_central_rollouts(learner)
+        learner.train(penalty=None, progress_remaining=self._current_progress_remaining)
+        self._last_obs = self.env.reset()
+        self._last_episode_starts = np.ones((self.env.num_envs,), dtype=bool)
+
+    def _collect_central_rollouts(self, learner: LocalLearner) -> None:
+        """Fill the central learner's buffer from fresh episodes on every slot (counted in ``num_timesteps``)."""
+        buffer = learner.rollout_buffer
+        buffer.reset()
+        observations = self.env.reset()
+        starts = np.ones((self.env.num_envs,), dtype=bool)
+        for _ in range(buffer.buffer_size):
+            with th.no_grad():
+                actions, values, log_probs = self.policy(obs_as_tensor(observations, self.device))
+            actions = actions.cpu().numpy()
+            new_observations, rewards, dones, infos = self.env.step(self._env_actions(actions))
+            self.num_timesteps += self.env.num_envs
+            learner.record_episodes(infos, dones)
+            buffer.add(observations, actions, self._bootstrap_truncated(learner, rewards, dones, infos), starts,
+                       values, log_probs)
+            observations, starts = new_observations, dones
+        with th.no_grad():
+            last_values = self.policy.predict_values(obs_as_tensor(observations, self.device))
+        buffer.compute_returns_and_advantage(last_values=last_values, dones=starts)
 
     def _record_distillation(self, stats: dict[str, float]) -> None:
         kl_to_central = [stats[f"kl_to_central_{i}"] for i in range(self.n_contexts)]
@@ -521,6 +628,11 @@ class DnC(OnPolicyAlgorithm):
             if learner.ep_success_buffer:
                 self.logger.record(f"context_{i}/success_rate", safe_mean(learner.ep_success_buffer))
             self.logger.record(f"context_{i}/rho", float(self.partition.weights[i]))
+        central = self.central_learner
+        if central is not None and central.ep_info_buffer:
+            # the central policy's stochastic return on the full task (what the authors' diagnostics log)
+            self.logger.record("central/ep_rew_mean", safe_mean([info["r"] for info in central.ep_info_buffer]))
+            self.logger.record("central/ep_len_mean", safe_mean([info["l"] for info in central.ep_info_buffer]))
         super().dump_logs(iteration)
 
     def learn(
@@ -570,11 +682,13 @@ class DnC(OnPolicyAlgorithm):
     # ---------------------------------------------------------- save and load
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "learners", "local_policies", "distiller"]
+        return [*super()._excluded_save_params(), "learners", "local_policies", "distiller", "central_learner"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         local_optimizers = [f"local_policies.{i}.optimizer" for i in range(self.n_contexts)]
-        return ["policy", "local_policies", "distiller.optimizer", *local_optimizers], []
+        # the central policy's own optimizer only trains its critic, in its RL step
+        central_optimizer = ["policy.optimizer"] if self.central_rl else []
+        return ["policy", "local_policies", "distiller.optimizer", *local_optimizers, *central_optimizer], []
 
 
 def _check_hyperparameters(

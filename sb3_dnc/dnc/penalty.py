@@ -182,6 +182,59 @@ class PairwiseKLPenalty:
         return sampled
 
 
+class KLOnOthersPenalty:
+    """
+    The authors' form of the pairwise penalty of local policy pi_i (their ``kl_on_others``, dnc/algos/npo.py)::
+
+        alpha / (K - 1) * sum_{j != i} 1/2 * ( E_{s ~ D_j} KL(pi_j || pi_i) + E_{s ~ D_j} KL(pi_i || pi_j) )
+
+    Only the other contexts' states enter, each pair's KL symmetrised and averaged. With K contexts of equal
+    weight rho = 1/K, Eq. 5 (:class:`PairwiseKLPenalty`) at a coefficient alpha' equals this one at
+    ``alpha = 2 (K - 1) alpha' / K^2`` where the KLs are the same on every context's states (K = 4: 0.375 alpha').
+
+    :param context: index i of the penalized local policy
+    :param policies: all local policies (pi_j for j != i are fixed targets)
+    :param observations: per context j, the states D_j of its latest batch
+    :param alpha: penalty coefficient
+    """
+
+    def __init__(
+        self, context: int, policies: Sequence[ActorCriticPolicy], observations: Sequence[PyTorchObs], alpha: float
+    ) -> None:
+        others = [j for j in range(len(policies)) if j != context]
+        self.their_sizes = [n_observations(observations[j]) for j in others]
+        self.observations = concat_observations([observations[j] for j in others])
+        self.scale = alpha / len(others)
+        with th.no_grad():
+            self.targets = concat_distributions([action_distribution(policies[j], observations[j]) for j in others])
+
+    @classmethod
+    def for_context(cls, context: int, iteration: Iteration, alpha: float) -> KLOnOthersPenalty | None:
+        """The penalty of local policy ``context`` in an iteration; None for a single context (no others)."""
+        if len(iteration.local_policies) < 2:
+            return None
+        return cls(context, iteration.local_policies, iteration.observations, alpha)
+
+    def __call__(self, policy: ActorCriticPolicy) -> th.Tensor:
+        distribution = policy.get_distribution(self.observations).distribution
+        symmetric = 0.5 * (kl_per_state(self.targets, distribution) + kl_per_state(distribution, self.targets))
+        return self.scale * means_by_part(symmetric, self.their_sizes).sum()
+
+    def subsample(self, fraction: float) -> KLOnOthersPenalty:
+        """
+        The same penalty on a uniform random ``fraction`` of every D_j: an unbiased estimate of it.
+
+        :param fraction: the share of each context's states to keep, in (0, 1]
+        :return: a penalty of its own (this one is unchanged)
+        """
+        rows = sample_rows(self.their_sizes, fraction)
+        sampled = copy.copy(self)
+        sampled.observations = index_observations(self.observations, th.cat(rows))
+        sampled.their_sizes = [len(part) for part in rows]
+        sampled.targets = distribution_rows(self.targets, th.cat(rows))
+        return sampled
+
+
 class CentralKLPenalty:
     """
     The centralized DnC / Distral penalty of local policy pi_i: KL to the central policy on its own states::

@@ -6,7 +6,13 @@ from dataclasses import dataclass
 from typing import Literal
 
 from sb3_dnc.dnc.local_learner import PenaltyCallback
-from sb3_dnc.dnc.penalty import CentralKLPenalty, Iteration, PairwiseKLPenalty
+from sb3_dnc.dnc.penalty import CentralKLPenalty, Iteration, KLOnOthersPenalty, PairwiseKLPenalty
+
+#: the forms of the pairwise penalty: Eq. 5 of the paper, or the authors' code's ``kl_on_others``
+PENALTY_FORMS: dict[str, type[PairwiseKLPenalty] | type[KLOnOthersPenalty]] = {
+    "paper": PairwiseKLPenalty,
+    "authors": KLOnOthersPenalty,
+}
 
 
 @dataclass(frozen=True)
@@ -26,32 +32,55 @@ class Variant:
     distillation: Literal["periodic", "every_iteration", "never"]
     reset_locals: bool
 
-    def penalty_for(self, context: int, iteration: Iteration, alpha: float) -> PenaltyCallback | None:
+    def penalty_for(
+        self, context: int, iteration: Iteration, alpha: float, form: str = "paper"
+    ) -> PenaltyCallback | None:
         """
         The penalty callback of local policy ``context`` in an iteration (None: none).
 
         :param context: the index of the local policy
         :param iteration: the policies, states and context weights of the iteration
         :param alpha: the penalty coefficient
+        :param form: the form of a pairwise penalty (a key of :data:`PENALTY_FORMS`)
         """
-        if self.penalty is None or alpha == 0:
+        penalty = self.penalty_class(form)
+        if penalty is None or alpha == 0:
             return None
-        return self.penalty.for_context(context, iteration, alpha)
+        return penalty.for_context(context, iteration, alpha)
+
+    def penalty_class(self, form: str) -> type[PairwiseKLPenalty | KLOnOthersPenalty | CentralKLPenalty] | None:
+        """
+        The penalty this variant uses in a penalty form, or a ValueError if the form does not apply to it.
+
+        :param form: "paper" (Eq. 5) or "authors" (their ``kl_on_others``; pairwise variants only)
+        """
+        if form not in PENALTY_FORMS:
+            raise ValueError(f"Unknown penalty_form {form!r}; expected one of {sorted(PENALTY_FORMS)}")
+        if self.penalty is not PairwiseKLPenalty:
+            if form != "paper":
+                raise ValueError(f"penalty_form={form!r} is a form of the pairwise penalty; the {self.method} variant "
+                                 f"has {'no penalty' if self.penalty is None else 'the central-KL penalty'}: "
+                                 "expected penalty_form='paper'")
+            return self.penalty
+        return PENALTY_FORMS[form]
 
     @property
     def distils(self) -> bool:
         """Whether the central policy is trained at all."""
         return self.distillation != "never"
 
-    def distils_at(self, iteration: int, period: int) -> bool:
+    def distils_at(self, iteration: int, period: int, first: int | None = None) -> bool:
         """
         Whether the full distillation (and the reset, if any) is due after an iteration.
 
         :param iteration: the number of iterations done, this one included (1, 2, ...)
         :param period: R, the distillation period
+        :param first: the iteration of the first periodic distillation (None: R, Algorithm 1; 1: the authors' code,
+            which distils and resets at its iterations 0, R, 2R, ... counted from 0)
         """
         if self.distillation == "periodic":
-            return iteration % period == 0
+            first = period if first is None else first
+            return iteration >= first and (iteration - first) % period == 0
         return self.distillation == "every_iteration"
 
 
