@@ -1,11 +1,14 @@
 """The stacked rollout forward and the stacked critic fit give each context exactly what its own policy gives."""
 
+import math
+
 import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
 from sb3_contrib.trpo.policies import MlpPolicy
 
+from sb3_dnc.dnc.policies import MlpPolicy as FlooredMlpPolicy
 from sb3_dnc.dnc.stacked import StackedCritics, StackedPolicies, forward_each
 
 
@@ -47,6 +50,27 @@ def test_stacked_gaussian_samples_follow_each_policy():
     first, second = actions[:4000], actions[4000:]
     assert abs(first.mean().item()) < 0.02 and abs(second.mean().item() - 3.0) < 0.02
     assert abs(first.std().item() - th.exp(th.tensor(-1.0)).item()) < 0.02
+
+
+def test_stacked_forward_uses_each_policy_s_std_floor():
+    # each policy has one dimension below its floor and one above; the stacked forward must use the floored std
+    th.manual_seed(2)
+    obs_space, action_space = spaces.Box(-5, 5, (6,)), spaces.Box(-1, 1, (2,))
+    floors = [0.1, 0.3, 0.05]
+    policies = [FlooredMlpPolicy(obs_space, action_space, lambda _: 1e-3, net_arch=[16, 8], min_std=floor)
+                for floor in floors]
+    with th.no_grad():
+        for k, policy in enumerate(policies):
+            policy.log_std.copy_(th.tensor([math.log(0.01), -0.5 + 0.3 * k]))
+    obs = th.randn(3 * 2000, 6)
+    with th.no_grad():
+        actions, _, log_probs = StackedPolicies.build(policies)(obs)
+        for k, (policy, floor) in enumerate(zip(policies, floors)):
+            rows = slice(2000 * k, 2000 * (k + 1))
+            distribution = policy.get_distribution(obs[rows])
+            th.testing.assert_close(log_probs[k], distribution.log_prob(actions[rows]))
+            noise = (actions[rows] - distribution.distribution.mean).std(0)
+            np.testing.assert_allclose(noise.numpy(), [floor, math.exp(-0.5 + 0.3 * k)], rtol=0.06)
 
 
 def test_policies_with_parametrized_extractors_are_not_stacked():

@@ -14,6 +14,8 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import PyTorchObs
 from torch import nn
 
+from sb3_dnc.dnc.policies import gaussian_log_std
+
 # (actions of all slots in slot order, values (n_contexts, n), log-probabilities (n_contexts, n))
 RolloutOutputs = tuple[th.Tensor, th.Tensor, th.Tensor]
 
@@ -83,7 +85,8 @@ class StackedPolicies:
         self.critic.append(StackedLayer([p.value_net for p in policies]))
         self.gaussian = isinstance(self.template.action_dist, DiagGaussianDistribution)
         if self.gaussian:
-            log_std = th.stack([p.log_std.detach() for p in policies]).unsqueeze(1)  # (n_contexts, 1, act)
+            # the log-std each distribution uses (floored where the policy has a min_std)
+            log_std = th.stack([gaussian_log_std(p).detach() for p in policies]).unsqueeze(1)  # (n_contexts, 1, act)
             self.std = log_std.exp()
             # log N(mean + std * z; mean, std) summed over dimensions = -|z|^2 / 2 + this constant
             self.log_prob_constant = -(log_std.sum(-1) + 0.5 * log_std.shape[-1] * math.log(2 * math.pi))
