@@ -2,6 +2,7 @@
 direction and the line search; unsupported TRPO options are refused."""
 
 import copy
+import math
 import warnings
 
 import numpy as np
@@ -11,7 +12,7 @@ from sb3_contrib import TRPO
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.logger import configure
-from torch.nn.utils import parameters_to_vector
+from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
 from sb3_dnc.dnc.distillation import actor_parameters
 from sb3_dnc.dnc.penalized_trpo import PenalizedTRPO
@@ -36,11 +37,11 @@ def collected_buffer(seed: int = 0, discrete: bool = False, **kwargs):
     return env, source.rollout_buffer
 
 
-def make_learner(seed: int = 0, discrete: bool = False, **kwargs) -> PenalizedTRPO:
+def make_learner(seed: int = 0, discrete: bool = False, kl_direction: str = "new_old", **kwargs) -> PenalizedTRPO:
     """A local learner (no env) whose buffer holds one rollout collected with its own initial policy."""
     env, buffer = collected_buffer(seed, discrete, **kwargs)
     learner = PenalizedTRPO.for_context("MlpPolicy", env.observation_space, env.action_space, N_ENVS, seed=seed,
-                                        **{**HYPERPARAMETERS, **kwargs})
+                                        kl_direction=kl_direction, **{**HYPERPARAMETERS, **kwargs})
     learner.rollout_buffer = buffer
     learner.set_logger(configure(None, []))
     return learner
@@ -156,3 +157,103 @@ def test_multi_discrete_actions_are_refused():
 
     with pytest.raises(ValueError, match="supports Box and Discrete action spaces, got MultiDiscrete"):
         PenalizedTRPO("MlpPolicy", make_vec_env(MultiDiscreteActions, n_envs=1))
+
+
+def diagonal_gaussian_kl(mean_p, std_p, mean_q, std_q) -> np.ndarray:
+    """KL(p || q) of two diagonal Gaussians, per state (summed over the last axis), by the closed form."""
+    per_dim = np.log(std_q / std_p) + (std_p**2 + (mean_p - mean_q) ** 2) / (2 * std_q**2) - 0.5
+    return per_dim.sum(-1)
+
+
+def whole_batch(learner):
+    return learner._actor_batch(next(learner.rollout_buffer.get(None)))
+
+
+@pytest.mark.parametrize("kl_direction", ["old_new", "new_old"])
+def test_objective_kl_is_the_closed_form_kl_of_its_direction(kl_direction):
+    # A step that shifts the action means by (0.2, -0.1) on every state and the log-std by (0.3, -0.2): from the
+    # initial std 1 (log_std_init 0) the KL per state is the same on every state, in closed form.
+    learner = make_learner(kl_direction=kl_direction)
+    batch = whole_batch(learner)
+    shift, log_std_shift = np.array([0.2, -0.1]), np.array([0.3, -0.2])
+    with th.no_grad():
+        learner.policy.action_net.bias.add_(th.as_tensor(shift, dtype=th.float32))
+        learner.policy.log_std.add_(th.as_tensor(log_std_shift, dtype=th.float32))
+        kl = learner.objective(batch).kl.item()
+    old_mean, old_std = np.zeros(2), np.ones(2)
+    new_mean, new_std = shift, np.exp(log_std_shift)
+    old_new = diagonal_gaussian_kl(old_mean, old_std, new_mean, new_std)
+    new_old = diagonal_gaussian_kl(new_mean, new_std, old_mean, old_std)
+    # by hand for one dimension: KL(old || new) = eta + (1 + delta^2) exp(-2 eta) / 2 - 1/2 (std_old = 1)
+    assert old_new == pytest.approx(sum(e + (1 + d**2) * math.exp(-2 * e) / 2 - 0.5
+                                        for d, e in zip(shift, log_std_shift)))
+    assert abs(old_new - new_old) > 0.01  # the two directions differ at this step
+    assert kl == pytest.approx(old_new if kl_direction == "old_new" else new_old, rel=1e-5)
+
+
+@pytest.mark.parametrize("kl_direction", ["old_new", "new_old"])
+def test_an_update_keeps_the_kl_of_its_direction_below_target_kl(kl_direction):
+    learner = make_learner(kl_direction=kl_direction)
+    obs = whole_batch(learner).observations
+    with th.no_grad():
+        before = copy.copy(learner.policy.get_distribution(obs)).distribution
+    learner.train()
+    assert learner.logger.name_to_value["train/is_line_search_success"] == 1.0
+    with th.no_grad():
+        after = learner.policy.get_distribution(obs).distribution
+    old = (before.mean.numpy().astype(np.float64), before.stddev.numpy().astype(np.float64))
+    new = (after.mean.numpy().astype(np.float64), after.stddev.numpy().astype(np.float64))
+    kl = diagonal_gaussian_kl(*old, *new) if kl_direction == "old_new" else diagonal_gaussian_kl(*new, *old)
+    assert 0 < kl.mean() < learner.target_kl
+    assert kl.mean() == pytest.approx(learner.logger.name_to_value["train/kl_divergence_loss"], rel=1e-3)
+
+
+def test_the_two_directions_agree_to_second_order_for_small_steps():
+    # KL(p || q) and KL(q || p) share their second-order term (the Fisher), so their ratio is 1 + O(step)
+    learner = make_learner()
+    batch = whole_batch(learner)
+    params = actor_parameters(learner.policy)
+    start = parameters_to_vector(params).detach().clone()
+    direction = th.randn(start.shape, generator=th.Generator().manual_seed(0))
+    direction /= direction.norm()
+    gaps = []
+    for step in (1.0, 0.1):
+        with th.no_grad():
+            vector_to_parameters(start + step * direction, params)
+            kls = {}
+            for kl_direction in ("old_new", "new_old"):
+                learner.kl_direction = kl_direction
+                kls[kl_direction] = learner.objective(batch).kl.item()
+        gaps.append(abs(kls["old_new"] / kls["new_old"] - 1))
+    assert gaps[1] < 0.01
+    assert gaps[1] < 0.2 * gaps[0]  # the gap shrinks with the step: first order in it
+
+
+def test_kl_direction_is_saved_with_the_model(tmp_path):
+    model = PenalizedTRPO("MlpPolicy", make_vec_env(PointGoalEnv, n_envs=1), kl_direction="old_new", **HYPERPARAMETERS)
+    model.save(tmp_path / "model")
+    assert PenalizedTRPO.load(tmp_path / "model").kl_direction == "old_new"
+    assert PenalizedTRPO("MlpPolicy", make_vec_env(PointGoalEnv, n_envs=1)).kl_direction == "new_old"
+
+
+def test_unknown_kl_direction_is_refused():
+    with pytest.raises(ValueError, match="Unknown kl_direction 'old_old'.*\"new_old\".*\"old_new\""):
+        PenalizedTRPO("MlpPolicy", make_vec_env(PointGoalEnv, n_envs=1), kl_direction="old_old")
+
+
+def test_logged_std_is_the_floored_std():
+    # both log-stds below the floor 0.5: the distribution's std is 0.5 in both dimensions, before and after a step
+    # (the floored log-std gets no gradient, so the step leaves it where it is)
+    from sb3_dnc.dnc.policies import MlpPolicy
+
+    env, buffer = collected_buffer()
+    settings = {**HYPERPARAMETERS, "policy_kwargs": dict(net_arch=[32, 32], min_std=0.5)}
+    learner = PenalizedTRPO.for_context(MlpPolicy, env.observation_space, env.action_space, N_ENVS, seed=0, **settings)
+    learner.rollout_buffer = buffer
+    learner.set_logger(configure(None, []))
+    with th.no_grad():
+        learner.policy.log_std.copy_(th.tensor([math.log(0.1), math.log(0.2)]))
+    learner.train()
+    assert learner.logger.name_to_value["train/is_line_search_success"] == 1.0
+    assert learner.logger.name_to_value["train/std"] == pytest.approx(0.5)
+    np.testing.assert_allclose(learner.policy.log_std.detach().numpy(), np.log([0.1, 0.2]), rtol=1e-6)

@@ -6,6 +6,7 @@ import copy
 import warnings
 from dataclasses import dataclass
 from functools import partial
+from typing import Any
 
 import torch as th
 from gymnasium import spaces
@@ -22,6 +23,10 @@ from torch.nn.utils import parameters_to_vector, vector_to_parameters
 from sb3_dnc.dnc.local_learner import LocalLearner, PenaltyCallback
 from sb3_dnc.dnc.observations import index_observations
 from sb3_dnc.dnc.penalty import mean_kl
+from sb3_dnc.dnc.policies import gaussian_log_std
+
+# the directions of the trust-region KL: KL(new || old) as sb3-contrib's TRPO, KL(old || new) as rllab's
+KL_DIRECTIONS = ("new_old", "old_new")
 
 
 def averaged_action_dims(action_space: spaces.Space) -> int:
@@ -54,7 +59,7 @@ class Objective:
     value: th.Tensor  # surrogate - penalty
     surrogate: th.Tensor
     penalty: th.Tensor
-    kl: th.Tensor  # trust-region D_KL(pi || pi_old) on the learner's own states, summed over action dimensions
+    kl: th.Tensor  # trust-region KL (in the learner's kl_direction) on its own states, summed over action dimensions
 
     def is_finite(self) -> bool:
         return bool(th.isfinite(self.value) and th.isfinite(self.kl))
@@ -79,14 +84,30 @@ class PenalizedTRPO(LocalLearner, TRPO):
     step unless ``fit_critic_in_train`` is False, which DnC sets to fit all contexts' critics together
     (:class:`~sb3_dnc.dnc.stacked.StackedCritics`).
 
-    All constructor arguments are those of :class:`sb3_contrib.TRPO`. Not carried over: gSDE (``use_sde``),
+    ``kl_direction`` chooses the trust region's KL: ``"new_old"`` constrains KL(pi || pi_old), as sb3-contrib's
+    ``TRPO``; ``"old_new"`` constrains KL(pi_old || pi), as rllab's TRPO (the authors' code). Both have the same
+    Fisher matrix at pi = pi_old, so the search direction is the same; they differ at third order in the step,
+    in the KL the line search accepts.
+
+    The other constructor arguments are those of :class:`sb3_contrib.TRPO`. Not carried over: gSDE (``use_sde``),
     rollout buffer classes other than SB3's ``RolloutBuffer`` and ``DictRolloutBuffer``, and action spaces
     other than ``Box`` and ``Discrete`` (``MultiDiscrete``, ``MultiBinary``); each raises a ``ValueError``
     (:class:`~sb3_dnc.dnc.local_learner.LocalLearner` checks them for every learner).
+
+    :param args: the positional arguments of :class:`sb3_contrib.TRPO` (policy, env)
+    :param kl_direction: "new_old" (KL(pi || pi_old), the default) or "old_new" (KL(pi_old || pi))
+    :param kwargs: the keyword arguments of :class:`sb3_contrib.TRPO`
     """
 
     #: run :meth:`fit_critic` in ``train`` (DnC turns it off where it fits the critics of all contexts itself)
     fit_critic_in_train: bool = True
+
+    def __init__(self, *args: Any, kl_direction: str = "new_old", **kwargs: Any) -> None:
+        if kl_direction not in KL_DIRECTIONS:
+            raise ValueError(f"Unknown kl_direction {kl_direction!r}; expected \"new_old\" (KL(new || old), as "
+                             "sb3-contrib's TRPO) or \"old_new\" (KL(old || new), as rllab's TRPO)")
+        self.kl_direction = kl_direction
+        super().__init__(*args, **kwargs)
 
     def objective(self, batch: ActorBatch, penalty: PenaltyCallback | None = None) -> Objective:
         """
@@ -99,9 +120,22 @@ class PenalizedTRPO(LocalLearner, TRPO):
         distribution = copy.copy(self.policy.get_distribution(batch.observations))
         ratio = th.exp(distribution.log_prob(batch.actions) - batch.old_log_prob)
         surrogate = (batch.advantages * ratio).mean()
-        kl = mean_kl(distribution, batch.old_distribution)  # the paper's D_KL: summed over action dimensions
+        kl = self.trust_region_kl(distribution, batch.old_distribution)  # the CG's Fisher and the line search's test
         value = penalty(self.policy) if penalty is not None else th.zeros_like(surrogate)
         return Objective(surrogate - value, surrogate, value, kl)
+
+    def trust_region_kl(self, distribution: Distribution, old_distribution: Distribution) -> th.Tensor:
+        """
+        The trust region's KL in ``kl_direction``: the paper's D_KL, summed over action dimensions, averaged over
+        states.
+
+        :param distribution: the current policy's action distribution
+        :param old_distribution: the policy's distribution before the update (on the same states)
+        :return: KL(new || old) for "new_old", KL(old || new) for "old_new"
+        """
+        if self.kl_direction == "old_new":
+            return mean_kl(old_distribution, distribution)
+        return mean_kl(distribution, old_distribution)
 
     def _update(self, rollout: RolloutBufferSamples, penalty: PenaltyCallback | None) -> None:
         """One TRPO update of the actor with the penalized objective, then the critic updates."""
@@ -217,6 +251,6 @@ class PenalizedTRPO(LocalLearner, TRPO):
         if value_loss is not None:
             self.logger.record("train/value_loss", value_loss)
         self.logger.record("train/explained_variance", explained_variance(values, returns))
-        if hasattr(self.policy, "log_std"):
-            self.logger.record("train/std", th.exp(self.policy.log_std).mean().item())
+        if hasattr(self.policy, "log_std"):  # the std the distribution uses (floored where the policy has a min_std)
+            self.logger.record("train/std", th.exp(gaussian_log_std(self.policy)).mean().item())
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
