@@ -3,7 +3,8 @@
 Usage::
 
     python benchmarks/probe_locomotion.py [--episodes 200] [--authors-repo GIT_DIR | --authors-xml FILE]
-                                          [--images DIR]
+                                          [--images DIR] [--stairs-only]
+                                          [--stair-randomization trajectory|stair|both]
 
 For each task two policies play seeded episodes of the registered length:
 
@@ -25,6 +26,8 @@ measurement only (it is extracted to a temporary directory and never copied into
 3. runs the same probes on the authors' model, side by side with ours.
 
 ``--images DIR`` renders the two pictures of ``docs/environments_locomotion.rst`` into DIR.
+``--stair-randomization`` picks Stairs' ``stair_randomization`` (default: the env's default, ``trajectory``;
+``both`` runs one row per value); ``--stairs-only`` skips AntPosition.
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ import subprocess
 import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering for --images
 
@@ -44,6 +48,7 @@ import mujoco
 import numpy as np
 from dnc_envs import TASKS  # importing the package registers the task ids
 from dnc_envs.ant_position import AntPositionEnv
+from dnc_envs.stairs import STAIR_RANDOMIZATIONS
 
 ANT_ID, STAIRS_ID = "AntPosition-v0", "Stairs-v0"
 AUTHORS_ANT_XML = "dnc/envs/assets/ant.xml"
@@ -146,14 +151,14 @@ class Probe:
     def row(self, label: str) -> str:
         r = np.array(self.returns)
         return (
-            f"{label:<26} {r.mean():9.3f} {r.std():8.3f} {np.mean(self.lengths):8.1f} "
+            f"{label:<34} {r.mean():9.3f} {r.std():8.3f} {np.mean(self.lengths):8.1f} "
             f"{np.mean(self.any_positive_step):9.3f} {np.mean(r > 0):8.3f} {np.mean(self.progress):9.3f} "
             f"{np.mean(self.success):8.3f}"
         )
 
 
 HEADER = (
-    f"{'task / policy':<26} {'return':>9} {'sd':>8} {'length':>8} {'any r>0':>9} {'R > 0':>8} {'progress':>9} "
+    f"{'task / policy':<34} {'return':>9} {'sd':>8} {'length':>8} {'any r>0':>9} {'R > 0':>8} {'progress':>9} "
     f"{'success':>8}"
 )
 
@@ -164,7 +169,9 @@ POLICIES: dict[str, Policy] = {
 }
 
 
-def probe_gym(env_id: str, policy: Policy, episodes: int, progress_key: str, best: Callable) -> Probe:
+def probe_gym(
+    env_id: str, policy: Policy, episodes: int, progress_key: str, best: Callable, **env_kwargs: Any
+) -> Probe:
     """
     Play seeded episodes of a registered task (``TimeLimit`` included).
 
@@ -173,8 +180,9 @@ def probe_gym(env_id: str, policy: Policy, episodes: int, progress_key: str, bes
     :param episodes: number of episodes; episode ``k`` uses seed ``k`` for the env and the actions
     :param progress_key: info key of the task's progress measure
     :param best: reduces the episode's progress values (``min`` for a distance, ``max`` for progress)
+    :param env_kwargs: the task's arguments
     """
-    env = gym.make(env_id)
+    env = gym.make(env_id, **env_kwargs)
     n = env.action_space.shape[0]
     out = Probe([], [], [], [], [])
     for k in range(episodes):
@@ -305,26 +313,38 @@ def main() -> None:
     parser.add_argument("--authors-repo", default=None, help="git directory of github.com/dibyaghosh/dnc")
     parser.add_argument("--authors-xml", default=None, help="the authors' ant.xml (instead of --authors-repo)")
     parser.add_argument("--images", default=None, help="also render the docs' pictures into this directory")
+    parser.add_argument("--stairs-only", action="store_true", help="probe Stairs only (no AntPosition)")
+    parser.add_argument("--stair-randomization", choices=("default", "both", *STAIR_RANDOMIZATIONS), default="default",
+                        help="Stairs' stair_randomization: the env's default, one value, or both (a row each)")
     args = parser.parse_args()
+    if args.stair_randomization == "default":
+        stair_modes: list[str | None] = [None]
+    else:
+        stair_modes = list(STAIR_RANDOMIZATIONS) if args.stair_randomization == "both" else [args.stair_randomization]
 
     ant_horizon, stairs_horizon = TASKS[ANT_ID][1], TASKS[STAIRS_ID][1]
     success_distance = inspect.signature(AntPositionEnv).parameters["success_distance"].default
     with tempfile.TemporaryDirectory() as workdir:
-        xml = authors_xml(args.authors_repo, args.authors_xml, workdir)
+        xml = None if args.stairs_only else authors_xml(args.authors_repo, args.authors_xml, workdir)
         if xml is not None:
             compare_models(gym.make(ANT_ID).unwrapped.model, mujoco.MjModel.from_xml_path(xml))
             compare_trajectories(xml, episodes=20, steps=ant_horizon)
-        else:
+        elif not args.stairs_only:
             print("note: no --authors-repo / --authors-xml given, so no side-by-side with the authors' model")
         print(f"\n{args.episodes} seeded episodes per row; AntPosition {ant_horizon} steps (progress: closest "
               f"distance to the goal, m), Stairs {stairs_horizon} steps (progress: largest forward progress, m)")
         print(HEADER)
         for name, policy in POLICIES.items():
+            if args.stairs_only:
+                break
             print(probe_gym(ANT_ID, policy, args.episodes, "distance_to_goal", min).row(f"{ANT_ID} {name}"))
             if xml is not None:
                 print(probe_authors(xml, policy, args.episodes, ant_horizon, success_distance).row(f"authors' ant {name}"))
-        for name, policy in POLICIES.items():
-            print(probe_gym(STAIRS_ID, policy, args.episodes, "forward_progress", max).row(f"{STAIRS_ID} {name}"))
+        for mode in stair_modes:
+            kwargs = {} if mode is None else {"stair_randomization": mode}
+            for name, policy in POLICIES.items():
+                label = f"{STAIRS_ID} {name}" + ("" if mode is None else f" ({mode})")
+                print(probe_gym(STAIRS_ID, policy, args.episodes, "forward_progress", max, **kwargs).row(label))
     print_stairs_control_cost()
     if args.images is not None:
         render_images(args.images)

@@ -44,6 +44,9 @@ STAIR_HALF_WIDTH = 1.0
 HEALTH_LOOKBACK = 0.3
 #: Walker2d-v5's clip of the observed velocities
 VELOCITY_CLIP = 10.0
+#: values of ``stair_randomization``: one rise and one tread per episode (the paper's "on each trajectory"),
+#: or a rise and a tread drawn for every stair
+STAIR_RANDOMIZATIONS = ("trajectory", "stair")
 
 STAIRS_CAMERA_CONFIG: dict[str, Any] = {
     "trackbodyid": 1,
@@ -168,6 +171,20 @@ def stairs_climbed(rear_foot_x: np.ndarray | float, stair_starts: np.ndarray) ->
     :return: number of stairs whose front edge the rear foot has passed (...)
     """
     return np.sum(stair_starts <= np.asarray(rear_foot_x)[..., None], axis=-1)
+
+
+def check_stair_randomization(value: str) -> str:
+    """
+    :param value: a ``stair_randomization`` argument
+    :return: the value, one of :data:`STAIR_RANDOMIZATIONS`
+    :raises ValueError: naming the allowed values otherwise
+    """
+    if not isinstance(value, str) or value not in STAIR_RANDOMIZATIONS:
+        raise ValueError(
+            f"stair_randomization must be 'trajectory' (one rise and one tread per episode) or 'stair' (a rise and "
+            f"a tread drawn for each stair), got {value!r}."
+        )
+    return value
 
 
 def _context_indices(
@@ -320,6 +337,8 @@ class StairsTask(Task):
     :param healthy_z_range: allowed torso height above the terrain behind it (m)
     :param healthy_angle_range: allowed torso pitch (rad)
     :param reset_noise_scale: half-width of the uniform noise on the initial qpos and qvel
+    :param stair_randomization: ``"trajectory"`` (one rise and one tread for every stair of an episode) or
+        ``"stair"`` (a rise and a tread drawn for each stair)
     """
 
     readout = Readout(frame_skip=FRAME_SKIP, fields=("geom_xpos",))
@@ -340,9 +359,11 @@ class StairsTask(Task):
         healthy_z_range: tuple[float, float],
         healthy_angle_range: tuple[float, float],
         reset_noise_scale: float,
+        stair_randomization: str = "trajectory",
     ) -> None:
         super().__init__(model, n)
         self._n_stairs = n_stairs
+        self._per_stair = check_stair_randomization(stair_randomization) == "stair"
         self._height_range, self._length_range = height_range, length_range
         self._success_stairs = success_stairs
         self._forward_reward_weight = forward_reward_weight
@@ -373,8 +394,10 @@ class StairsTask(Task):
 
     def start_state(self, slot: int, rng: np.random.Generator, sim: Simulation) -> tuple[np.ndarray, np.ndarray]:
         """Draw and install a new staircase, then apply Walker2d-v5's uniform reset noise to the robot."""
-        heights = rng.uniform(*self._height_range, size=self._n_stairs)
-        lengths = rng.uniform(*self._length_range, size=self._n_stairs)
+        # per trajectory: one rise and one tread, repeated over the staircase
+        draws = self._n_stairs if self._per_stair else 1
+        heights = np.broadcast_to(rng.uniform(*self._height_range, size=draws), self._n_stairs)
+        lengths = np.broadcast_to(rng.uniform(*self._length_range, size=draws), self._n_stairs)
         self.layouts.install(slot, heights, lengths, sim)
         noise = self._reset_noise_scale
         qpos = self._init_qpos + rng.uniform(-noise, noise, size=self.nq)
@@ -443,8 +466,10 @@ class StairsEnv(TaskEnv, MujocoEnv, utils.EzPickle):
     """
     Stairs task: a planar biped (Walker2d, 6 torque actuators) climbs a staircase drawn anew each episode.
 
-    Stairs only go up: ``n_stairs`` steps, each with a rise uniform in ``height_range`` and a tread
-    length uniform in ``length_range``, starting at x = 0.3 m, followed by a 50 m landing at the top.
+    Stairs only go up: ``n_stairs`` steps with a rise uniform in ``height_range`` and a tread length
+    uniform in ``length_range``, drawn once for the whole staircase (``stair_randomization="trajectory"``,
+    the paper's "on each trajectory") or for each stair (``"stair"``), starting at x = 0.3 m, followed by a
+    50 m landing at the top.
     Reward per step: ``forward_reward_weight * v_x - ctrl_cost_weight * sum(a^2) + alive_bonus`` with
     ``v_x`` the torso's x velocity and ``a`` the action clipped to [-1, 1]. The episode ends when the
     walker falls (torso height above the terrain 0.3 m behind it outside ``healthy_z_range``, or torso
@@ -475,6 +500,9 @@ class StairsEnv(TaskEnv, MujocoEnv, utils.EzPickle):
     :param reset_noise_scale: half-width of Walker2d-v5's uniform noise on the initial qpos and qvel
     :param default_camera_config: settings of the free camera, used when ``camera_id=-1`` is passed
         (by default frames come from the model's ``track`` camera, which follows the walker)
+    :param stair_randomization: ``"trajectory"``: one rise and one tread drawn per episode, shared by every
+        stair; ``"stair"``: a rise and a tread drawn for each stair. In ``"trajectory"`` mode the env declares
+        no ``context_grid`` (its two stairs would show the same rise), so ``partition="grid"`` is refused
     :param kwargs: rendering options of Gymnasium's ``MujocoEnv`` (``render_mode``, ``width``, ``height``,
         ``camera_id``, ``camera_name``, ``max_geom``, ``visual_options``); anything else raises ``ValueError``
     """
@@ -483,8 +511,9 @@ class StairsEnv(TaskEnv, MujocoEnv, utils.EzPickle):
     #: observation indices of the terrain samples that lie on the stairs at reset (defaults; the
     #: constructor recomputes both attributes for its ranges and reset noise)
     context_features: tuple[int, ...] = _DEFAULT_CONTEXT[0]
-    #: manual 2x2 partition: top of stair 1 at the centre of the rise range, top of stair 2 at twice it
-    context_grid: tuple[tuple[int, float], tuple[int, float]] = _DEFAULT_CONTEXT[1]
+    #: manual 2x2 partition (``stair_randomization="stair"`` only, else None): top of stair 1 at the centre of
+    #: the rise range, top of stair 2 at twice it
+    context_grid: tuple[tuple[int, float], tuple[int, float]] | None = None
 
     def __init__(
         self,
@@ -499,6 +528,7 @@ class StairsEnv(TaskEnv, MujocoEnv, utils.EzPickle):
         healthy_angle_range: tuple[float, float] = (-1.0, 1.0),
         reset_noise_scale: float = 5e-3,
         default_camera_config: dict[str, Any] | None = None,
+        stair_randomization: str = "trajectory",
         **kwargs: Any,
     ) -> None:
         own_args = [name for name in inspect.signature(StairsEnv.__init__).parameters if name not in ("self", "kwargs")]
@@ -517,6 +547,7 @@ class StairsEnv(TaskEnv, MujocoEnv, utils.EzPickle):
         self._healthy_z_range = check_interval("healthy_z_range", healthy_z_range)
         self._healthy_angle_range = check_interval("healthy_angle_range", healthy_angle_range)
         self._reset_noise_scale = check_scalar("reset_noise_scale", reset_noise_scale)
+        self._stair_randomization = check_stair_randomization(stair_randomization)
         utils.EzPickle.__init__(
             self,
             n_stairs=n_stairs,
@@ -530,6 +561,7 @@ class StairsEnv(TaskEnv, MujocoEnv, utils.EzPickle):
             healthy_angle_range=healthy_angle_range,
             reset_noise_scale=reset_noise_scale,
             default_camera_config=default_camera_config,
+            stair_randomization=stair_randomization,
             **kwargs,
         )
         camera = STAIRS_CAMERA_CONFIG if default_camera_config is None else default_camera_config
@@ -541,9 +573,11 @@ class StairsEnv(TaskEnv, MujocoEnv, utils.EzPickle):
             self, WALKER_XML, FRAME_SKIP, observation_space, default_camera_config=camera, **render_options
         )
         self.observation_structure = {"torso_height": 1, "qpos": 7, "qvel": 9, "terrain_heights": len(TERRAIN_OFFSETS)}
-        self.context_features, self.context_grid = _context_indices(
+        self.context_features, grid = _context_indices(
             self._height_range, self._length_range, self._reset_noise_scale + 1e-3
         )
+        # the grid's two axes are the rises of stairs 1 and 2, one and the same draw per trajectory
+        self.context_grid = grid if self._stair_randomization == "stair" else None
         self._init_task()
         mujoco.mj_forward(self.model, self.data)
 
@@ -552,7 +586,7 @@ class StairsEnv(TaskEnv, MujocoEnv, utils.EzPickle):
         return StairsTask(
             self.model, n, self._n_stairs, self._height_range, self._length_range, self._success_stairs,
             self._forward_reward_weight, self._ctrl_cost_weight, self._alive_bonus, self._healthy_z_range,
-            self._healthy_angle_range, self._reset_noise_scale,
+            self._healthy_angle_range, self._reset_noise_scale, self._stair_randomization,
         )
 
     # ----------------------------------------------------------------------------------------- model

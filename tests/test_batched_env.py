@@ -109,7 +109,8 @@ def test_same_episodes_as_the_gymnasium_env(env_id):
 @pytest.mark.parametrize("env_id", IDS)
 def test_context_restricted_slots_match(env_id):
     """DnC's rejection-sampled resets (env_method reset per slot, get_attr) give the same episodes."""
-    dummy, batched = pair(env_id, n=4)
+    # Stairs declares its grid only with a rise drawn per stair
+    dummy, batched = pair(env_id, n=4, **({"stair_randomization": "stair"} if env_id == "Stairs-v0" else {}))
     partition = build_partition("grid", dummy, n_contexts=4, n_samples=200, seed=0)
     contexts = [0, 1, 2, 3]
     dummy = restrict_to_contexts(dummy, partition, contexts)
@@ -219,6 +220,29 @@ def test_stairs_slots_have_their_own_staircases():
     heights = np.array(batched.get_attr("stair_heights"))
     np.testing.assert_array_equal(heights, np.array(dummy.get_attr("stair_heights")))
     assert len({tuple(h) for h in heights}) == 3
+
+
+@pytest.mark.parametrize("randomization", ["trajectory", "stair"])
+def test_stairs_randomization_reaches_the_slots(randomization):
+    dummy, batched = pair("Stairs-v0", n=3, stair_randomization=randomization)
+    batched.reset(), dummy.reset()
+    heights, lengths = np.array(batched.get_attr("stair_heights")), np.array(batched.get_attr("stair_lengths"))
+    np.testing.assert_array_equal(heights, np.array(dummy.get_attr("stair_heights")))
+    np.testing.assert_array_equal(lengths, np.array(dummy.get_attr("stair_lengths")))
+    # one rise and one tread per slot's episode, or 20 of each
+    assert [len(set(h)) for h in heights.tolist()] == [1 if randomization == "trajectory" else 20] * 3
+    assert [len(set(lg)) for lg in lengths.tolist()] == [1 if randomization == "trajectory" else 20] * 3
+    assert len(set(heights[:, 0].tolist())) == 3  # the slots' staircases differ
+    step_both(dummy, batched, random_actions(dummy, 20))
+
+
+def test_stairs_grid_partition_needs_per_stair_randomization():
+    batched = make_batched_vec_env("Stairs-v0", 2, seed=0, n_threads=1)
+    assert batched.get_attr("context_grid") == [None, None]
+    with pytest.raises(ValueError, match="context_grid"):
+        build_partition("grid", batched, n_contexts=4, n_samples=20, seed=0)
+    batched = make_batched_vec_env("Stairs-v0", 2, seed=0, n_threads=1, env_kwargs={"stair_randomization": "stair"})
+    assert build_partition("grid", batched, n_contexts=4, n_samples=20, seed=0).n_contexts == 4
 
 
 @pytest.mark.parametrize("env_id", IDS)

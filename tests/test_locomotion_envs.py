@@ -346,8 +346,9 @@ def test_ant_goal_radius_argument():
 
 
 # ------------------------------------------------------------------------------------------- Stairs
-def test_stairs_layout_ranges_over_many_resets():
-    env = make("Stairs-v0")
+@pytest.mark.parametrize("randomization", ["trajectory", "stair"])
+def test_stairs_layout_ranges_over_many_resets(randomization):
+    env = make("Stairs-v0", stair_randomization=randomization)
     for i in range(100):
         env.reset(seed=i)
         heights, lengths = env.stair_heights, env.stair_lengths
@@ -360,7 +361,46 @@ def test_stairs_layout_ranges_over_many_resets():
         np.testing.assert_allclose((end - start)[:-1], lengths, atol=1e-12)
         np.testing.assert_allclose(start[1:], end[:-1], atol=1e-12)  # no gaps
         assert start[0] == pytest.approx(FIRST_STAIR_X)
-    assert env.stair_heights.std() > 0.03  # actually random, not constant
+
+
+def test_stairs_trajectory_mode_draws_one_rise_and_tread_per_episode():
+    env = make("Stairs-v0")  # the default
+    rises, treads = [], []
+    for i in range(200):
+        env.reset(seed=i)
+        heights, lengths = env.stair_heights, env.stair_lengths
+        np.testing.assert_array_equal(heights, heights[0])  # every stair of the episode alike
+        np.testing.assert_array_equal(lengths, lengths[0])
+        h, length = heights[0], lengths[0]
+        assert 0.05 <= h <= 0.25 and 0.5 <= length <= 0.6
+        # the staircase in closed form: stair i (from 0) starts at 0.3 + i l, its top is (i + 1) h
+        start, _, top = stair_boxes_from_model(env)
+        np.testing.assert_allclose(start[:20], FIRST_STAIR_X + length * np.arange(20), atol=1e-12)
+        np.testing.assert_allclose(top[:20], h * np.arange(1, 21), atol=1e-12)
+        rises.append(h)
+        treads.append(length)
+    # between episodes the draws fill the ranges: U(a, b) has mean (a + b) / 2 and sd (b - a) / sqrt(12)
+    assert np.mean(rises) == pytest.approx(0.15, abs=0.015) and np.std(rises) == pytest.approx(0.2 / 12**0.5, abs=0.01)
+    assert np.mean(treads) == pytest.approx(0.55, abs=0.0075) and np.std(treads) == pytest.approx(0.1 / 12**0.5, abs=0.005)
+
+
+def test_stairs_stair_mode_draws_every_stair():
+    env = make("Stairs-v0", stair_randomization="stair")
+    for i in range(20):
+        env.reset(seed=i)
+        heights, lengths = env.stair_heights, env.stair_lengths
+        assert len(set(heights.tolist())) == 20 and len(set(lengths.tolist())) == 20
+        # 20 draws of U(0.05, 0.25): their sd is 0.058 in expectation, far from 0
+        assert heights.std() > 0.03 and lengths.std() > 0.015
+
+
+def test_stairs_randomization_survives_pickling():
+    import pickle
+
+    for randomization in ("trajectory", "stair"):
+        env = pickle.loads(pickle.dumps(gym.make("Stairs-v0", stair_randomization=randomization).unwrapped))
+        env.reset(seed=0)
+        assert (len(set(env.stair_heights.tolist())) == 1) == (randomization == "trajectory")
 
 
 @pytest.mark.parametrize("x", [0.0, 0.77, 2.31, 5.0, 9.6])
@@ -383,7 +423,7 @@ def test_stairs_height_samples_match_layout(x):
 
 
 def test_stairs_context_features_carry_the_layout():
-    env = make("Stairs-v0")
+    env = make("Stairs-v0", stair_randomization="stair")
     features = list(env.context_features)
     others = [i for i in range(17, 42) if i not in features]
     (k1, split1), (k2, split2) = env.context_grid
@@ -400,6 +440,26 @@ def test_stairs_context_features_carry_the_layout():
         seen.append(obs[features])
     assert (np.std(seen, axis=0) > 0.03).all()  # each feature varies with the layout
     assert (cells > 10).all(), cells
+
+
+def test_stairs_trajectory_mode_declares_no_grid_and_its_features_carry_the_layout():
+    env = make("Stairs-v0")
+    # a grid on the tops of stairs 1 and 2 would see h and 2 h: two of its four cells would stay empty
+    assert env.context_grid is None
+    features = list(env.context_features)
+    assert features == list(make("Stairs-v0", stair_randomization="stair").context_features)
+    others = [i for i in range(17, 42) if i not in features]
+    seen = []
+    for i in range(100):
+        obs, _ = env.reset(seed=i)
+        h, length = env.stair_heights[0], env.stair_lengths[0]
+        np.testing.assert_array_equal(obs[others], 0.0)
+        # sample k at o_k (torso at x ~ 0) is on stair 1 (top h) before 0.3 + l, on stair 2 (top 2 h) after
+        x = env.data.qpos[0]
+        on_second = x + TERRAIN_OFFSETS[np.array(features) - 17] >= FIRST_STAIR_X + length
+        np.testing.assert_allclose(obs[features], np.where(on_second, 2 * h, h), atol=1e-12)
+        seen.append(obs[features])
+    assert (np.std(seen, axis=0) > 0.03).all()
 
 
 def _sphere_stairs_env() -> StairsEnv:
@@ -599,6 +659,8 @@ def test_bad_actions_raise(env_id):
         (StairsEnv, {"length_range": (0.6, 0.5)}, "length_range"),
         (StairsEnv, {"length_range": (0.0, 0.5)}, "length_range"),
         (StairsEnv, {"n_stairs": 5, "success_stairs": 6}, "success_stairs"),
+        (StairsEnv, {"stair_randomization": "episode"}, "stair_randomization.*'trajectory'.*'stair'.*'episode'"),
+        (StairsEnv, {"stair_randomization": None}, "stair_randomization.*'trajectory'.*'stair'"),
     ],
 )
 def test_constructor_validation(cls, kwargs, match):
