@@ -10,7 +10,7 @@ declares ``default_local_algorithm = "ppo"``), beside SB3's ``PPO`` as their bas
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 from sb3_contrib import TRPO
 from stable_baselines3 import PPO
@@ -18,6 +18,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_dnc.dnc import DnC
 from sb3_dnc.dnc.penalized_trpo import averaged_action_dims
+from sb3_dnc.dnc.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 
 
 class CentralizedDnC(DnC):
@@ -82,12 +83,19 @@ class PaperTRPO(TRPO):
     and averaged over states; sb3-contrib's ``target_kl`` averages over the action dimensions too. This class
     passes ``target_kl = D_KL / |A|`` to it, the same constraint in its convention, so the baseline steps as
     far as the paper's TRPO and as DnC's local learners. ``model.target_kl`` is then sb3-contrib's value.
+    Its policies are DnC's (:mod:`sb3_dnc.dnc.policies`: sb3-contrib's, with an optional ``min_std``).
 
     :param policy: the policy model, as for ``TRPO``
     :param env: the environment, as for ``TRPO``
     :param target_kl: the paper's step size D_KL
     :param kwargs: the other arguments of ``TRPO``
     """
+
+    policy_aliases: ClassVar[dict[str, type]] = {
+        "MlpPolicy": MlpPolicy,
+        "CnnPolicy": CnnPolicy,
+        "MultiInputPolicy": MultiInputPolicy,
+    }
 
     def __init__(self, policy: Any, env: Any, target_kl: float = 0.01, **kwargs: Any) -> None:
         super().__init__(policy, env, target_kl=target_kl, **kwargs)

@@ -21,9 +21,9 @@ from gymnasium import spaces
 from rl_zoo3 import ALGOS
 from rl_zoo3.exp_manager import ExperimentManager
 from rl_zoo3.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
-from sb3_contrib.trpo.policies import MlpPolicy, MultiInputPolicy
 from stable_baselines3.common.policies import ActorCriticPolicy
 
+from sb3_dnc.dnc.policies import MlpPolicy, MultiInputPolicy
 from sb3_dnc.dnc.shipped import hyperparams_file
 from sb3_dnc.hyperparams_opt import DNC_CONVERTERS, DNC_SAMPLERS
 from sb3_dnc.methods import METHODS
@@ -35,7 +35,8 @@ class AutoPolicy(ActorCriticPolicy):
 
     rl-zoo3 always passes ``policy`` to the algorithm, so the ``default`` entries of the hyperparameter files
     name this class (``policy: sb3_dnc.zoo.AutoPolicy``) to train on any Gymnasium env, goal envs included,
-    without a YAML entry. The object built is a plain sb3-contrib TRPO policy, never an ``AutoPolicy``.
+    without a YAML entry. The object built is one of :mod:`sb3_dnc.dnc.policies` (sb3-contrib TRPO's, with
+    ``min_std``), never an ``AutoPolicy``.
 
     :param observation_space: observation space
     :param args: the remaining positional arguments of ``ActorCriticPolicy``

@@ -103,17 +103,23 @@ def test_report_tables_and_plots(grid):
     penalties = _parse_table(markdown.split("## Overall performance (Table 1)", 1)[1], "Best penalty")
     assert penalties.loc["DnC", TASK] == "0.1" and penalties.loc["TRPO", TASK] == "–"
 
-    # Recompute every cell from the raw curves: the last evaluation of each finished trial, mean and sd over seeds.
+    # Recompute every cell from the raw curves: the last evaluation of each finished trial, mean and sd over seeds;
+    # Table 1's return is the one with sampled actions, the mean actions' follows it
+    mean_actions = _parse_table(markdown.split("## Overall performance (Table 1)", 1)[1],
+                                "Final average return with mean actions")
     curves = pd.read_csv(os.path.join(report, "curves.csv"))
     curves = curves[curves["status"] == "TERMINATED"]
     assert set(curves["seed"]) == {0, 1} and curves["iteration"].max() == 4
     finals = curves.sort_values("iteration").groupby(["label", "seed"]).tail(1)
-    for label in ("TRPO", "DnC"):
-        values = finals[finals["label"] == label]["eval_return"]
-        assert len(values) == 2
-        mean, sd = (float(x) for x in re.findall(r"-?\d+\.\d+", returns.loc[label, TASK]))
-        assert mean == pytest.approx(values.mean(), abs=0.06)
-        assert sd == pytest.approx(values.std(ddof=1), abs=0.06)
+    for shown, column in ((returns, "eval_return_stochastic"), (mean_actions, "eval_return")):
+        for label in ("TRPO", "DnC"):
+            values = finals[finals["label"] == label][column]
+            assert len(values) == 2
+            mean, sd = (float(x) for x in re.findall(r"-?\d+\.\d+", shown.loc[label, TASK]))
+            assert mean == pytest.approx(values.mean(), abs=0.06)
+            assert sd == pytest.approx(values.std(ddof=1), abs=0.06)
+    # the two evaluations score different actions on the same episodes
+    assert (finals["eval_return_stochastic"] != finals["eval_return"]).all()
 
 
 def test_failing_trials_are_recorded_and_the_others_finish(grid):
@@ -235,14 +241,14 @@ def test_checkpoint_round_trip_continues_the_trial(method, tmp_path):
     model.learn(2 * settings.schedule.samples_per_iteration)
     save_checkpoint(model, str(tmp_path))
     restored = load_checkpoint(settings, str(tmp_path), None)
-    assert model_iterations(restored, settings.schedule) == 2
+    assert model_iterations(restored, settings) == 2
     obs = make_eval_env(settings).reset()
     stats = model.get_vec_normalize_env()
     np.testing.assert_allclose(restored.get_vec_normalize_env().obs_rms.mean, stats.obs_rms.mean)
     np.testing.assert_allclose(restored.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
     assert np.isfinite(evaluate(restored, make_eval_env(settings), settings)["eval_return"])
     restored.learn(settings.schedule.samples_per_iteration, reset_num_timesteps=False)
-    assert model_iterations(restored, settings.schedule) == 3
+    assert model_iterations(restored, settings) == 3
 
 
 def test_console_prints_one_line_per_evaluation_and_failure(grid):

@@ -7,7 +7,6 @@ import pytest
 import torch as th
 import yaml
 from gymnasium import spaces
-from sb3_contrib.trpo.policies import MlpPolicy, MultiInputPolicy
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
@@ -17,6 +16,7 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 from sb3_dnc import DnC
 from sb3_dnc.dnc import shipped
 from sb3_dnc.dnc.distillation import actor_parameters
+from sb3_dnc.dnc.policies import MlpPolicy, MultiInputPolicy
 from sb3_dnc.methods import METHODS, CentralizedDnC, Distral, DnCNoDistillation, UnconstrainedDnC
 from tests.point_env import ConstantStartEnv, GoalFixedAfterResets, NaNInThirdQuadrantEnv, PointGoalEnv
 

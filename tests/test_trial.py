@@ -49,7 +49,7 @@ def test_the_evaluated_central_policy_is_distilled_from_the_current_locals(metho
     for iteration in range(1, schedule.iterations + 1):  # every iteration is a possible evaluation point
         before = copy.deepcopy(model.policy)
         model.learn(schedule.samples_per_iteration, reset_num_timesteps=False)
-        assert model_iterations(model, schedule) == iteration
+        assert model_iterations(model, trial) == iteration
         # the central policy was trained in this iteration, towards the local policies as this iteration left them
         assert any(not th.equal(a, b) for a, b in zip(actor_parameters(before), actor_parameters(model.policy)))
         assert kl_of_locals_to(model, model.policy) < kl_of_locals_to(model, before), iteration

@@ -19,12 +19,12 @@ from filelock import FileLock
 from gymnasium import spaces
 from rl_zoo3 import ALGOS
 from rl_zoo3.hyperparams_opt import HYPERPARAMS_SAMPLER
-from sb3_contrib.trpo.policies import MlpPolicy, MultiInputPolicy
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecNormalize
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from sb3_dnc import DnC
+from sb3_dnc.dnc.policies import MlpPolicy, MultiInputPolicy
 from sb3_dnc.enjoy import has_display
 from sb3_dnc.enjoy import main as enjoy_main
 from sb3_dnc.hyperparams_opt import context_choices, sample_dnc_params

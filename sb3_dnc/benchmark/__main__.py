@@ -32,6 +32,7 @@ from sb3_dnc.benchmark.grid import (
     run_grid,
 )
 from sb3_dnc.benchmark.report import plot_report, write_report
+from sb3_dnc.configurations import CONFIGURATIONS
 from sb3_dnc.methods import METHODS
 
 PROG = "python -m sb3_dnc.benchmark"
@@ -90,6 +91,12 @@ def run_parser() -> argparse.ArgumentParser:
                         help="partitions of DnC (Appendix C); other variants use the default")
     parser.add_argument("--ablations", nargs="*", choices=sorted(ABLATIONS), default=[],
                         help="oracle ablations (Appendix D)")
+    parser.add_argument("--configuration", choices=sorted(CONFIGURATIONS), default="paper",
+                        help="the paper's experiment as written, or as the authors' code ran it (central policy's "
+                             "own TRPO step, reset at iteration 0, their penalty form, std floor; docs/algorithm.rst)")
+    parser.add_argument("--step-sizes", nargs="+", type=float, default=[],
+                        help="the TRPO baseline's step-size sweep, D_KL (Section 6: .0025 .005 .01 .02 .04); "
+                             "default: the budget's")
     parser.add_argument("--iterations", type=int, default=None, help="override the budget's iterations")
     parser.add_argument("--no-normalize", action="store_true", help="train without VecNormalize")
     parser.add_argument("--out", required=True, help="experiment folder (Tune's storage_path); rerun to resume")
@@ -168,7 +175,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     spec = GridSpec(tasks=args.tasks, methods=args.methods, penalties=args.penalties, seeds=args.seeds,
                     budget=args.budget, partitions=args.partitions, ablations=args.ablations,
                     normalize=not args.no_normalize,
-                    overrides={} if args.iterations is None else {"iterations": args.iterations})
+                    overrides={} if args.iterations is None else {"iterations": args.iterations},
+                    configuration=args.configuration, step_sizes=args.step_sizes)
     from sb3_dnc.benchmark.grid import init_ray
     from sb3_dnc.benchmark.progress import trial_count  # imports Ray: only for a run
 

@@ -10,6 +10,8 @@ from typing import Any
 
 from sb3_dnc.benchmark.budgets import BUDGETS, PAPER_TASKS
 from sb3_dnc.benchmark.trial import TrialSettings, is_dnc, run_trial, uses_penalty
+from sb3_dnc.configurations import get_configuration
+from sb3_dnc.methods import METHODS, PaperTRPO
 
 EXPERIMENT_NAME = "grid"  # Tune's experiment folder under --out; fixed so that a rerun finds and resumes it
 SPEC_FILE = "grid_spec.json"
@@ -43,6 +45,9 @@ class GridSpec:
     :param ablations: keys of :data:`ABLATIONS`
     :param normalize: VecNormalize on the training envs
     :param overrides: budget fields replaced for every task
+    :param configuration: "paper" or "authors" (:data:`sb3_dnc.configurations.CONFIGURATIONS`), for every trial
+    :param step_sizes: the TRPO baseline's step-size sweep (Section 6: five values per task; empty: the
+        budget's D_KL only); the DnC variants keep the budget's
     """
 
     tasks: list[str]
@@ -54,11 +59,16 @@ class GridSpec:
     ablations: list[str] = field(default_factory=list)
     normalize: bool = True
     overrides: dict[str, Any] = field(default_factory=dict)
+    configuration: str = "paper"
+    step_sizes: list[float] = field(default_factory=list)
 
     def validate(self) -> None:
-        """Raise a ValueError on unknown methods, partitions, ablations or budgets."""
+        """Raise a ValueError on unknown methods, partitions, ablations, budgets or configurations."""
         for method in self.methods:
             is_dnc(method)
+        get_configuration(self.configuration)
+        if any(not 0 < size < float("inf") for size in self.step_sizes):
+            raise ValueError(f"step sizes must be positive and finite, got {self.step_sizes}")
         unknown = [p for p in self.partitions if p not in PARTITIONS] + [a for a in self.ablations if a not in ABLATIONS]
         if unknown:
             raise ValueError(f"Unknown partitions/ablations {unknown}; expected {sorted(PARTITIONS)} / {sorted(ABLATIONS)}")
@@ -68,11 +78,18 @@ class GridSpec:
             raise ValueError("A grid needs at least one task, method and seed")
 
 
-def cell(method: str, penalty: float, partition: str, evaluate: str = "central") -> dict[str, Any]:
-    """One (method, penalty, partition, evaluation) combination, with the row label of the report."""
+def cell(method: str, penalty: float, partition: str, evaluate: str = "central",
+         step_size: float | None = None) -> dict[str, Any]:
+    """One (method, penalty, partition, evaluation, step size) combination (step size None: the budget's)."""
     n_contexts, kind = PARTITIONS[partition] if is_dnc(method) else (1, None)
     return {"method": method, "penalty": float(penalty), "partition_name": partition if is_dnc(method) else "none",
-            "n_contexts": n_contexts, "partition": kind, "evaluate": evaluate}
+            "n_contexts": n_contexts, "partition": kind, "evaluate": evaluate,
+            "step_size": None if step_size is None else float(step_size)}
+
+
+def sweeps_step_size(method: str) -> bool:
+    """Whether a method is the TRPO baseline, whose step size Section 6 sweeps per task."""
+    return issubclass(METHODS[method], PaperTRPO)
 
 
 def cells(spec: GridSpec) -> list[dict[str, Any]]:
@@ -85,10 +102,12 @@ def cells(spec: GridSpec) -> list[dict[str, Any]]:
     out: list[dict[str, Any]] = []
 
     def add(method: str, partition: str, evaluate: str = "central") -> None:
+        step_sizes = spec.step_sizes if spec.step_sizes and sweeps_step_size(method) else [None]
         for penalty in spec.penalties if uses_penalty(method) else [0.0]:
-            candidate = cell(method, penalty, partition, evaluate)
-            if candidate not in out:
-                out.append(candidate)
+            for step_size in step_sizes:
+                candidate = cell(method, penalty, partition, evaluate, step_size)
+                if candidate not in out:
+                    out.append(candidate)
 
     for method in spec.methods:
         for partition in spec.partitions if method == "dnc" else [DEFAULT_PARTITION]:
@@ -110,6 +129,7 @@ def param_space(spec: GridSpec) -> dict[str, Any]:
         "budget": spec.budget,
         "normalize": spec.normalize,
         "overrides": dict(spec.overrides),
+        "configuration": spec.configuration,
     }
 
 
@@ -142,7 +162,7 @@ def init_ray(address: str | None = None, num_cpus: int | None = None, temp_dir: 
 
 def trial_samples(config: dict[str, Any]) -> int:
     """The samples a trial of the grid simulates in all, from its Tune config."""
-    return TrialSettings.from_config(config).schedule.total_samples
+    return TrialSettings.from_config(config).total_samples
 
 
 def run_grid(spec: GridSpec, out: str, restart_errored: bool = False, verbose: bool = False):
@@ -196,8 +216,12 @@ def trial_name(trial) -> str:
     """A short, readable trial name (Tune's default spells the whole config): method_task_penalty_seed_id."""
     config = trial.config
     cell = config["cell"]
-    parts = [cell["method"], cell["partition_name"], cell["evaluate"], config["task"], f"p{cell['penalty']:g}",
-             f"s{config['seed']}", trial.trial_id]
+    parts = [cell["method"], cell["partition_name"], cell["evaluate"], config["task"], f"p{cell['penalty']:g}"]
+    if cell.get("step_size") is not None:
+        parts.append(f"kl{cell['step_size']:g}")
+    if config.get("configuration", "paper") != "paper":
+        parts.append(config["configuration"])
+    parts += [f"s{config['seed']}", trial.trial_id]
     return "_".join(str(part) for part in parts)
 
 
@@ -207,7 +231,8 @@ def _check_same_grid(spec: GridSpec, out: str) -> None:
     if not os.path.exists(stored_path):
         return
     with open(stored_path) as handle:
-        stored = json.load(handle)
+        # a grid stored before a field existed ran with its default
+        stored = {**asdict(GridSpec(tasks=[])), **json.load(handle)}
     if stored != json.loads(json.dumps(asdict(spec))):
         raise ValueError(
             f"{out} holds another grid ({stored}); resume it with the same arguments or write to a new --out"

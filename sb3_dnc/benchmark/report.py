@@ -33,29 +33,35 @@ METHOD_NAMES = {
     "dnc_no_distillation_ppo": "DnC-PPO without distillation",
 }
 PARTITION_NAMES = {"kmeans2": "2 Contexts", "kmeans4": "4 Contexts", "grid4": "4 Contexts (Manual)", "kmeans8": "8 Contexts"}
-CONFIG_COLUMNS = ["budget", "task", "method", "label", "penalty", "partition_name", "n_contexts", "evaluate", "seed"]
-CURVE_COLUMNS = ["iteration", "timesteps", "eval_return", "eval_return_std", "eval_success_rate", "eval_metric",
-                 "wall_time_s", "cpu_time_s"]
-FINAL_COLUMNS = {"eval_return": "final_return", "eval_success_rate": "final_success_rate",
-                 "eval_metric": "final_metric"}
+CONFIG_COLUMNS = ["budget", "configuration", "task", "method", "label", "penalty", "step_size", "partition_name",
+                  "n_contexts", "evaluate", "seed"]
+CURVE_COLUMNS = ["iteration", "timesteps", "eval_return", "eval_return_std", "eval_return_stochastic",
+                 "eval_return_stochastic_std", "eval_success_rate", "eval_metric", "wall_time_s", "cpu_time_s"]
+FINAL_COLUMNS = {"eval_return": "final_return", "eval_return_stochastic": "final_return_stochastic",
+                 "eval_success_rate": "final_success_rate", "eval_metric": "final_metric"}
 UNTRAINED = "untrained_return"  # the trial's evaluation at 0 samples: the policy before any update
+UNTRAINED_COLUMNS = {"eval_return": UNTRAINED, "eval_return_stochastic": f"{UNTRAINED}_stochastic"}
 FINISHED = "TERMINATED"
 
 
-def row_label(method: str, partition_name: str, evaluate: str) -> str:
+def row_label(method: str, partition_name: str, evaluate: str, configuration: str = "paper") -> str:
     """
-    The report's row name of a cell: the method, its partition if not the default, and the evaluated policy.
+    The report's row name of a cell: the method, its partition if not the default, the evaluated policy and the
+    configuration if not the paper's.
 
     :param method: METHODS key
     :param partition_name: key of ``grid.PARTITIONS`` ("none" for TRPO)
     :param evaluate: "central" or "local_ensemble"
-    :return: e.g. "DnC", "DnC (8 Contexts)", "DnC [local ensemble]"
+    :param configuration: "paper" or "authors"
+    :return: e.g. "DnC", "DnC (8 Contexts)", "DnC [local ensemble]", "DnC {authors}"
     """
     label = METHOD_NAMES.get(method, method)
     if partition_name not in ("none", DEFAULT_PARTITION):
         label += f" ({PARTITION_NAMES.get(partition_name, partition_name)})"
     if evaluate == "local_ensemble":
         label += " [local ensemble]"
+    if configuration != "paper":
+        label += f" {{{configuration}}}"
     return label
 
 
@@ -83,7 +89,8 @@ def load_grid(out: str) -> tuple[pd.DataFrame, pd.DataFrame]:
             row.update({final: float(last[key]) for key, final in FINAL_COLUMNS.items()})
             row.update(final_iteration=int(last["iteration"]), final_timesteps=int(last["timesteps"]))
             first = frame.iloc[0]
-            row[UNTRAINED] = float(first["eval_return"]) if int(first["timesteps"]) == 0 else np.nan
+            for column, untrained in UNTRAINED_COLUMNS.items():
+                row[untrained] = float(first[column]) if int(first["timesteps"]) == 0 else np.nan
         trial_rows.append(row)
     trials = pd.DataFrame(trial_rows)
     curves = pd.concat(curve_frames, ignore_index=True) if curve_frames else pd.DataFrame(columns=CURVE_COLUMNS)
@@ -96,10 +103,14 @@ def row_without_id(row: dict) -> dict:
 
 def _config_row(config: dict) -> dict:
     cell = config["cell"]
-    return {"budget": config["budget"], "task": config["task"], "method": cell["method"],
-            "label": row_label(cell["method"], cell["partition_name"], cell["evaluate"]),
-            "penalty": float(cell["penalty"]), "partition_name": cell["partition_name"],
-            "n_contexts": int(cell["n_contexts"]), "evaluate": cell["evaluate"], "seed": int(config["seed"])}
+    configuration = config.get("configuration", "paper")  # grids before configurations ran the paper's
+    step_size = cell.get("step_size")
+    return {"budget": config["budget"], "configuration": configuration, "task": config["task"],
+            "method": cell["method"],
+            "label": row_label(cell["method"], cell["partition_name"], cell["evaluate"], configuration),
+            "penalty": float(cell["penalty"]), "step_size": np.nan if step_size is None else float(step_size),
+            "partition_name": cell["partition_name"], "n_contexts": int(cell["n_contexts"]),
+            "evaluate": cell["evaluate"], "seed": int(config["seed"])}
 
 
 def _first_line(error: BaseException) -> str:
@@ -109,29 +120,45 @@ def _first_line(error: BaseException) -> str:
 
 def summarize(trials: pd.DataFrame) -> pd.DataFrame:
     """
-    Mean, sd (over seeds, ddof=1; NaN for one seed, shown as "n/a") and count of the final metrics of the finished trials per
-    (task, row, penalty), with ``best`` marking the penalty of the highest mean final return per (task, row).
+    Mean, sd (over seeds, ddof=1; NaN for one seed, shown as "n/a") and count of the final metrics of the finished
+    trials per (task, row, penalty, step size), with ``best`` marking, per (task, row), the penalty and step size
+    of the highest mean final return (Section 6's selection), read from :func:`selection_column`.
 
     :param trials: from :func:`load_grid`
-    :return: one row per (task, label, penalty)
+    :return: one row per (task, label, penalty, step size)
     """
     done = trials[trials["status"] == FINISHED] if len(trials) else trials
     if not len(done) or "final_return" not in done:
-        return pd.DataFrame(columns=["task", "label", "penalty", "n", "best"])
-    keys = ["task", "label", "method", "partition_name", "evaluate", "penalty"]
+        return pd.DataFrame(columns=["task", "label", "penalty", "step_size", "n", "best"])
+    done = done.assign(step_size=done["step_size"].fillna(-1.0) if "step_size" in done else -1.0)
+    if "configuration" not in done:
+        done = done.assign(configuration="paper")
+    keys = ["task", "label", "configuration", "method", "partition_name", "evaluate", "penalty", "step_size"]
     rows = []
     for key, group in done.groupby(keys, sort=False):
         row = dict(zip(keys, key), n=len(group))
-        for column in [*FINAL_COLUMNS.values(), UNTRAINED]:
+        for column in [*FINAL_COLUMNS.values(), *UNTRAINED_COLUMNS.values()]:
             values = group[column].astype(float) if column in group else pd.Series(np.nan, index=group.index)
             row[f"{column}_mean"] = values.mean()
             row[f"{column}_sd"] = values.std(ddof=1)  # NaN for a single seed: there is no spread to show
         rows.append(row)
     summary = pd.DataFrame(rows)
-    best = summary.groupby(["task", "label"])["final_return_mean"].idxmax()
+    summary["step_size"] = summary["step_size"].where(summary["step_size"] >= 0)  # -1 stood for the budget's
+    column = selection_column(summary)
+    ranked = summary[f"{column}_mean"].fillna(-np.inf)
+    best = ranked.groupby([summary["task"], summary["label"]]).idxmax()
     summary["best"] = False
     summary.loc[best.values, "best"] = True
     return summary
+
+
+def selection_column(summary: pd.DataFrame) -> str:
+    """
+    The final return the comparisons use: with sampled actions where the grid evaluated them (the authors'
+    diagnostics, most likely Table 1's), else with mean actions (grids evaluated before both were).
+    """
+    stochastic = summary.get("final_return_stochastic_mean")
+    return "final_return_stochastic" if stochastic is not None and stochastic.notna().any() else "final_return"
 
 
 def fmt(value: float) -> str:
@@ -167,6 +194,8 @@ def table(summary: pd.DataFrame, rows: list[tuple[str, str]], tasks: list[str], 
 
 def _cell(row: pd.Series, column: str, n_max: int) -> str:
     if column == "penalty":
+        if np.isfinite(row.get("step_size", np.nan)):
+            return f"D_KL {row['step_size']:g}"
         return f"{row['penalty']:g}" if uses_penalty(row["method"]) else "–"
     if not np.isfinite(row[f"{column}_mean"]):
         return "n/a"
@@ -185,7 +214,9 @@ def main_rows(summary: pd.DataFrame) -> list[tuple[str, str]]:
     """Table 1's rows: the methods at the default partition, central policy, in the paper's order."""
     order = [m for m in TABLE1_METHODS] + [m for m in METHOD_NAMES if m not in TABLE1_METHODS]
     present = set(summary["label"]) if len(summary) else set()
-    labels = [row_label(m, DEFAULT_PARTITION, "central") for m in order]  # baselines ("none") get the same label
+    configurations = list(dict.fromkeys(summary["configuration"])) if "configuration" in summary else ["paper"]
+    # baselines ("none") get the same label
+    labels = [row_label(m, DEFAULT_PARTITION, "central", c) for c in configurations for m in order]
     return [(label, label) for label in labels if label in present]
 
 
@@ -218,14 +249,18 @@ def markdown(trials: pd.DataFrame, summary: pd.DataFrame, title: str | None = No
     """The whole Markdown report: status, Table 1 (return, penalty, success, metric), Appendix C and D, failures."""
     tasks = list(dict.fromkeys(trials["task"])) if len(trials) else []
     rows = main_rows(summary)
+    final = selection_column(summary) if len(summary) else "final_return"
     status = trials["status"].value_counts().to_dict() if len(trials) else {}
     parts = [f"# {title or 'DnC benchmark grid'}",
              "Trials: " + ", ".join(f"{count} {state.lower()}" for state, count in sorted(status.items())),
-             "Final average return of the last evaluation (deterministic, full task distribution), mean ± sd over "
-             "seeds (sd n/a for a single seed) at the best penalty per method and task (best = highest mean final "
-             "return).",
-             f"## Overall performance (Table 1)\n\nFinal average return\n\n{table(summary, rows, tasks)}",
+             f"Final average return of the last evaluation (full task distribution, {_actions(final)}), mean ± sd "
+             "over seeds (sd n/a for a single seed) at the best penalty (and, where swept, TRPO step size) per "
+             "method and task (best = highest mean final return, Section 6's selection; a swept step size is shown "
+             "as D_KL).",
+             f"## Overall performance (Table 1)\n\nFinal average return\n\n{table(summary, rows, tasks, final)}",
              f"Best penalty\n\n{table(summary, rows, tasks, 'penalty')}",
+             *([f"Final average return with mean actions\n\n{table(summary, rows, tasks)}"]
+               if final != "final_return" else []),
              f"Success rate (`info['is_success']` at episode end)\n\n{table(summary, rows, tasks, 'final_success_rate')}",
              f"Task metric (Lobbing: distance_to_target, AntPosition: distance_to_goal, Stairs: forward_progress)\n\n"
              f"{table(summary, rows, tasks, 'final_metric')}"]
@@ -259,23 +294,29 @@ def against_untrained(summary: pd.DataFrame, rows: list[tuple[str, str]], tasks:
     :return: a Markdown table, or "" when no trial was evaluated at 0 samples
     """
     best = summary[summary["best"]] if len(summary) else summary
+    final = selection_column(summary) if len(summary) else "final_return"
+    untrained = UNTRAINED + final.removeprefix("final_return")
     lines = ["| Task | Method | untrained | final | gain | seeds | rises by more than the sds |",
              "|---|---|---:|---:|---:|---:|---|"]
     for task in tasks:
         for shown, label in rows:
             match = best[(best["task"] == task) & (best["label"] == label)]
-            if not len(match) or not np.isfinite(match.iloc[0].get(f"{UNTRAINED}_mean", np.nan)):
+            if not len(match) or not np.isfinite(match.iloc[0].get(f"{untrained}_mean", np.nan)):
                 continue
             row = match.iloc[0]
-            gain = row["final_return_mean"] - row[f"{UNTRAINED}_mean"]
-            rises = gain > max(row["final_return_sd"], row[f"{UNTRAINED}_sd"]) and row["n"] >= 3
-            lines.append(f"| {task} | {shown} | {fmt(row[f'{UNTRAINED}_mean'])} ± {fmt(row[f'{UNTRAINED}_sd'])} | "
-                         f"{fmt(row['final_return_mean'])} ± {fmt(row['final_return_sd'])} | {fmt(gain)} | "
+            gain = row[f"{final}_mean"] - row[f"{untrained}_mean"]
+            rises = gain > max(row[f"{final}_sd"], row[f"{untrained}_sd"]) and row["n"] >= 3
+            lines.append(f"| {task} | {shown} | {fmt(row[f'{untrained}_mean'])} ± {fmt(row[f'{untrained}_sd'])} | "
+                         f"{fmt(row[f'{final}_mean'])} ± {fmt(row[f'{final}_sd'])} | {fmt(gain)} | "
                          f"{int(row['n'])} | {'yes' if rises else 'no'} |")
     if len(lines) == 2:
         return ""
-    return ("## Against the untrained policy\n\nFinal average return against the same trials' evaluation at 0 "
-            "samples, best penalty; yes needs at least 3 seeds.\n\n" + "\n".join(lines))
+    return (f"## Against the untrained policy\n\nFinal average return ({_actions(final)}) against the same trials' "
+            "evaluation at 0 samples, best penalty; yes needs at least 3 seeds.\n\n" + "\n".join(lines))
+
+
+def _actions(column: str) -> str:
+    return "sampled actions" if column.endswith("stochastic") else "mean actions"
 
 
 def dnc_vs_baseline(summary: pd.DataFrame, tasks: list[str]) -> str:
@@ -288,24 +329,29 @@ def dnc_vs_baseline(summary: pd.DataFrame, tasks: list[str]) -> str:
     :return: a Markdown table, or "" when no such pair was run
     """
     best = summary[summary["best"]] if len(summary) else summary
+    final = selection_column(summary) if len(summary) else "final_return"
     lines = ["| Task | Method | Baseline | gap | sd method | sd baseline | seeds | beats by more than the sds |",
              "|---|---|---|---:|---:|---:|---:|---|"]
+    configurations = list(dict.fromkeys(summary["configuration"])) if "configuration" in summary else ["paper"]
+    pairs = [(method, baseline, configuration) for configuration in configurations
+             for method, baseline in (("dnc", "trpo"), ("dnc_ppo", "ppo"))]
     for task in tasks:
-        for method, baseline in (("dnc", "trpo"), ("dnc_ppo", "ppo")):
-            ours, theirs = (best[(best["task"] == task) & (best["label"] == METHOD_NAMES[name])]
+        for method, baseline, configuration in pairs:
+            ours, theirs = (best[(best["task"] == task)
+                                 & (best["label"] == row_label(name, DEFAULT_PARTITION, "central", configuration))]
                             for name in (method, baseline))
             if not (len(ours) and len(theirs)):
                 continue
             ours, theirs = ours.iloc[0], theirs.iloc[0]
-            gap = ours["final_return_mean"] - theirs["final_return_mean"]
+            gap = ours[f"{final}_mean"] - theirs[f"{final}_mean"]
             n = int(min(ours["n"], theirs["n"]))
-            beats = gap > max(ours["final_return_sd"], theirs["final_return_sd"]) and n >= 3
-            lines.append(f"| {task} | {ours['label']} | {theirs['label']} | {fmt(gap)} | {fmt(ours['final_return_sd'])} | "
-                         f"{fmt(theirs['final_return_sd'])} | {n} | {'yes' if beats else 'no'} |")
+            beats = gap > max(ours[f"{final}_sd"], theirs[f"{final}_sd"]) and n >= 3
+            lines.append(f"| {task} | {ours['label']} | {theirs['label']} | {fmt(gap)} | {fmt(ours[f'{final}_sd'])} | "
+                         f"{fmt(theirs[f'{final}_sd'])} | {n} | {'yes' if beats else 'no'} |")
     if len(lines) == 2:
         return ""
-    return ("## DnC against its baseline at equal samples\n\nFinal average return, best penalty; yes needs at least 3 "
-            "seeds.\n\n" + "\n".join(lines))
+    return (f"## DnC against its baseline at equal samples\n\nFinal average return ({_actions(final)}), best penalty; "
+            "yes needs at least 3 seeds.\n\n" + "\n".join(lines))
 
 
 def plot_task(curves: pd.DataFrame, summary: pd.DataFrame, task: str, path: str) -> str:

@@ -17,6 +17,7 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from sb3_dnc.benchmark.budgets import (
+    PAPER_TASKS,
     REFERENCE_CONTEXTS,
     TASK_METRICS,
     Budget,
@@ -25,7 +26,9 @@ from sb3_dnc.benchmark.budgets import (
     resolve_task,
     with_overrides,
 )
+from sb3_dnc.configurations import Configuration, get_configuration
 from sb3_dnc.dnc import DnC
+from sb3_dnc.dnc.policies import MlpPolicy
 from sb3_dnc.dnc.variants import get_variant
 from sb3_dnc.methods import METHODS, local_algorithm_of
 
@@ -59,6 +62,8 @@ class TrialSettings:
     :param budget: the budget's name
     :param normalize: train under VecNormalize (observations and rewards)
     :param overrides: budget fields replaced for this grid
+    :param configuration: "paper" or "authors" (:data:`sb3_dnc.configurations.CONFIGURATIONS`)
+    :param step_size: the TRPO step size D_KL of this cell (None: the budget's)
     """
 
     task: str
@@ -71,6 +76,8 @@ class TrialSettings:
     budget: str
     normalize: bool = True
     overrides: tuple[tuple[str, Any], ...] = ()
+    configuration: str = "paper"
+    step_size: float | None = None
 
     @classmethod
     def from_config(cls, config: dict[str, Any]) -> TrialSettings:
@@ -87,6 +94,8 @@ class TrialSettings:
             budget=config["budget"],
             normalize=bool(config.get("normalize", True)),
             overrides=tuple(sorted(config.get("overrides", {}).items())),
+            configuration=config.get("configuration", "paper"),
+            step_size=cell.get("step_size"),
         )
 
     @property
@@ -96,8 +105,33 @@ class TrialSettings:
 
     @property
     def schedule(self) -> Budget:
-        """The task's budget with this grid's overrides."""
-        return with_overrides(get_budget(self.budget, self.task), **dict(self.overrides))
+        """The task's budget with this grid's overrides and this cell's step size."""
+        return with_overrides(get_budget(self.budget, self.task), **dict(self.overrides), target_kl=self.step_size)
+
+    @property
+    def options(self) -> Configuration:
+        """The configuration's options (paper or authors)."""
+        return get_configuration(self.configuration)
+
+    @property
+    def total_samples(self) -> int:
+        """The samples the trial simulates in all, the central policy's own rollouts included."""
+        return self.schedule.iterations * samples_per_iteration(self)
+
+
+def samples_per_iteration(settings: TrialSettings) -> int:
+    """
+    Samples a trial simulates per iteration: the budget's, plus the central policy's own rollouts where the
+    configuration gives DnC ``central_rl`` (every slot, ``n_steps // n_contexts`` steps: one context's batch).
+    """
+    budget = settings.schedule.samples_per_iteration
+    if not is_dnc(settings.method):
+        return budget
+    variant = get_variant(METHODS[settings.method].default_variant)
+    if not settings.options.dnc_options(variant).get("central_rl", False):
+        return budget
+    n_steps = budget // settings.n_contexts
+    return budget + settings.n_contexts * max(1, n_steps // settings.n_contexts)
 
 
 def uses_penalty(method: str) -> bool:
@@ -112,7 +146,7 @@ def is_dnc(method: str) -> bool:
     return issubclass(METHODS[method], DnC)
 
 
-def make_env(spec: TaskSpec, n_envs: int, seed: int, schedule: Budget) -> VecEnv:
+def make_env(spec: TaskSpec, n_envs: int, seed: int, schedule: Budget, configuration: Configuration) -> VecEnv:
     """
     ``n_envs`` monitored copies of the task: the project's tasks as one VecEnv stepped by MuJoCo's threads
     (``dnc_envs.make_batched_vec_env``), other ids as a DummyVecEnv.
@@ -121,11 +155,14 @@ def make_env(spec: TaskSpec, n_envs: int, seed: int, schedule: Budget) -> VecEnv
     :param n_envs: number of copies
     :param seed: seed of the first copy (the others get seed + i)
     :param schedule: the budget (its ``max_episode_steps`` caps the episode length)
+    :param configuration: the configuration, whose task options the project's tasks get
     :return: the VecEnv
     """
     from dnc_envs import make_any_vec_env  # also registers the paper's tasks in this worker process
 
     kwargs = dict(spec.env_kwargs)
+    if spec.env_id in PAPER_TASKS:
+        kwargs.update(configuration.env_kwargs)
     caps = [steps for steps in (spec.max_episode_steps, schedule.max_episode_steps) if steps is not None]
     if caps:
         steps = min(caps)
@@ -141,8 +178,8 @@ def n_train_envs(settings: TrialSettings) -> int:
 
 def make_train_env(settings: TrialSettings) -> VecEnv:
     """The training VecEnv of a trial (DnC restricts its slots to contexts itself), under VecNormalize if asked."""
-    return _maybe_normalize(make_env(settings.spec, n_train_envs(settings), settings.seed, settings.schedule),
-                            settings.normalize)
+    return _maybe_normalize(make_env(settings.spec, n_train_envs(settings), settings.seed, settings.schedule,
+                                     settings.options), settings.normalize)
 
 
 def build_model(settings: TrialSettings, tensorboard_log: str | None) -> BaseAlgorithm:
@@ -165,18 +202,23 @@ def build_model(settings: TrialSettings, tensorboard_log: str | None) -> BaseAlg
     total = schedule.samples_per_iteration
     steps = PPO_SETTINGS if local_algorithm_of(settings.method) == "ppo" else dict(target_kl=schedule.target_kl)
     common = dict(seed=settings.seed, tensorboard_log=tensorboard_log, device="cpu", **steps)
+    options = settings.options
     env = make_train_env(settings)
     if is_dnc(settings.method):
         if total % settings.n_contexts:
             raise ValueError(f"{total} samples per iteration do not split over {settings.n_contexts} contexts")
-        return METHODS[settings.method](
-            "MlpPolicy", env, n_contexts=settings.n_contexts, penalty=settings.penalty, partition=settings.partition,
-            distillation_period=schedule.distillation_period, distillation_schedule=DISTILLATION_SCHEDULE,
-            n_steps=total // settings.n_contexts, n_partition_samples=schedule.n_partition_samples,
-            concurrent_critics=False, **common,  # one core per trial
+        method = METHODS[settings.method]
+        dnc_options = {"distillation_schedule": DISTILLATION_SCHEDULE,
+                       **options.dnc_options(get_variant(method.default_variant))}
+        return method(
+            MlpPolicy, env, n_contexts=settings.n_contexts, penalty=settings.penalty, partition=settings.partition,
+            distillation_period=schedule.distillation_period, n_steps=total // settings.n_contexts,
+            n_partition_samples=schedule.n_partition_samples, policy_kwargs=dict(options.policy_kwargs),
+            concurrent_critics=False, **dnc_options, **common,  # one core per trial
         )
-    policy_kwargs = dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]))  # Appendix A, as DnC's default
-    return METHODS[settings.method]("MlpPolicy", env, n_steps=total // REFERENCE_CONTEXTS,
+    # Appendix A's net, as DnC's default
+    policy_kwargs = dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]), **options.policy_kwargs)
+    return METHODS[settings.method](MlpPolicy, env, n_steps=total // REFERENCE_CONTEXTS,
                                     policy_kwargs=policy_kwargs, **common)
 
 
@@ -231,7 +273,7 @@ def load_checkpoint(settings: TrialSettings, folder: str, tensorboard_log: str |
     :param tensorboard_log: TensorBoard folder of the continued run
     :return: the model, ready to continue learning
     """
-    env = make_env(settings.spec, n_train_envs(settings), settings.seed + 1, settings.schedule)
+    env = make_env(settings.spec, n_train_envs(settings), settings.seed + 1, settings.schedule, settings.options)
     stats = os.path.join(folder, CHECKPOINT_VECNORMALIZE)
     if os.path.exists(stats):
         env = VecNormalize.load(stats, env)
@@ -266,7 +308,7 @@ def eval_seed(settings: TrialSettings) -> int:
 
 def make_eval_env(settings: TrialSettings) -> VecEnv:
     """The unrestricted evaluation env (the full task distribution), normalized like training but frozen."""
-    env = make_env(settings.spec, N_EVAL_ENVS, eval_seed(settings), settings.schedule)
+    env = make_env(settings.spec, N_EVAL_ENVS, eval_seed(settings), settings.schedule, settings.options)
     if settings.normalize:
         env = VecNormalize(env, training=False, norm_obs=True, norm_reward=False)
     return env
@@ -274,7 +316,8 @@ def make_eval_env(settings: TrialSettings) -> VecEnv:
 
 def evaluate(model: BaseAlgorithm, eval_env: VecEnv, settings: TrialSettings) -> dict[str, float]:
     """
-    Evaluate the central policy (or the oracle ensemble) deterministically on the full task distribution.
+    Evaluate the central policy (or the oracle ensemble) on the full task distribution, with its mean actions
+    (``eval_return``) and with sampled actions (``eval_return_stochastic``) on the same initial states.
 
     The central policy is the one of the model's last iteration: :func:`build_model`'s schedule distils the
     current local policies into it every iteration.
@@ -282,7 +325,8 @@ def evaluate(model: BaseAlgorithm, eval_env: VecEnv, settings: TrialSettings) ->
     :param model: the trained model
     :param eval_env: the evaluation env from :func:`make_eval_env`
     :param settings: the trial
-    :return: ``eval_return`` (mean and sd), ``eval_success_rate``, ``eval_metric`` and each info key seen
+    :return: ``eval_return`` and ``eval_return_stochastic`` (mean and sd), ``eval_success_rate``, ``eval_metric``
+        and each info key seen (of the deterministic episodes)
     """
     if isinstance(eval_env, VecNormalize):
         # Sync the training statistics: the policies act on normalized observations.
@@ -302,6 +346,14 @@ def evaluate(model: BaseAlgorithm, eval_env: VecEnv, settings: TrialSettings) ->
     returns, _ = evaluate_policy(agent, eval_env, n_eval_episodes=settings.schedule.n_eval_episodes,
                                  deterministic=True, return_episode_rewards=True, callback=record)
     metrics = {"eval_return": float(np.mean(returns)), "eval_return_std": float(np.std(returns))}
+    # the same episodes with sampled actions (what the authors' diagnostics log), on a random stream of their own
+    # so that training's stream is the same with and without it
+    eval_env.seed(eval_seed(settings))
+    with th.random.fork_rng():
+        th.manual_seed(eval_seed(settings))
+        sampled, _ = evaluate_policy(agent, eval_env, n_eval_episodes=settings.schedule.n_eval_episodes,
+                                     deterministic=False, return_episode_rewards=True)
+    metrics.update(eval_return_stochastic=float(np.mean(sampled)), eval_return_stochastic_std=float(np.std(sampled)))
     for key, values in finals.items():
         if values:
             metrics[f"eval_{key}"] = float(np.mean(values))
@@ -338,9 +390,9 @@ def run_trial(config: dict[str, Any]) -> None:
     if checkpoint is None:
         report(0)
     for iteration in evaluation_points(schedule):
-        done = model_iterations(model, schedule)
+        done = model_iterations(model, settings)
         if iteration > done:
-            model.learn((iteration - done) * schedule.samples_per_iteration, reset_num_timesteps=False,
+            model.learn((iteration - done) * samples_per_iteration(settings), reset_num_timesteps=False,
                         tb_log_name=settings.method)
             report(iteration)
     eval_env.close()
@@ -353,9 +405,9 @@ def evaluation_points(schedule: Budget) -> list[int]:
     return [*points, schedule.iterations]
 
 
-def model_iterations(model: BaseAlgorithm, schedule: Budget) -> int:
-    """Iterations done so far, from the timestep counter (every method simulates the same samples per iteration)."""
-    return model.num_timesteps // schedule.samples_per_iteration
+def model_iterations(model: BaseAlgorithm, settings: TrialSettings) -> int:
+    """Iterations done so far, from the timestep counter and the trial's samples per iteration."""
+    return model.num_timesteps // samples_per_iteration(settings)
 
 
 def _reporter(model: BaseAlgorithm, eval_env: VecEnv, settings: TrialSettings, clock: TrialClock):

@@ -13,7 +13,6 @@ import numpy as np
 import torch as th
 from dnc_envs.batched import make_any_vec_env
 from gymnasium import spaces
-from sb3_contrib.trpo.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
@@ -37,6 +36,7 @@ from sb3_dnc.dnc.learners import LEARNER_ARGUMENTS, LocalAlgorithm, get_local_al
 from sb3_dnc.dnc.local_learner import LocalLearner
 from sb3_dnc.dnc.observations import index_observations
 from sb3_dnc.dnc.penalty import Iteration, pairwise_kl_matrix
+from sb3_dnc.dnc.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 from sb3_dnc.dnc.shipped import shipped_timesteps, task_id
 from sb3_dnc.dnc.stacked import RolloutOutputs, StackedCritics, StackedPolicies, forward_each, stackable
 from sb3_dnc.dnc.variants import Variant, get_variant
@@ -110,6 +110,8 @@ class DnC(OnPolicyAlgorithm):
     :param batch_size: minibatch size of the local learners (TRPO: of its critic updates)
     :param gamma: discount factor
     :param gae_lambda: GAE lambda
+    :param kl_direction: the trust region's KL of the TRPO learners: "new_old" (KL(new || old), sb3-contrib's) or
+        "old_new" (KL(old || new), rllab's and the authors')
     :param target_kl: the TRPO step size of every local policy, the paper's D_KL: the KL of the full action
         distribution (summed over the action dimensions), averaged over the context's states. sb3-contrib's
         ``TRPO`` takes ``target_kl = D_KL / |A|`` for the same step
@@ -130,7 +132,8 @@ class DnC(OnPolicyAlgorithm):
     :param distillation_loss: "kl" (analytic KL(pi_i || pi_c)) or "nll" (negative log-likelihood of actions)
     :param stats_window_size: episodes averaged in the rollout statistics
     :param tensorboard_log: TensorBoard log folder (None: no TensorBoard)
-    :param policy_kwargs: policy arguments; the default net_arch is (150, 100, 50) for actor and critic
+    :param policy_kwargs: policy arguments; the default net_arch is (150, 100, 50) for actor and critic;
+        ``min_std`` floors the Gaussian's std (rllab's, the authors' 0.01; :mod:`sb3_dnc.dnc.policies`)
     :param verbose: 0 no output, 1 info, 2 debug
     :param seed: seed of the random generators (also of k-means and of the made environments)
     :param device: torch device
@@ -175,6 +178,7 @@ class DnC(OnPolicyAlgorithm):
         gamma: float = 0.99,
         gae_lambda: float = 0.95,
         target_kl: float | None = None,
+        kl_direction: str | None = None,
         cg_max_steps: int | None = None,
         cg_damping: float | None = None,
         line_search_shrinking_factor: float | None = None,
@@ -252,6 +256,7 @@ class DnC(OnPolicyAlgorithm):
         self.concurrent_critics = concurrent_critics
         self.batch_size = batch_size
         self.target_kl = target_kl
+        self.kl_direction = kl_direction
         self.cg_max_steps = cg_max_steps
         self.cg_damping = cg_damping
         self.line_search_shrinking_factor = line_search_shrinking_factor

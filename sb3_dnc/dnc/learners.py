@@ -9,8 +9,8 @@ from sb3_dnc.dnc.penalized_ppo import PenalizedPPO
 from sb3_dnc.dnc.penalized_trpo import PenalizedTRPO
 
 # DnC's constructor arguments that configure one learner only (TRPO, the paper's method); None where not set
-LEARNER_ARGUMENTS = ("target_kl", "cg_max_steps", "cg_damping", "line_search_shrinking_factor", "line_search_max_iter",
-                  "n_critic_updates", "sub_sampling_factor")
+LEARNER_ARGUMENTS = ("target_kl", "kl_direction", "cg_max_steps", "cg_damping", "line_search_shrinking_factor",
+                     "line_search_max_iter", "n_critic_updates", "sub_sampling_factor")
 
 
 @dataclass(frozen=True)

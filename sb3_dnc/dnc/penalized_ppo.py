@@ -11,6 +11,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.type_aliases import RolloutBufferSamples
 
 from sb3_dnc.dnc.local_learner import LocalLearner, PenaltyCallback, SubsampledPenalty
+from sb3_dnc.dnc.policies import gaussian_log_std
 
 
 class PenalizedSteps:
@@ -118,6 +119,8 @@ class PenalizedPPO(LocalLearner, PPO):
     def _record(self, steps: PenalizedSteps) -> None:
         penalty = th.stack(steps.penalties).mean().item() if steps.penalties else 0.0
         self.logger.record("train/penalty", penalty)  # the mean of the minibatch steps' estimates
+        if hasattr(self.policy, "log_std"):  # PPO.train logged the parameter; the Gaussian uses the floored one
+            self.logger.record("train/std", th.exp(gaussian_log_std(self.policy)).mean().item())
         if steps.skipped:
             self.logger.record("train/nonfinite_rejections", steps.skipped)
 

@@ -1,0 +1,125 @@
+"""The paper and authors configurations in the grid: what each trial is given, its samples, the TRPO step-size
+sweep, the evaluation with sampled actions and the report's selection over penalties and step sizes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch as th
+
+from sb3_dnc.benchmark.grid import GridSpec, cells, param_space
+from sb3_dnc.benchmark.report import summarize, table
+from sb3_dnc.benchmark.trial import (
+    TrialSettings,
+    build_model,
+    evaluate,
+    make_eval_env,
+    model_iterations,
+    samples_per_iteration,
+)
+from sb3_dnc.configurations import get_configuration
+from sb3_dnc.dnc.penalty import KLOnOthersPenalty
+from sb3_dnc.dnc.variants import get_variant
+
+TASK = "Pendulum-v1"
+
+
+def settings(method: str, configuration: str = "paper", step_size: float | None = None) -> TrialSettings:
+    cell = {"method": method, "penalty": 0.1, "n_contexts": 4, "partition": None, "evaluate": "central",
+            "partition_name": "kmeans4", "step_size": step_size}
+    return TrialSettings.from_config({"cell": cell, "task": TASK, "seed": 0, "budget": "smoke",
+                                      "configuration": configuration})
+
+
+def test_authors_configuration_gives_dnc_the_authors_options_and_every_policy_the_std_floor():
+    dnc = build_model(settings("dnc", "authors"), None)
+    assert dnc.central_rl and dnc.reset_schedule == "authors" and dnc.penalty_form == "authors"
+    assert dnc.distillation_schedule == "authors" and dnc.policy.min_std == 0.01
+    assert all(local.min_std == 0.01 for local in dnc.local_policies)
+    centralized = build_model(settings("centralized_dnc", "authors"), None)
+    assert centralized.central_rl and centralized.penalty_form == "paper"  # the form is the pairwise penalty's
+    trpo = build_model(settings("trpo", "authors"), None)
+    assert trpo.policy.min_std == 0.01
+    paper = build_model(settings("dnc"), None)
+    assert not paper.central_rl and paper.reset_schedule == "paper" and paper.policy.min_std is None
+
+
+def test_a_central_rl_trial_counts_the_central_samples_in_its_iterations():
+    trial = settings("dnc", "authors")
+    budget = trial.schedule.samples_per_iteration  # smoke: 4 x 64
+    # 4 contexts x 64 steps, then 4 slots x 64 // 4 steps of the central policy
+    assert samples_per_iteration(trial) == budget + 4 * (64 // 4) == 320
+    assert trial.total_samples == trial.schedule.iterations * 320
+    assert samples_per_iteration(settings("dnc")) == samples_per_iteration(settings("trpo", "authors")) == budget
+    model = build_model(trial, None)
+    model.learn(2 * samples_per_iteration(trial))
+    assert model.num_timesteps == 2 * 320 and model_iterations(model, trial) == 2 == model._n_updates
+
+
+def test_step_sizes_sweep_the_trpo_baseline_only():
+    spec = GridSpec(tasks=[TASK], methods=["trpo", "dnc"], penalties=[0.1], seeds=[0], step_sizes=[0.005, 0.02],
+                    configuration="authors")
+    grid = cells(spec)
+    assert sorted((c["method"], c["step_size"]) for c in grid) == [("dnc", None), ("trpo", 0.005), ("trpo", 0.02)]
+    assert param_space(spec)["configuration"] == "authors"
+    trial = settings("trpo", step_size=0.005)
+    assert trial.schedule.target_kl == 0.005
+    assert build_model(trial, None).target_kl == pytest.approx(0.005)  # Pendulum: |A| = 1
+
+
+@pytest.mark.parametrize("bad, message", [(dict(configuration="rllab"), "Unknown configuration 'rllab'"),
+                                          (dict(step_sizes=[0.01, -1.0]), "step sizes must be positive")])
+def test_bad_grid_options_are_refused(bad, message):
+    with pytest.raises(ValueError, match=message):
+        GridSpec(tasks=[TASK], **bad).validate()
+
+
+def test_the_sampled_actions_evaluation_is_reproducible_and_leaves_trainings_stream_alone():
+    trial = settings("trpo")
+    model = build_model(trial, None)
+    eval_env = make_eval_env(trial)
+    th.manual_seed(123)
+    first = evaluate(model, eval_env, trial)
+    after_evaluation = th.rand(1)
+    second = evaluate(model, eval_env, trial)
+    returns = ("eval_return", "eval_return_std", "eval_return_stochastic", "eval_return_stochastic_std")
+    assert [first[key] for key in returns] == [second[key] for key in returns]  # same episodes, same samples
+    th.manual_seed(123)
+    assert th.equal(th.rand(1), after_evaluation)  # the global stream is where it was without the evaluation
+    assert first["eval_return_stochastic"] != first["eval_return"]
+
+
+def test_authors_configuration_names_only_options_that_exist():
+    authors = get_configuration("authors")
+    assert authors.dnc_options(get_variant("dnc"))["penalty_form"] == "authors"
+    assert "central_rl" not in authors.dnc_options(get_variant("no_distillation"))  # its central is never trained
+    assert get_variant("dnc").penalty_class("authors") is KLOnOthersPenalty
+
+
+def trials_frame(rows: list[tuple[str, float, float | None, float, float]]) -> pd.DataFrame:
+    """Finished trials (method, penalty, step size, final stochastic return, seed) of one task."""
+    records = []
+    for method, penalty, step_size, value, seed in rows:
+        label = {"trpo": "TRPO", "dnc": "DnC"}[method]
+        records.append(dict(task=TASK, label=label, configuration="paper", method=method, partition_name="kmeans4",
+                            evaluate="central", penalty=penalty, step_size=np.nan if step_size is None else step_size,
+                            seed=seed, status="TERMINATED", final_return=value - 100,
+                            final_return_stochastic=value, final_success_rate=np.nan, final_metric=np.nan))
+    return pd.DataFrame(records)
+
+
+def test_the_report_selects_the_best_penalty_and_step_size_on_the_sampled_actions_return():
+    trials = trials_frame([
+        ("trpo", 0.0, 0.005, 10.0, 0), ("trpo", 0.0, 0.005, 14.0, 1),   # mean 12
+        ("trpo", 0.0, 0.02, 20.0, 0), ("trpo", 0.0, 0.02, 16.0, 1),     # mean 18: selected
+        ("dnc", 0.01, None, 30.0, 0), ("dnc", 0.01, None, 20.0, 1),     # mean 25: selected
+        ("dnc", 0.1, None, 21.0, 0), ("dnc", 0.1, None, 23.0, 1),       # mean 22
+    ])
+    summary = summarize(trials)
+    best = summary[summary["best"]].set_index("label")
+    assert best.loc["TRPO", "step_size"] == 0.02 and best.loc["DnC", "penalty"] == 0.01
+    rows = [("TRPO", "TRPO"), ("DnC", "DnC")]
+    assert "D_KL 0.02" in table(summary, rows, [TASK], "penalty")
+    shown = table(summary, rows, [TASK], "final_return_stochastic")
+    assert f"18.0 ± {np.std([20.0, 16.0], ddof=1):.2f}" in shown and "25.0 ± 7.07" in shown
