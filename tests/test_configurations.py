@@ -36,6 +36,9 @@ def test_authors_configuration_gives_dnc_the_authors_options_and_every_policy_th
     dnc = build_model(settings("dnc", "authors"), None)
     assert dnc.central_rl and dnc.reset_schedule == "authors" and dnc.penalty_form == "authors"
     assert dnc.distillation_schedule == "authors" and dnc.policy.min_std == 0.01
+    assert all(learner.kl_direction == "old_new" for learner in [*dnc.learners, dnc.central_learner])
+    dnc_ppo = build_model(settings("dnc_ppo", "authors"), None)  # PPO learners have no trust region
+    assert dnc_ppo.central_rl and dnc_ppo.kl_direction is None
     assert all(local.min_std == 0.01 for local in dnc.local_policies)
     centralized = build_model(settings("centralized_dnc", "authors"), None)
     assert centralized.central_rl and centralized.penalty_form == "paper"  # the form is the pairwise penalty's

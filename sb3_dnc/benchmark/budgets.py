@@ -86,6 +86,8 @@ NAMED_TASKS: dict[str, TaskSpec] = {
     "LobbingShort-v0": TaskSpec("Lobbing-v0", max_episode_steps=50, base="Lobbing-v0"),
     # AntPosition with 200-step episodes instead of 500, on the same circle of goals.
     "AntPositionShort-v0": TaskSpec("AntPosition-v0", max_episode_steps=200, base="AntPosition-v0"),
+    # Stairs with a rise and a tread drawn for every stair (the default draws one of each per staircase).
+    "StairsPerStair-v0": TaskSpec("Stairs-v0", env_kwargs={"stair_randomization": "stair"}, base="Stairs-v0"),
 }
 
 # The task metric that Section 5 discusses besides the return, as the env reports it in the last step's info.

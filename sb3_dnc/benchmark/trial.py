@@ -28,6 +28,7 @@ from sb3_dnc.benchmark.budgets import (
 )
 from sb3_dnc.configurations import Configuration, get_configuration
 from sb3_dnc.dnc import DnC
+from sb3_dnc.dnc.learners import get_local_algorithm
 from sb3_dnc.dnc.policies import MlpPolicy
 from sb3_dnc.dnc.variants import get_variant
 from sb3_dnc.methods import METHODS, local_algorithm_of
@@ -209,7 +210,8 @@ def build_model(settings: TrialSettings, tensorboard_log: str | None) -> BaseAlg
             raise ValueError(f"{total} samples per iteration do not split over {settings.n_contexts} contexts")
         method = METHODS[settings.method]
         dnc_options = {"distillation_schedule": DISTILLATION_SCHEDULE,
-                       **options.dnc_options(get_variant(method.default_variant))}
+                       **options.dnc_options(get_variant(method.default_variant),
+                                             get_local_algorithm(method.default_local_algorithm).learner_class)}
         return method(
             MlpPolicy, env, n_contexts=settings.n_contexts, penalty=settings.penalty, partition=settings.partition,
             distillation_period=schedule.distillation_period, n_steps=total // settings.n_contexts,
