@@ -11,10 +11,15 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from sb3_contrib import TRPO
+from stable_baselines3.common.base_class import BaseAlgorithm
+
+from sb3_dnc.dnc import DnC
+from sb3_dnc.dnc.learners import get_local_algorithm
 from sb3_dnc.dnc.local_learner import LocalLearner
 from sb3_dnc.dnc.penalized_trpo import PenalizedTRPO
 from sb3_dnc.dnc.penalty import PairwiseKLPenalty
-from sb3_dnc.dnc.variants import Variant
+from sb3_dnc.dnc.variants import Variant, get_variant
 
 
 @dataclass(frozen=True)
@@ -25,21 +30,29 @@ class Configuration:
     :param name: the configuration's name
     :param dnc_kwargs: DnC constructor options of every variant that trains its central policy
     :param pairwise_kwargs: further DnC options of the variants with the pairwise penalty (its form)
-    :param trpo_learner_kwargs: further DnC options where the local learners are TRPO's (the trust region's KL)
+    :param trpo_kwargs: options of every TRPO step: DnC's TRPO learners and the TRPO baseline
+    :param trpo_learner_kwargs: further options of DnC's TRPO learners only (sb3-contrib's TRPO has no such option)
+    :param algorithm_kwargs: options of every method
+    :param task_algorithm_kwargs: options of every method on one task, by Gymnasium id
     :param policy_kwargs: policy options of every method (DnC's policies and the baselines')
     :param env_kwargs: task options (the project's tasks; other envs get none)
+    :param normalize: VecNormalize on the training envs (None: as the grid says)
     """
 
     name: str
     dnc_kwargs: dict[str, Any] = field(default_factory=dict)
     pairwise_kwargs: dict[str, Any] = field(default_factory=dict)
+    trpo_kwargs: dict[str, Any] = field(default_factory=dict)
     trpo_learner_kwargs: dict[str, Any] = field(default_factory=dict)
+    algorithm_kwargs: dict[str, Any] = field(default_factory=dict)
+    task_algorithm_kwargs: dict[str, dict[str, Any]] = field(default_factory=dict)
     policy_kwargs: dict[str, Any] = field(default_factory=dict)
     env_kwargs: dict[str, Any] = field(default_factory=dict)
+    normalize: bool | None = None
 
     def dnc_options(self, variant: Variant, learner: type[LocalLearner] = PenalizedTRPO) -> dict[str, Any]:
         """
-        The DnC options a variant with a local learner gets in this configuration.
+        The DnC-only options a variant with a local learner gets in this configuration.
 
         :param variant: the variant's settings
         :param learner: the local learner's class
@@ -48,21 +61,41 @@ class Configuration:
         if variant.penalty is PairwiseKLPenalty:
             options.update(self.pairwise_kwargs)
         if issubclass(learner, PenalizedTRPO):
-            options.update(self.trpo_learner_kwargs)
+            options.update({**self.trpo_kwargs, **self.trpo_learner_kwargs})
+        return options
+
+    def method_options(self, algorithm: type[BaseAlgorithm], task: str) -> dict[str, Any]:
+        """
+        The constructor options (policy options aside) a method gets on a task in this configuration.
+
+        :param algorithm: the method's class (a DnC variant or a baseline)
+        :param task: the task's Gymnasium id
+        """
+        options = {**self.algorithm_kwargs, **self.task_algorithm_kwargs.get(task, {})}
+        if issubclass(algorithm, DnC):
+            learner = get_local_algorithm(algorithm.default_local_algorithm).learner_class
+            options.update(self.dnc_options(get_variant(algorithm.default_variant), learner))
+        elif issubclass(algorithm, TRPO):
+            options.update(self.trpo_kwargs)
         return options
 
 
 CONFIGURATIONS: dict[str, Configuration] = {
     "paper": Configuration("paper"),
-    # dnc/algos/npo.py and examples/*.py of the authors' code: the central policy's own TRPO step every
-    # iteration, the first distillation and reset at iteration 0, their kl_on_others, rllab's KL(old || new)
-    # trust region (DnC's TRPO learners; sb3-contrib's TRPO baseline has no such option), a std floor of 0.01
+    # The authors' code (dnc/algos/npo.py, examples/*.py, rllab's defaults): the central policy's own TRPO step
+    # every iteration, the first distillation and reset at iteration 0, their kl_on_others; rllab's TRPO
+    # (KL(old || new), 10 conjugate-gradient and 15 line-search steps), GAE lambda 1, no observation or reward
+    # normalization, a std floor of 0.01, and the pick script's discount 1
     "authors": Configuration(
         "authors",
         dnc_kwargs=dict(central_rl=True, reset_schedule="authors", distillation_schedule="authors"),
         pairwise_kwargs=dict(penalty_form="authors"),
+        trpo_kwargs=dict(cg_max_steps=10, line_search_max_iter=15),
         trpo_learner_kwargs=dict(kl_direction="old_new"),
+        algorithm_kwargs=dict(gae_lambda=1.0),
+        task_algorithm_kwargs={"Picking-v0": dict(gamma=1.0)},
         policy_kwargs=dict(min_std=0.01),
+        normalize=False,
     ),
 }
 

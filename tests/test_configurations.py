@@ -44,8 +44,22 @@ def test_authors_configuration_gives_dnc_the_authors_options_and_every_policy_th
     assert centralized.central_rl and centralized.penalty_form == "paper"  # the form is the pairwise penalty's
     trpo = build_model(settings("trpo", "authors"), None)
     assert trpo.policy.min_std == 0.01
+    # rllab's TRPO and GAE, no VecNormalize, for DnC's learners and the baseline alike
+    for learner in (trpo, dnc.learners[0], dnc.central_learner):
+        assert (learner.cg_max_steps, learner.line_search_max_iter, learner.gae_lambda) == (10, 15, 1.0)
+    assert trpo.get_vec_normalize_env() is None and dnc.get_vec_normalize_env() is None
     paper = build_model(settings("dnc"), None)
     assert not paper.central_rl and paper.reset_schedule == "paper" and paper.policy.min_std is None
+    assert paper.get_vec_normalize_env() is not None and paper.learners[0].gae_lambda == 0.95
+
+
+def test_authors_configuration_gives_picking_the_pick_scripts_discount():
+    from sb3_dnc.methods import METHODS
+
+    authors = get_configuration("authors")
+    assert authors.method_options(METHODS["dnc"], "Picking-v0")["gamma"] == 1.0
+    assert authors.method_options(METHODS["trpo"], "Picking-v0")["gamma"] == 1.0
+    assert "gamma" not in authors.method_options(METHODS["trpo"], "Lobbing-v0")
 
 
 def test_a_central_rl_trial_counts_the_central_samples_in_its_iterations():

@@ -28,7 +28,6 @@ from sb3_dnc.benchmark.budgets import (
 )
 from sb3_dnc.configurations import Configuration, get_configuration
 from sb3_dnc.dnc import DnC
-from sb3_dnc.dnc.learners import get_local_algorithm
 from sb3_dnc.dnc.policies import MlpPolicy
 from sb3_dnc.dnc.variants import get_variant
 from sb3_dnc.methods import METHODS, local_algorithm_of
@@ -115,6 +114,11 @@ class TrialSettings:
         return get_configuration(self.configuration)
 
     @property
+    def normalized(self) -> bool:
+        """Whether the trial trains under VecNormalize: the configuration's choice, else the grid's."""
+        return self.normalize if self.options.normalize is None else self.options.normalize
+
+    @property
     def total_samples(self) -> int:
         """The samples the trial simulates in all, the central policy's own rollouts included."""
         return self.schedule.iterations * samples_per_iteration(self)
@@ -128,8 +132,7 @@ def samples_per_iteration(settings: TrialSettings) -> int:
     budget = settings.schedule.samples_per_iteration
     if not is_dnc(settings.method):
         return budget
-    variant = get_variant(METHODS[settings.method].default_variant)
-    if not settings.options.dnc_options(variant).get("central_rl", False):
+    if not settings.options.method_options(METHODS[settings.method], settings.spec.budget_key).get("central_rl"):
         return budget
     n_steps = budget // settings.n_contexts
     return budget + settings.n_contexts * max(1, n_steps // settings.n_contexts)
@@ -180,7 +183,7 @@ def n_train_envs(settings: TrialSettings) -> int:
 def make_train_env(settings: TrialSettings) -> VecEnv:
     """The training VecEnv of a trial (DnC restricts its slots to contexts itself), under VecNormalize if asked."""
     return _maybe_normalize(make_env(settings.spec, n_train_envs(settings), settings.seed, settings.schedule,
-                                     settings.options), settings.normalize)
+                                     settings.options), settings.normalized)
 
 
 def build_model(settings: TrialSettings, tensorboard_log: str | None) -> BaseAlgorithm:
@@ -210,8 +213,7 @@ def build_model(settings: TrialSettings, tensorboard_log: str | None) -> BaseAlg
             raise ValueError(f"{total} samples per iteration do not split over {settings.n_contexts} contexts")
         method = METHODS[settings.method]
         dnc_options = {"distillation_schedule": DISTILLATION_SCHEDULE,
-                       **options.dnc_options(get_variant(method.default_variant),
-                                             get_local_algorithm(method.default_local_algorithm).learner_class)}
+                       **options.method_options(method, settings.spec.budget_key)}
         return method(
             MlpPolicy, env, n_contexts=settings.n_contexts, penalty=settings.penalty, partition=settings.partition,
             distillation_period=schedule.distillation_period, n_steps=total // settings.n_contexts,
@@ -220,8 +222,9 @@ def build_model(settings: TrialSettings, tensorboard_log: str | None) -> BaseAlg
         )
     # Appendix A's net, as DnC's default
     policy_kwargs = dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]), **options.policy_kwargs)
-    return METHODS[settings.method](MlpPolicy, env, n_steps=total // REFERENCE_CONTEXTS,
-                                    policy_kwargs=policy_kwargs, **common)
+    return METHODS[settings.method](MlpPolicy, env, n_steps=total // REFERENCE_CONTEXTS, policy_kwargs=policy_kwargs,
+                                    **options.method_options(METHODS[settings.method], settings.spec.budget_key),
+                                    **common)
 
 
 class TrialClock:
@@ -311,7 +314,7 @@ def eval_seed(settings: TrialSettings) -> int:
 def make_eval_env(settings: TrialSettings) -> VecEnv:
     """The unrestricted evaluation env (the full task distribution), normalized like training but frozen."""
     env = make_env(settings.spec, N_EVAL_ENVS, eval_seed(settings), settings.schedule, settings.options)
-    if settings.normalize:
+    if settings.normalized:
         env = VecNormalize(env, training=False, norm_obs=True, norm_reward=False)
     return env
 
