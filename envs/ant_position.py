@@ -25,7 +25,7 @@ from gymnasium.spaces import Box
 
 from .simulation import Readout, Simulation
 from .task import EVERY, Columns, Slots, Task, TaskEnv
-from .validation import check_interval, check_scalar, render_kwargs
+from .validation import check_horizon, check_interval, check_scalar, render_kwargs
 
 #: Gymnasium's ant model, edited in :meth:`AntPositionEnv._initialize_simulation`
 ANT_XML = "ant.xml"
@@ -287,6 +287,9 @@ class AntPositionEnv(TaskEnv, MujocoEnv, utils.EzPickle):
     :param healthy_z_range: allowed torso height, bounds included (m)
     :param reset_noise_scale: half-width of the uniform noise on the initial velocities (the authors' 0.005)
     :param default_camera_config: MuJoCo free-camera settings for rendering
+    :param horizon: None (default): episodes end by the task's own rule or are truncated by the time limit
+        (``max_episode_steps``), which SB3 bootstraps; an integer: the task also ends every episode after
+        that many steps as a termination (``terminated=True``), which SB3 does not bootstrap (rllab's horizon)
     :param kwargs: rendering options of Gymnasium's ``MujocoEnv`` (``render_mode``, ``width``, ``height``,
         ``camera_id``, ``camera_name``, ``max_geom``, ``visual_options``); anything else raises ``ValueError``
     """
@@ -307,6 +310,7 @@ class AntPositionEnv(TaskEnv, MujocoEnv, utils.EzPickle):
         healthy_z_range: tuple[float, float] = (0.2, 1.0),
         reset_noise_scale: float = 0.005,
         default_camera_config: dict[str, Any] | None = None,
+        horizon: int | None = None,
         **kwargs: Any,
     ) -> None:
         own_args = [name for name in inspect.signature(AntPositionEnv.__init__).parameters if name not in ("self", "kwargs")]
@@ -317,6 +321,7 @@ class AntPositionEnv(TaskEnv, MujocoEnv, utils.EzPickle):
         self._contact_cost_weight = check_scalar("contact_cost_weight", contact_cost_weight)
         self._healthy_z_range = check_interval("healthy_z_range", healthy_z_range)
         self._reset_noise_scale = check_scalar("reset_noise_scale", reset_noise_scale)
+        self.horizon = check_horizon(horizon)
         utils.EzPickle.__init__(
             self,
             goal_radius=goal_radius,
@@ -326,6 +331,7 @@ class AntPositionEnv(TaskEnv, MujocoEnv, utils.EzPickle):
             healthy_z_range=healthy_z_range,
             reset_noise_scale=reset_noise_scale,
             default_camera_config=default_camera_config,
+            horizon=horizon,
             **kwargs,
         )
         camera = ANT_POSITION_CAMERA_CONFIG if default_camera_config is None else default_camera_config

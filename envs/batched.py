@@ -15,9 +15,11 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium import spaces
 from gymnasium.envs.registration import EnvSpec
 from gymnasium.utils import seeding
 from gymnasium.wrappers import TimeLimit
+from sb3_contrib.common.wrappers import TimeFeatureWrapper
 from stable_baselines3.common.env_util import is_wrapped, make_vec_env, unwrap_wrapper
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
@@ -61,8 +63,14 @@ class BatchedVecEnv(VecEnv):
 
     It behaves as a ``DummyVecEnv`` of the task's Gymnasium env: the same seeds give the same episodes
     (slot ``k`` draws from its own generator, seeded ``seed + k`` by :meth:`seed`), episodes end at the
-    env's time limit with ``info["TimeLimit.truncated"]``, and a finished slot is reset at once, its last
+    env's time limit with ``info["TimeLimit.truncated"]`` (or, with the task's ``horizon`` argument, at that
+    step as a termination, ``TimeLimit.truncated`` False), and a finished slot is reset at once, its last
     observation in ``info["terminal_observation"]``. Rewards are float32, as in ``DummyVecEnv``.
+
+    With ``time_feature`` every observation (also a terminal one, and those ``env_method("reset")`` returns)
+    gets one more entry, the remaining time ``1 - t / max_episode_steps`` after ``t`` steps of the slot's
+    episode: what sb3-contrib's ``TimeFeatureWrapper`` appends to each env of a ``DummyVecEnv``, which this
+    VecEnv cannot hold (it wraps Gymnasium envs, and the slots are not Gymnasium envs).
 
     What refers to single environments:
 
@@ -80,9 +88,14 @@ class BatchedVecEnv(VecEnv):
     :param n_envs: number of slots (>= 1)
     :param n_threads: threads of MuJoCo's pool, the caller's included (1 to ``n_envs``); None for
         ``min(n_envs, usable cores)``
+    :param time_feature: append the remaining-time feature to the observations; None (default) to do so
+        exactly when the prototype env is wrapped in ``TimeFeatureWrapper`` (as rl-zoo3's ``env_wrapper``
+        leaves it), whose feature the slots then carry
     """
 
-    def __init__(self, env: gym.Env, n_envs: int, n_threads: int | None = None) -> None:
+    def __init__(
+        self, env: gym.Env, n_envs: int, n_threads: int | None = None, time_feature: bool | None = None
+    ) -> None:
         task_env = env.unwrapped
         if not isinstance(task_env, TaskEnv):
             raise ValueError(
@@ -96,14 +109,58 @@ class BatchedVecEnv(VecEnv):
         self._task = task_env.make_task(int(n_envs))
         self.n_threads = check_threads(n_threads, int(n_envs))
         self.num_envs = int(n_envs)  # VecEnv.__init__ reads render_mode through get_attr, which needs it
-        super().__init__(int(n_envs), task_env.observation_space, task_env.action_space)
-        self._sim = BatchSimulation(task_env.model, self.num_envs, self._task.readout, self.n_threads)
-        self._episodes = Episodes(self._task, self._sim)
-        self._check_actions = ActionChecker(task_env.action_space, n_slots=self.num_envs)
         self._max_steps = env.spec.max_episode_steps if env.spec is not None else None
+        horizon = task_env.horizon
+        if horizon is not None and self._max_steps is not None and horizon > self._max_steps:
+            raise ValueError(
+                f"The task's horizon={horizon} exceeds the time limit max_episode_steps={self._max_steps}, which would "
+                f"truncate every episode first; make the env with max_episode_steps >= {horizon} (or -1 for none)"
+            )
+        self.time_feature = self._check_time_feature(env, time_feature)
+        observation_space = task_env.observation_space
+        if self.time_feature:
+            # the feature lies in [0, 1], as TimeFeatureWrapper declares it
+            observation_space = spaces.Box(
+                np.append(observation_space.low, 0.0), np.append(observation_space.high, 1.0),
+                dtype=observation_space.dtype,
+            )
+        super().__init__(int(n_envs), observation_space, task_env.action_space)
+        self._sim = BatchSimulation(task_env.model, self.num_envs, self._task.readout, self.n_threads)
+        self._episodes = Episodes(self._task, self._sim, horizon)
+        self._check_actions = ActionChecker(task_env.action_space, n_slots=self.num_envs)
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
         self._elapsed = np.zeros(self.num_envs, dtype=np.int64)
         self._ctrl = np.zeros((self.num_envs, *task_env.action_space.shape))
+
+    def _check_time_feature(self, env: gym.Env, time_feature: bool | None) -> bool:
+        """Whether the slots carry the time feature, checked against the prototype's wrappers and time limit."""
+        wrapped = is_wrapped(env, TimeFeatureWrapper)
+        if time_feature is None:
+            time_feature = wrapped
+        if not isinstance(time_feature, bool | np.bool_):
+            raise ValueError(f"time_feature must be True, False or None (follow the env's wrappers), got {time_feature!r}")
+        if wrapped and not time_feature:
+            raise ValueError("The env is wrapped in TimeFeatureWrapper but time_feature=False; pass True or None")
+        if wrapped and getattr(unwrap_wrapper(env, TimeFeatureWrapper), "_test_mode", False):
+            raise ValueError("TimeFeatureWrapper's test_mode (a constant feature) has no batched counterpart")
+        if time_feature and self._max_steps is None:
+            raise ValueError(
+                "time_feature needs the env's time limit (max_episode_steps), the denominator of 1 - t / "
+                "max_episode_steps; the env has none"
+            )
+        return bool(time_feature)
+
+    def _with_time(self, obs: np.ndarray, slots: Sequence[int] | np.ndarray | slice = slice(None)) -> np.ndarray:
+        """
+        Observations of some slots, with the remaining-time feature appended if the env has it.
+
+        :param obs: raw observations of the slots (k, obs_size)
+        :param slots: the slots (default all), for their step counts
+        """
+        if not self.time_feature:
+            return obs
+        remaining = 1.0 - self._elapsed[slots] / self._max_steps
+        return np.concatenate((obs, np.reshape(remaining, (-1, 1))), axis=1)
 
     # ------------------------------------------------------------------------------------------ episodes
     def _start(self, slots: Sequence[int], seeds: Sequence[int | None]) -> tuple[np.ndarray, list[dict[str, Any]]]:
@@ -127,7 +184,7 @@ class BatchedVecEnv(VecEnv):
         for slot, info in zip(ordered, infos):
             self.reset_infos[slot] = info
         back = np.argsort(order)  # the caller's order
-        return obs[back], [infos[i] for i in back]
+        return self._with_time(obs, ordered)[back], [infos[i] for i in back]
 
     def reset(self) -> VecEnvObs:
         obs, _ = self._start(range(self.num_envs), self._seeds)
@@ -145,6 +202,7 @@ class BatchedVecEnv(VecEnv):
         dones = terminated | truncated
         for slot, info in enumerate(infos):
             info["TimeLimit.truncated"] = bool(truncated[slot] and not terminated[slot])
+        obs = self._with_time(obs)
         finished = np.flatnonzero(dones)
         if finished.size:
             for slot in finished:
@@ -219,8 +277,11 @@ class BatchedVecEnv(VecEnv):
         return attr_name in self._task.episode_attributes or hasattr(self._env, attr_name)
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
-        # of the prototype's wrappers only its time limit acts on the slots (episode statistics: VecMonitor's)
-        wrapped = is_wrapped(self._wrapped, wrapper_class) and issubclass(TimeLimit, wrapper_class)
+        # of the prototype's wrappers only its time limit acts on the slots (episode statistics: VecMonitor's),
+        # and the time feature where the slots carry it
+        wrapped = (is_wrapped(self._wrapped, wrapper_class) and issubclass(TimeLimit, wrapper_class)) or (
+            self.time_feature and issubclass(TimeFeatureWrapper, wrapper_class)
+        )
         return [wrapped for _ in self._get_indices(indices)]
 
     @property
@@ -258,6 +319,7 @@ def make_batched_vec_env(
     seed: int | None = None,
     n_threads: int | None = None,
     env_kwargs: dict[str, Any] | None = None,
+    time_feature: bool = False,
 ) -> VecMonitor:
     """
     A task as a :class:`BatchedVecEnv` under SB3's ``VecMonitor``: ``make_vec_env`` for the project's tasks.
@@ -268,20 +330,24 @@ def make_batched_vec_env(
     :param n_threads: threads of MuJoCo's pool (1 to ``n_envs``); None for ``min(n_envs, usable cores)``
     :param env_kwargs: the task's keyword arguments for ``gymnasium.make`` (``max_episode_steps`` included);
         ``render_mode`` defaults to ``"rgb_array"``, as in ``make_vec_env``
+    :param time_feature: append the remaining time ``1 - t / max_episode_steps`` to every observation, as
+        ``make_vec_env(..., wrapper_class=TimeFeatureWrapper)`` does (sb3-contrib)
     :return: the VecEnv, whose episode returns, lengths and times ``VecMonitor`` puts in ``info["episode"]``
     """
     if not is_task(task_id):
         name = task_id.id if isinstance(task_id, EnvSpec) else task_id
         raise ValueError(f"Unknown task id {name!r}; expected one of {', '.join(_task_ids())}")
     env = gym.make(task_id, **{"render_mode": "rgb_array", **(env_kwargs or {})})
-    venv = BatchedVecEnv(env, n_envs, n_threads)
+    venv = BatchedVecEnv(env, n_envs, n_threads, time_feature=time_feature)
     venv.seed(seed)
     if seed is not None:
         venv.action_space.seed(seed)
     return VecMonitor(venv)
 
 
-def batched_vec_env_cls(env_fns: Sequence[Callable[[], gym.Env]], n_threads: int | None = None) -> VecMonitor:
+def batched_vec_env_cls(
+    env_fns: Sequence[Callable[[], gym.Env]], n_threads: int | None = None, time_feature: bool | None = None
+) -> VecMonitor:
     """
     A ``vec_env_cls`` for SB3's ``make_vec_env`` (and so for rl-zoo3): the batched VecEnv of the task the env
     functions make, one slot per function, under ``VecMonitor``.
@@ -292,13 +358,16 @@ def batched_vec_env_cls(env_fns: Sequence[Callable[[], gym.Env]], n_threads: int
 
     :param env_fns: the functions ``make_vec_env`` builds, one per slot
     :param n_threads: threads of MuJoCo's pool (``vec_env_kwargs=dict(n_threads=...)``); None for one per core
+    :param time_feature: the remaining-time feature (see :class:`BatchedVecEnv`); None (default): exactly when
+        the functions' envs are wrapped in ``TimeFeatureWrapper`` (``wrapper_class``, rl-zoo3's ``env_wrapper``)
     :return: the VecEnv
     """
     env = env_fns[0]()
     monitor = unwrap_wrapper(env, Monitor)
     filename = monitor.results_writer.file_handler.name if monitor is not None and monitor.results_writer else None
     keywords = monitor.info_keywords if monitor is not None else ()
-    return VecMonitor(BatchedVecEnv(env, len(env_fns), n_threads), filename=filename, info_keywords=keywords)
+    venv = BatchedVecEnv(env, len(env_fns), n_threads, time_feature=time_feature)
+    return VecMonitor(venv, filename=filename, info_keywords=keywords)
 
 
 def make_any_vec_env(
@@ -307,6 +376,7 @@ def make_any_vec_env(
     seed: int | None = None,
     env_kwargs: dict[str, Any] | None = None,
     n_threads: int | None = None,
+    time_feature: bool = False,
 ) -> VecEnv:
     """
     The VecEnv the project makes for an id: :func:`make_batched_vec_env` for its tasks, SB3's ``make_vec_env``
@@ -317,11 +387,14 @@ def make_any_vec_env(
     :param seed: environment ``k`` starts from ``seed + k``
     :param env_kwargs: keyword arguments for ``gymnasium.make``
     :param n_threads: the batched env's threads (see :func:`make_batched_vec_env`)
+    :param time_feature: the remaining-time feature: the batched env's, or sb3-contrib's ``TimeFeatureWrapper``
+        around each env of the DummyVecEnv
     """
     if is_task(env_id):
-        return make_batched_vec_env(env_id, n_envs, seed=seed, n_threads=n_threads, env_kwargs=env_kwargs)
+        return make_batched_vec_env(env_id, n_envs, seed=seed, n_threads=n_threads, env_kwargs=env_kwargs,
+                                    time_feature=time_feature)
     return make_vec_env(env_id if isinstance(env_id, str) else partial(gym.make, env_id), n_envs=n_envs, seed=seed,
-                        env_kwargs=env_kwargs)
+                        env_kwargs=env_kwargs, wrapper_class=TimeFeatureWrapper if time_feature else None)
 
 
 def is_task(env_id: str | EnvSpec) -> bool:

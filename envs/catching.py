@@ -139,6 +139,9 @@ class CatchingEnv(JacoEnv):
     :param width: rendered image width (pixels)
     :param height: rendered image height (pixels)
     :param default_camera_config: free-camera settings; ``None`` for a side view of the flight
+    :param horizon: None (default): episodes end by the task's own rule or are truncated by the time limit
+        (``max_episode_steps``), which SB3 bootstraps; an integer: the task also ends every episode after
+        that many steps as a termination (``terminated=True``), which SB3 does not bootstrap (rllab's horizon)
     """
 
     metadata = {"render_modes": ["human", "rgb_array", "depth_array"], "render_fps": 50}
@@ -155,6 +158,7 @@ class CatchingEnv(JacoEnv):
         width: int = 480,
         height: int = 480,
         default_camera_config: dict[str, Any] | None = None,
+        horizon: int | None = None,
     ) -> None:
         self._start_yz = check_point("start_yz", start_yz)
         self._start_noise = check_number("start_noise", start_noise)
@@ -165,7 +169,8 @@ class CatchingEnv(JacoEnv):
             frame_skip=FRAME_SKIP, obs_size=CatchingTask.obs_size, render_mode=render_mode,
             width=width, height=height, default_camera_config=camera,
             ezpickle_kwargs=dict(start_yz=start_yz, start_noise=start_noise, render_mode=render_mode, width=width,
-                                 height=height, default_camera_config=default_camera_config),
+                                 height=height, default_camera_config=default_camera_config, horizon=horizon),
+            horizon=horizon,
         )
         self.init_qpos = np.array(CATCHING_INIT_QPOS)
 

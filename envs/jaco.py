@@ -31,6 +31,7 @@ from gymnasium.utils import EzPickle
 from .jaco_model import FINGER_BODIES, TIMESTEP, kinova_mesh_dir
 from .simulation import Simulation
 from .task import Columns, Slots, Task, TaskEnv
+from .validation import check_horizon
 
 #: the authors' holding test: the object counts as held while its centre is at least this high (m) ...
 HOLD_MIN_HEIGHT = 0.08
@@ -201,6 +202,8 @@ class JacoEnv(TaskEnv, MujocoEnv, EzPickle):
     :param height: rendered image height (pixels)
     :param default_camera_config: free-camera settings (distance, azimuth, elevation, lookat)
     :param ezpickle_kwargs: the subclass's constructor arguments (so the env can be pickled)
+    :param horizon: None, or the number of steps after which the task terminates every episode itself
+        (``terminated=True``, not bootstrapped; see :class:`~dnc_envs.task.Episodes`)
     """
 
     metadata = {"render_modes": ["human", "rgb_array", "depth_array"], "render_fps": 20}
@@ -214,7 +217,9 @@ class JacoEnv(TaskEnv, MujocoEnv, EzPickle):
         height: int,
         default_camera_config: dict[str, Any],
         ezpickle_kwargs: dict[str, Any],
+        horizon: int | None = None,
     ) -> None:
+        self.horizon = check_horizon(horizon)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         for name, size in (("width", width), ("height", height)):

@@ -175,6 +175,9 @@ class LobbingEnv(JacoEnv):
     :param width: rendered image width (pixels)
     :param height: rendered image height (pixels)
     :param default_camera_config: free-camera settings; ``None`` for a view of the arm and the goal square
+    :param horizon: None (default): episodes end by the task's own rule or are truncated by the time limit
+        (``max_episode_steps``), which SB3 bootstraps; an integer: the task also ends every episode after
+        that many steps as a termination (``terminated=True``), which SB3 does not bootstrap (rllab's horizon)
     """
 
     metadata = {"render_modes": ["human", "rgb_array", "depth_array"], "render_fps": 20}
@@ -191,6 +194,7 @@ class LobbingEnv(JacoEnv):
         width: int = 480,
         height: int = 480,
         default_camera_config: dict[str, Any] | None = None,
+        horizon: int | None = None,
     ) -> None:
         self._offset_centre = check_point("goal_offset_centre", goal_offset_centre)
         self._goal_noise = check_number("goal_noise", goal_noise)
@@ -201,7 +205,9 @@ class LobbingEnv(JacoEnv):
             frame_skip=FRAME_SKIP, obs_size=LobbingTask.obs_size, render_mode=render_mode,
             width=width, height=height, default_camera_config=camera,
             ezpickle_kwargs=dict(goal_offset_centre=goal_offset_centre, goal_noise=goal_noise, render_mode=render_mode,
-                                 width=width, height=height, default_camera_config=default_camera_config),
+                                 width=width, height=height, default_camera_config=default_camera_config,
+                                 horizon=horizon),
+            horizon=horizon,
         )
         self._goal = self.model.body("goal").id
 

@@ -136,6 +136,9 @@ class PickingEnv(JacoEnv):
     :param width: rendered image width (pixels)
     :param height: rendered image height (pixels)
     :param default_camera_config: free-camera settings; ``None`` for a view of arm and box square
+    :param horizon: None (default): episodes end by the task's own rule or are truncated by the time limit
+        (``max_episode_steps``), which SB3 bootstraps; an integer: the task also ends every episode after
+        that many steps as a termination (``terminated=True``), which SB3 does not bootstrap (rllab's horizon)
     """
 
     metadata = {"render_modes": ["human", "rgb_array", "depth_array"], "render_fps": 20}
@@ -152,6 +155,7 @@ class PickingEnv(JacoEnv):
         width: int = 480,
         height: int = 480,
         default_camera_config: dict[str, Any] | None = None,
+        horizon: int | None = None,
     ) -> None:
         self._box_centre = check_point("box_centre", box_centre)
         self._box_noise = check_number("box_noise", box_noise)
@@ -162,7 +166,8 @@ class PickingEnv(JacoEnv):
             frame_skip=FRAME_SKIP, obs_size=PickingTask.obs_size, render_mode=render_mode,
             width=width, height=height, default_camera_config=camera,
             ezpickle_kwargs=dict(box_centre=box_centre, box_noise=box_noise, render_mode=render_mode, width=width,
-                                 height=height, default_camera_config=default_camera_config),
+                                 height=height, default_camera_config=default_camera_config, horizon=horizon),
+            horizon=horizon,
         )
 
     def make_task(self, n: int) -> PickingTask:

@@ -26,7 +26,7 @@ from gymnasium.spaces import Box
 
 from .simulation import Readout, Simulation
 from .task import EVERY, Columns, Slots, Task, TaskEnv
-from .validation import check_interval, check_scalar, render_kwargs
+from .validation import check_horizon, check_interval, check_scalar, render_kwargs
 
 #: Gymnasium's walker model (RK4, 0.002 s), stepped 4 times per env step as in Walker2d-v5
 WALKER_XML = "walker2d_v5.xml"
@@ -503,6 +503,9 @@ class StairsEnv(TaskEnv, MujocoEnv, utils.EzPickle):
     :param stair_randomization: ``"trajectory"``: one rise and one tread drawn per episode, shared by every
         stair; ``"stair"``: a rise and a tread drawn for each stair. In ``"trajectory"`` mode the env declares
         no ``context_grid`` (its two stairs would show the same rise), so ``partition="grid"`` is refused
+    :param horizon: None (default): episodes end by the task's own rule or are truncated by the time limit
+        (``max_episode_steps``), which SB3 bootstraps; an integer: the task also ends every episode after
+        that many steps as a termination (``terminated=True``), which SB3 does not bootstrap (rllab's horizon)
     :param kwargs: rendering options of Gymnasium's ``MujocoEnv`` (``render_mode``, ``width``, ``height``,
         ``camera_id``, ``camera_name``, ``max_geom``, ``visual_options``); anything else raises ``ValueError``
     """
@@ -529,6 +532,7 @@ class StairsEnv(TaskEnv, MujocoEnv, utils.EzPickle):
         reset_noise_scale: float = 5e-3,
         default_camera_config: dict[str, Any] | None = None,
         stair_randomization: str = "trajectory",
+        horizon: int | None = None,
         **kwargs: Any,
     ) -> None:
         own_args = [name for name in inspect.signature(StairsEnv.__init__).parameters if name not in ("self", "kwargs")]
@@ -548,6 +552,7 @@ class StairsEnv(TaskEnv, MujocoEnv, utils.EzPickle):
         self._healthy_angle_range = check_interval("healthy_angle_range", healthy_angle_range)
         self._reset_noise_scale = check_scalar("reset_noise_scale", reset_noise_scale)
         self._stair_randomization = check_stair_randomization(stair_randomization)
+        self.horizon = check_horizon(horizon)
         utils.EzPickle.__init__(
             self,
             n_stairs=n_stairs,
@@ -562,6 +567,7 @@ class StairsEnv(TaskEnv, MujocoEnv, utils.EzPickle):
             reset_noise_scale=reset_noise_scale,
             default_camera_config=default_camera_config,
             stair_randomization=stair_randomization,
+            horizon=horizon,
             **kwargs,
         )
         camera = STAIRS_CAMERA_CONFIG if default_camera_config is None else default_camera_config

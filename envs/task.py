@@ -120,13 +120,20 @@ class Episodes:
     that slot's episode: its observation and info repeat the last finite ones, its reward is 0, and its
     info says ``physics_unstable=True`` and ``is_success=False``. Other slots are untouched.
 
+    With a ``horizon`` the step that completes that many steps since the slot's reset is a termination
+    (``terminated=True``): the episode ends there as part of the task, as rllab's horizon did, so that a
+    learner does not bootstrap past it (a time limit's truncation, by contrast, is bootstrapped by SB3).
+
     :param task: the task
     :param sim: the simulation it runs on
+    :param horizon: None, or the number of steps after which every episode terminates
     """
 
-    def __init__(self, task: Task, sim: Simulation) -> None:
+    def __init__(self, task: Task, sim: Simulation, horizon: int | None = None) -> None:
         self.task = task
         self.sim = sim
+        self.horizon = horizon
+        self._elapsed = np.zeros(sim.n, dtype=np.int64)
         self._last_obs = np.zeros((sim.n, task.obs_size))
         self._last_info: list[dict[str, Any]] = [{} for _ in range(sim.n)]
 
@@ -140,6 +147,7 @@ class Episodes:
         """
         sim = self.sim
         sim.reset(slots)
+        self._elapsed[slots] = 0
         starts = [self.task.start_state(int(slot), rng, sim) for slot, rng in zip(slots, rngs)]
         sim.set_state(slots, np.array([q for q, _ in starts]), np.array([v for _, v in starts]))
         self.task.begin(slots, sim)
@@ -175,6 +183,9 @@ class Episodes:
                 infos[slot] = {**self._last_info[slot], "is_success": False, "physics_unstable": True}
             reward[unstable] = 0.0
             terminated[unstable] = True
+        self._elapsed += 1
+        if self.horizon is not None:
+            terminated = terminated | (self._elapsed >= self.horizon)
         self._last_obs = obs.copy()
         self._last_info = [dict(info) for info in infos]  # copies: callers may add entries to theirs
         return obs, reward, terminated, infos
@@ -189,7 +200,8 @@ class TaskEnv:
     Mixin of the tasks' Gymnasium envs (before ``MujocoEnv`` in the bases): one slot of the task on the env's
     own ``MjData``.
 
-    A subclass implements :meth:`make_task` and calls :meth:`_init_task` at the end of its constructor.
+    A subclass implements :meth:`make_task`, sets :attr:`horizon` (from its ``horizon`` argument, checked by
+    :func:`~dnc_envs.validation.check_horizon`) and calls :meth:`_init_task` at the end of its constructor.
     """
 
     model: mujoco.MjModel
@@ -197,6 +209,9 @@ class TaskEnv:
     np_random: np.random.Generator
     render_mode: str | None
     action_space: Any
+    #: steps after which the task terminates every episode itself (its ``horizon`` argument); None: never,
+    #: the time limit truncates
+    horizon: int | None = None
 
     def make_task(self, n: int) -> Task:
         """The env's task, with its constructor arguments, for ``n`` slots (the batched VecEnv asks for many)."""
@@ -204,7 +219,7 @@ class TaskEnv:
 
     def _init_task(self) -> None:
         self._task = self.make_task(1)
-        self._episodes = Episodes(self._task, DataSimulation(self.model, self.data, self._task.readout))
+        self._episodes = Episodes(self._task, DataSimulation(self.model, self.data, self._task.readout), self.horizon)
         self._check_action = ActionChecker(self.action_space)
         self._reset_info: dict[str, Any] = {}
         self._slot = np.zeros(1, dtype=np.int64)
@@ -215,7 +230,8 @@ class TaskEnv:
 
         :param action: the action; values outside the bounds are clipped, a wrong shape or a non-finite
             entry raises ``ValueError`` before anything reaches the simulation
-        :return: observation, reward, terminated, truncated (always False: ``TimeLimit`` truncates), info
+        :return: observation, reward, terminated (also at the ``horizon``, if the env has one), truncated
+            (always False: ``TimeLimit`` truncates), info
         """
         ctrl = self._check_action(action)
         obs, reward, terminated, infos = self._episodes.step(ctrl[None])

@@ -6,7 +6,7 @@ episode end:
 * :class:`ActionChecker` checks an action's (or a VecEnv's batch of actions') shape and finiteness
   (``ValueError`` otherwise) and returns a float64 copy clipped to the action bounds, so NaN or inf can
   never reach ``data.ctrl``. (A physics blow-up is told by :meth:`dnc_envs.simulation.Simulation.unstable`.)
-* :func:`check_scalar`, :func:`check_interval` and :func:`render_kwargs` check constructor arguments, so
+* :func:`check_scalar`, :func:`check_interval`, :func:`check_horizon` and :func:`render_kwargs` check constructor arguments, so
   that every argument a task accepts either acts or raises a ``ValueError`` naming it.
 """
 
@@ -107,6 +107,24 @@ def check_interval(name: str, value: Iterable[float], minimum: float = -math.inf
     if low < minimum or (strict and low == minimum):
         raise ValueError(f"{name} must have low {'>' if strict else '>='} {minimum}, got {value!r}.")
     return low, high
+
+
+def check_horizon(value: int | None) -> int | None:
+    """
+    Check a task's ``horizon`` argument: the number of steps after which the task ends an episode itself.
+
+    :param value: None (no horizon of the task's own: the time limit truncates) or an integer >= 1
+    :return: the value as an int, or None
+    :raises ValueError: for anything else (a bool, a float, zero or a negative number)
+    """
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+        raise ValueError(
+            f"horizon must be None (the time limit truncates the episode, as Gymnasium's TimeLimit does) or an "
+            f"integer >= 1 (the task terminates the episode after that many steps, as rllab's horizon), got {value!r}."
+        )
+    return int(value)
 
 
 def render_kwargs(

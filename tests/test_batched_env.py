@@ -10,10 +10,12 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede the first mujoco import
 
+import gymnasium as gym
 import numpy as np
 import pytest
 from dnc_envs import TASKS, make_any_vec_env, make_batched_vec_env
-from dnc_envs.batched import BatchedVecEnv, usable_cores
+from dnc_envs.batched import BatchedVecEnv, batched_vec_env_cls, usable_cores
+from sb3_contrib.common.wrappers import TimeFeatureWrapper
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import EvalCallback
 from stable_baselines3.common.env_util import make_vec_env
@@ -25,6 +27,8 @@ from sb3_dnc.dnc.contexts import build_partition, restrict_to_contexts, unrestri
 # episode limits short enough that a few hundred random steps reach them
 LIMITS = {"Picking-v0": 25, "Lobbing-v0": 25, "Catching-v0": 30, "AntPosition-v0": 60, "Stairs-v0": 15}
 IDS = list(TASKS)
+# observation sizes of the tasks (the paper's, Stairs' 42 as docs/environments_locomotion.rst gives it)
+TASK_OBS = {"Picking-v0": 34, "Lobbing-v0": 40, "Catching-v0": 31, "AntPosition-v0": 148, "Stairs-v0": 42}
 # random arms never grasp, so these tasks get boxes put into their hands (Catching never ends early)
 HOLDING = ("Picking-v0", "Lobbing-v0")
 
@@ -294,3 +298,88 @@ def test_zoo_training_steps_the_tasks_batched(tmp_path):
     assert [file.name for file in files] == ["0.monitor.csv"]
     lines = files[0].read_text().splitlines()
     assert '"env_id": "Stairs-v0"' in lines[0] and lines[1] == "r,l,t" and len(lines) > 10  # episodes of all slots
+
+
+# ------------------------------------------------------------------------------------- horizon, time feature
+@pytest.mark.parametrize("env_id", IDS)
+def test_horizon_terminates_as_in_the_gymnasium_env(env_id):
+    """horizon=5 ends every episode at its 5th step as a termination, on both front doors alike; without it a
+    time limit of 5 truncates. Zero actions end no episode of these tasks earlier."""
+    for kwargs, ended in (({"horizon": 5}, "terminated"), ({"max_episode_steps": 5}, "truncated")):
+        dummy, batched = pair(env_id, n=2, **kwargs)
+        dummy.reset(), batched.reset()
+        zeros = np.zeros((10, 2, *dummy.action_space.shape))
+        ends, _ = step_both(dummy, batched, zeros[:4])
+        assert ends == {"terminated": 0, "truncated": 0}
+        ends, infos = step_both(dummy, batched, zeros[4:5])
+        assert ends == {"terminated": 0, "truncated": 0, ended: 2}
+        assert [info["TimeLimit.truncated"] for info in infos] == [ended == "truncated"] * 2
+        ends, _ = step_both(dummy, batched, zeros[5:])  # the next episodes count from their resets
+        assert ends == {"terminated": 0, "truncated": 0, ended: 2}
+
+
+def test_horizon_beyond_the_time_limit_raises():
+    with pytest.raises(ValueError, match="horizon=60 exceeds the time limit max_episode_steps=50"):
+        make_batched_vec_env("Lobbing-v0", 2, env_kwargs={"horizon": 60})
+    assert make_batched_vec_env("Lobbing-v0", 1, env_kwargs={"horizon": 60, "max_episode_steps": -1}).reset().shape
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_time_feature_is_the_remaining_time_as_time_feature_wrapper_gives_it(env_id):
+    limit = LIMITS[env_id]
+    env_kwargs = {"max_episode_steps": limit}
+    dummy = make_vec_env(env_id, 3, seed=3, env_kwargs=env_kwargs, wrapper_class=TimeFeatureWrapper)
+    batched = make_batched_vec_env(env_id, 3, seed=3, n_threads=2, env_kwargs=env_kwargs, time_feature=True)
+    size = TASK_OBS[env_id] + 1
+    assert batched.observation_space.shape == dummy.observation_space.shape == (size,)
+    assert batched.observation_space.low[-1] == 0.0 and batched.observation_space.high[-1] == 1.0
+    obs = batched.reset()
+    np.testing.assert_array_equal(obs, dummy.reset())
+    assert (obs[:, -1] == 1.0).all()
+    steps = np.zeros(3, dtype=int)  # steps into each slot's episode, counted here from the dones
+    ends = 0
+    for t, action in enumerate(random_actions(dummy, 2 * limit + 5)):
+        obs, _, dones, infos = batched.step(action)
+        np.testing.assert_array_equal(obs, dummy.step(action)[0], err_msg=f"step {t}")
+        steps += 1
+        for slot in np.flatnonzero(dones):
+            assert infos[slot]["terminal_observation"][-1] == pytest.approx(1.0 - steps[slot] / limit, abs=1e-15)
+            ends += 1
+        steps[dones] = 0
+        np.testing.assert_allclose(obs[:, -1], 1.0 - steps / limit, atol=1e-15)
+    assert ends >= 6
+    # DnC's rejection-sampled resets see the feature too, at its start value
+    ((obs, _),) = batched.env_method("reset", seed=0, indices=[1])
+    assert obs.shape == (size,) and obs[-1] == 1.0
+    assert batched.env_is_wrapped(TimeFeatureWrapper) == [True] * 3
+
+
+def test_time_feature_follows_the_wrapper_of_make_vec_env():
+    """rl-zoo3's env_wrapper wraps the prototype in TimeFeatureWrapper: the batched slots then carry its feature."""
+    env_kwargs = {"max_episode_steps": 25}
+    batched = make_vec_env("Lobbing-v0", 2, seed=1, env_kwargs=env_kwargs, wrapper_class=TimeFeatureWrapper,
+                           vec_env_cls=batched_vec_env_cls)
+    dummy = make_vec_env("Lobbing-v0", 2, seed=1, env_kwargs=env_kwargs, wrapper_class=TimeFeatureWrapper)
+    assert unrestricted(batched).time_feature and batched.observation_space.shape == (41,)
+    np.testing.assert_array_equal(batched.reset(), dummy.reset())
+    step_both(dummy, batched, random_actions(dummy, 30))
+    plain = make_vec_env("Lobbing-v0", 2, seed=1, env_kwargs=env_kwargs, vec_env_cls=batched_vec_env_cls)
+    assert not unrestricted(plain).time_feature and plain.observation_space.shape == (40,)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "wrapper_kwargs", "match"),
+    [
+        ({"time_feature": True, "env_kwargs": {"max_episode_steps": -1}}, None, "time_feature needs the env's time limit"),
+        ({"time_feature": "yes"}, None, "time_feature must be True, False or None"),
+        ({"time_feature": False}, {}, "wrapped in TimeFeatureWrapper but time_feature=False"),
+        ({}, {"test_mode": True}, "test_mode"),
+    ],
+)
+def test_time_feature_bad_settings_raise(kwargs, wrapper_kwargs, match):
+    env_kwargs = kwargs.pop("env_kwargs", {})
+    env = gym.make("Catching-v0", **env_kwargs)
+    if wrapper_kwargs is not None:
+        env = TimeFeatureWrapper(env, **wrapper_kwargs)
+    with pytest.raises(ValueError, match=match):
+        BatchedVecEnv(env, 2, **kwargs)

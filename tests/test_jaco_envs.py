@@ -20,6 +20,8 @@ from dnc_envs.lobbing import LobbingEnv, landing_reward, lobbing_landed
 from dnc_envs.picking import PickingEnv, picking_terminated
 from gymnasium.utils.env_checker import check_env
 from gymnasium.utils.passive_env_checker import env_render_passive_checker
+from sb3_contrib.common.wrappers import TimeFeatureWrapper
+from stable_baselines3.common.env_util import make_vec_env
 
 ENV_CLASSES = {"Picking-v0": PickingEnv, "Lobbing-v0": LobbingEnv, "Catching-v0": CatchingEnv}
 OBS_DIMS = {"Picking-v0": 34, "Lobbing-v0": 40, "Catching-v0": 31}
@@ -404,6 +406,9 @@ def test_out_of_range_actions_are_clipped() -> None:
         (LobbingEnv, {"goal_offset_centre": (0.0, np.inf)}, "goal_offset_centre"),
         (CatchingEnv, {"start_yz": (0.1, 1.7, 0.0)}, "start_yz"),
         (CatchingEnv, {"start_noise": -1.0}, "start_noise"),
+        (PickingEnv, {"horizon": 0}, "horizon must be None .* or an integer >= 1"),
+        (LobbingEnv, {"horizon": 50.0}, "horizon"),
+        (CatchingEnv, {"horizon": "50"}, "horizon"),
     ],
 )
 def test_bad_constructor_arguments(cls, kwargs: dict, match: str) -> None:
@@ -432,3 +437,66 @@ def test_rgb_rendering(env_id: str) -> None:
     image = env.render()
     assert image.shape == (60, 80, 3) and image.dtype == np.uint8 and image.std() > 5
     env.close()
+
+
+# --- horizon and time feature -----------------------------------------------------------------------------------
+HORIZON = 4
+
+
+def _episode_ends(env: gym.Env, steps: int, seed: int = 0) -> list[tuple[bool, bool]]:
+    """(terminated, truncated) of each of ``steps`` zero-action steps after a seeded reset."""
+    env.reset(seed=seed)
+    return [tuple(bool(flag) for flag in env.step(ZERO)[2:4]) for _ in range(steps)]
+
+
+@pytest.mark.parametrize("env_id", list(ENV_CLASSES))
+def test_horizon_ends_the_episode_as_a_termination(env_id: str) -> None:
+    # a still arm never holds the box (Picking, Lobbing) and Catching never ends early: every end below is the
+    # horizon's or the time limit's
+    env = gym.make(env_id, horizon=HORIZON)  # the registered time limit (50, 100 steps) lies beyond
+    expected = [(False, False)] * (HORIZON - 1) + [(True, False)]
+    assert _episode_ends(env, HORIZON) == expected
+    assert _episode_ends(env, HORIZON, seed=1) == expected  # each episode counts from its own reset
+    # without the option the time limit truncates, as before
+    assert _episode_ends(gym.make(env_id, max_episode_steps=HORIZON), HORIZON) == expected[:-1] + [(False, True)]
+    # through SB3 with a horizon equal to the time limit: done, and no TimeLimit.truncated, so no bootstrap
+    for kwargs, truncated in (({"horizon": HORIZON}, False), ({}, True)):
+        venv = make_vec_env(env_id, 1, seed=0, env_kwargs={"max_episode_steps": HORIZON, **kwargs})
+        venv.reset()
+        for t in range(HORIZON):
+            _, _, dones, infos = venv.step(ZERO[None])
+            assert dones[0] == (t == HORIZON - 1)
+        assert infos[0]["TimeLimit.truncated"] is truncated
+
+
+def test_lobbing_horizon_ends_a_hold() -> None:
+    """The case the option is for: at the horizon a box still held ends the episode, with its holding reward."""
+    env = LobbingEnv(horizon=2)
+    env.reset(seed=0)
+    box = _still_object_beside_hand(env)  # 9 cm from the finger centre, high above the ground: held
+    assert holding_reward(box, env.finger_centre) == box[2] > 0.08
+    _, reward, terminated, truncated, _ = env.step(ZERO)
+    assert reward == pytest.approx(5 * box[2]) and not terminated  # five held physics steps
+    _, reward, terminated, truncated, info = env.step(ZERO)
+    assert reward == pytest.approx(5 * box[2]) and terminated and not truncated
+    assert info["reward_landing"] == 0.0
+
+
+@pytest.mark.parametrize("env_id", list(ENV_CLASSES))
+def test_horizon_survives_pickling(env_id: str) -> None:
+    env = pickle.loads(pickle.dumps(ENV_CLASSES[env_id](horizon=HORIZON)))
+    assert env.horizon == HORIZON
+    assert _episode_ends(env, HORIZON)[-1] == (True, False)
+
+
+@pytest.mark.parametrize("env_id", list(ENV_CLASSES))
+def test_time_feature_wrapper_appends_the_remaining_time(env_id: str) -> None:
+    limit = {"Picking-v0": 50, "Lobbing-v0": 50, "Catching-v0": 100}[env_id]  # the registered episode lengths
+    env = TimeFeatureWrapper(gym.make(env_id))
+    obs, _ = env.reset(seed=0)
+    plain, _ = gym.make(env_id).reset(seed=0)
+    assert obs.shape == (OBS_DIMS[env_id] + 1,) and obs[-1] == 1.0
+    np.testing.assert_array_equal(obs[:-1], plain)
+    for t in (1, 2, 3):
+        obs = env.step(ZERO)[0]
+        assert obs[-1] == pytest.approx(1.0 - t / limit, abs=1e-15)  # 0.98, 0.96, 0.94 for 50 steps

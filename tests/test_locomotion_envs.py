@@ -8,6 +8,7 @@ E[min(z^2, 1)] = 1 - 2 phi(1) for the clipped unit-Gaussian control cost.
 
 import math
 import os
+import pickle
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede the first mujoco import
 
@@ -20,6 +21,8 @@ from dnc_envs import TASKS
 from dnc_envs.ant_position import AntPositionEnv, ant_terminated
 from dnc_envs.stairs import FIRST_STAIR_X, LANDING_LENGTH, TERRAIN_OFFSETS, StairsEnv, stairs_healthy
 from gymnasium.utils.env_checker import check_env
+from sb3_contrib.common.wrappers import TimeFeatureWrapper
+from stable_baselines3.common.env_util import make_vec_env
 
 IDS = ["AntPosition-v0", "Stairs-v0"]
 
@@ -661,6 +664,10 @@ def test_bad_actions_raise(env_id):
         (StairsEnv, {"n_stairs": 5, "success_stairs": 6}, "success_stairs"),
         (StairsEnv, {"stair_randomization": "episode"}, "stair_randomization.*'trajectory'.*'stair'.*'episode'"),
         (StairsEnv, {"stair_randomization": None}, "stair_randomization.*'trajectory'.*'stair'"),
+        (StairsEnv, {"horizon": 0}, "horizon must be None .* or an integer >= 1"),
+        (StairsEnv, {"horizon": 2.5}, "horizon"),
+        (AntPositionEnv, {"horizon": -1}, "horizon"),
+        (AntPositionEnv, {"horizon": True}, "horizon"),
     ],
 )
 def test_constructor_validation(cls, kwargs, match):
@@ -751,3 +758,53 @@ def test_physics_blowup_ends_episode(env_id, corruption):
     env.reset(seed=1)
     _, _, _, _, info = env.step(np.zeros(env.action_space.shape))
     assert not info["physics_unstable"]
+
+
+# ----------------------------------------------------------------------------------------- horizon
+HORIZON = 4
+
+
+def _episode_ends(env: gym.Env, steps: int, seed: int = 0) -> list[tuple[bool, bool]]:
+    """(terminated, truncated) of each of ``steps`` zero-action steps after a seeded reset."""
+    env.reset(seed=seed)
+    zero = np.zeros(env.action_space.shape)
+    return [tuple(bool(flag) for flag in env.step(zero)[2:4]) for _ in range(steps)]
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_horizon_ends_the_episode_as_a_termination(env_id):
+    # zero actions end no episode of these tasks within 60 steps, so every end below is the horizon's or the limit's
+    env = gym.make(env_id, horizon=HORIZON)  # the registered time limit (200, 1000 steps) lies beyond
+    expected = [(False, False)] * (HORIZON - 1) + [(True, False)]
+    assert _episode_ends(env, HORIZON) == expected
+    assert _episode_ends(env, HORIZON, seed=1) == expected  # each episode counts from its own reset
+    # without the option the time limit truncates, as before
+    assert _episode_ends(gym.make(env_id, max_episode_steps=HORIZON), HORIZON) == expected[:-1] + [(False, True)]
+    # through SB3 with a horizon equal to the time limit: done, and no TimeLimit.truncated, so no bootstrap
+    for kwargs, truncated in (({"horizon": HORIZON}, False), ({}, True)):
+        venv = make_vec_env(env_id, 1, seed=0, env_kwargs={"max_episode_steps": HORIZON, **kwargs})
+        venv.reset()
+        for t in range(HORIZON):
+            _, _, dones, infos = venv.step(np.zeros((1, *venv.action_space.shape)))
+            assert dones[0] == (t == HORIZON - 1)
+        assert infos[0]["TimeLimit.truncated"] is truncated
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_horizon_survives_pickling(env_id):
+    env = pickle.loads(pickle.dumps(gym.make(env_id, horizon=HORIZON).unwrapped))
+    assert env.horizon == HORIZON
+    assert _episode_ends(env, HORIZON)[-1] == (True, False)
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_time_feature_wrapper_appends_the_remaining_time(env_id):
+    limit = {"AntPosition-v0": 200, "Stairs-v0": 1000}[env_id]  # the registered episode lengths
+    env = TimeFeatureWrapper(gym.make(env_id))
+    obs, _ = env.reset(seed=0)
+    plain, _ = gym.make(env_id).reset(seed=0)
+    assert obs.shape == (plain.size + 1,) and obs[-1] == 1.0
+    np.testing.assert_array_equal(obs[:-1], plain)
+    for t in (1, 2, 3):
+        obs = env.step(np.zeros(env.action_space.shape))[0]
+        assert obs[-1] == pytest.approx(1.0 - t / limit, abs=1e-15)
