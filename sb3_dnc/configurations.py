@@ -37,6 +37,8 @@ class Configuration:
     :param policy_kwargs: policy options of every method (DnC's policies and the baselines')
     :param env_kwargs: task options (the project's tasks; other envs get none)
     :param normalize: VecNormalize on the training envs (None: as the grid says)
+    :param horizon_termination: the project's tasks end every episode at their time limit as a termination
+        (their ``horizon`` option: rllab's paths, no value bootstrapped after the last step)
     """
 
     name: str
@@ -49,6 +51,7 @@ class Configuration:
     policy_kwargs: dict[str, Any] = field(default_factory=dict)
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     normalize: bool | None = None
+    horizon_termination: bool = False
 
     def dnc_options(self, variant: Variant, learner: type[LocalLearner] = PenalizedTRPO) -> dict[str, Any]:
         """
@@ -85,7 +88,8 @@ CONFIGURATIONS: dict[str, Configuration] = {
     # The authors' code (dnc/algos/npo.py, examples/*.py, rllab's defaults): the central policy's own TRPO step
     # every iteration, the first distillation and reset at iteration 0, their kl_on_others; rllab's TRPO
     # (KL(old || new), 10 conjugate-gradient and 15 line-search steps), GAE lambda 1, no observation or reward
-    # normalization, a std floor of 0.01, and the pick script's discount 1
+    # normalization, a std floor of 0.01, the pick script's discount 1, and rllab's horizon (the last step of a
+    # path ends it)
     "authors": Configuration(
         "authors",
         dnc_kwargs=dict(central_rl=True, reset_schedule="authors", distillation_schedule="authors"),
@@ -96,6 +100,7 @@ CONFIGURATIONS: dict[str, Configuration] = {
         task_algorithm_kwargs={"Picking-v0": dict(gamma=1.0)},
         policy_kwargs=dict(min_std=0.01),
         normalize=False,
+        horizon_termination=True,
     ),
 }
 

@@ -140,3 +140,22 @@ def test_the_report_selects_the_best_penalty_and_step_size_on_the_sampled_action
     assert "D_KL 0.02" in table(summary, rows, [TASK], "penalty")
     shown = table(summary, rows, [TASK], "final_return_stochastic")
     assert f"18.0 ± {np.std([20.0, 16.0], ddof=1):.2f}" in shown and "25.0 ± 7.07" in shown
+
+
+@pytest.mark.parametrize("configuration, truncated", [("paper", True), ("authors", False)])
+def test_authors_configuration_ends_the_project_tasks_at_their_horizon(configuration, truncated):
+    from sb3_dnc.benchmark.trial import make_env
+
+    trial = TrialSettings.from_config({"cell": {
+        "method": "trpo", "penalty": 0.0, "n_contexts": 1, "partition": None, "evaluate": "central",
+        "partition_name": "none"}, "task": "Catching-v0", "seed": 0, "budget": "smoke",
+        "configuration": configuration})
+    env = make_env(trial.spec, 2, 0, trial.schedule, trial.options)  # smoke: 50-step episodes
+    env.reset()
+    ends = []
+    for step in range(1, 51):
+        _, _, dones, infos = env.step(np.zeros((2, *env.action_space.shape)))
+        ends += [(step, info.get("TimeLimit.truncated", False)) for done, info in zip(dones, infos) if done]
+    env.close()
+    at_limit = [flag for step, flag in ends if step == 50]
+    assert at_limit and all(flag is truncated for flag in at_limit)

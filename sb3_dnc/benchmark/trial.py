@@ -162,15 +162,18 @@ def make_env(spec: TaskSpec, n_envs: int, seed: int, schedule: Budget, configura
     :param configuration: the configuration, whose task options the project's tasks get
     :return: the VecEnv
     """
+    import gymnasium as gym
     from dnc_envs import make_any_vec_env  # also registers the paper's tasks in this worker process
 
     kwargs = dict(spec.env_kwargs)
-    if spec.env_id in PAPER_TASKS:
-        kwargs.update(configuration.env_kwargs)
     caps = [steps for steps in (spec.max_episode_steps, schedule.max_episode_steps) if steps is not None]
     if caps:
         steps = min(caps)
         kwargs["max_episode_steps"] = steps
+    if spec.env_id in PAPER_TASKS:
+        kwargs.update(configuration.env_kwargs)
+        if configuration.horizon_termination:  # the episode's last step ends it, with no value after it
+            kwargs["horizon"] = kwargs.get("max_episode_steps", gym.spec(spec.env_id).max_episode_steps)
     # one thread: Tune gives every trial one core
     return make_any_vec_env(spec.env_id, n_envs=n_envs, seed=seed, env_kwargs=kwargs, n_threads=1)
 

@@ -239,7 +239,10 @@ def build_partition(
     elif isinstance(spec, str) and spec == "grid":
         axes = declared_attribute(raw_env, "context_grid")
         if axes is None:
-            raise ValueError("partition='grid' needs the env to declare `context_grid`, which it does not")
+            raise ValueError("partition='grid' needs the env to declare `context_grid` (two (observation index, "
+                             "threshold) axes); this env declares none (its initial states may have no two "
+                             "independent axes: see the task's docs); use partition=None (k-means on the context "
+                             "features), a ContextPartition or a callable instead")
         partition = GridPartition(observation_space, axes)
     elif isinstance(spec, ContextPartition):
         partition = spec
