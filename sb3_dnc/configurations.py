@@ -110,3 +110,38 @@ def get_configuration(name: str) -> Configuration:
     if name not in CONFIGURATIONS:
         raise ValueError(f"Unknown configuration {name!r}; expected one of {sorted(CONFIGURATIONS)}")
     return CONFIGURATIONS[name]
+
+
+def hyperparameter_entry(configuration: Configuration, method: str, entry: dict[str, Any], task: str | None,
+                         max_episode_steps: int | None = None) -> dict[str, Any]:
+    """
+    A shipped hyperparameter entry (``sb3_dnc/hyperparams/<method>.yml``, the paper's) under a configuration:
+    how ``sb3_dnc/hyperparams/authors/`` is written, and what a test checks it against.
+
+    :param configuration: the configuration
+    :param method: the method's name (a key of :data:`sb3_dnc.methods.METHODS`)
+    :param entry: the paper configuration's entry of one task (or ``default``)
+    :param task: the task's Gymnasium id (None: the ``default`` entry)
+    :param max_episode_steps: the task's time limit, its horizon where the configuration ends episodes there
+    :return: the entry; ``n_timesteps`` keeps the paper's iterations where the central policy's own rollouts
+        add samples, and a pairwise penalty is converted to the authors' form's units (4 equal contexts: x 0.375)
+    """
+    from sb3_dnc.methods import METHODS
+
+    algorithm = METHODS[method]
+    out = {**entry, **configuration.method_options(algorithm, task or "")}
+    policy_kwargs = ", ".join(f"{key}={value!r}" for key, value in configuration.policy_kwargs.items())
+    if policy_kwargs:
+        out["policy_kwargs"] = entry["policy_kwargs"][:-1] + f", {policy_kwargs})"
+    if configuration.normalize is not None:
+        out["normalize"] = configuration.normalize
+    if task is not None and configuration.horizon_termination:
+        out["env_kwargs"] = {**entry.get("env_kwargs", {}), **configuration.env_kwargs, "horizon": max_episode_steps}
+    if out.get("central_rl"):
+        n_contexts, n_steps, n_envs = entry["n_contexts"], entry["n_steps"], entry["n_envs"]
+        iterations = entry["n_timesteps"] // (n_envs * n_steps)
+        out["n_timesteps"] = iterations * n_envs * (n_steps + max(1, n_steps // n_contexts))
+    if out.get("penalty_form") == "authors" and "penalty" in entry:
+        k = entry["n_contexts"]
+        out["penalty"] = round(entry["penalty"] * 2 * (k - 1) / k**2, 10)
+    return out

@@ -159,3 +159,32 @@ def test_authors_configuration_ends_the_project_tasks_at_their_horizon(configura
     env.close()
     at_limit = [flag for step, flag in ends if step == 50]
     assert at_limit and all(flag is truncated for flag in at_limit)
+
+
+@pytest.mark.parametrize("method", ["dnc", "trpo"])
+def test_authors_hyperparameter_files_are_the_paper_files_under_the_authors_configuration(method):
+    from importlib import resources
+
+    import gymnasium as gym
+    import yaml
+
+    import dnc_envs  # noqa: F401  (registers the tasks)
+    from sb3_dnc.configurations import hyperparameter_entry
+    from sb3_dnc.dnc.shipped import hyperparams_file
+    from sb3_dnc.train import unknown_hyperparameters
+
+    paper = yaml.safe_load(hyperparams_file(method).read_text())
+    authors = yaml.safe_load((resources.files("sb3_dnc") / "hyperparams" / "authors" / f"{method}.yml").read_text())
+    assert list(authors) == list(paper)
+    configuration = get_configuration("authors")
+    for task, entry in paper.items():
+        steps = None if task == "default" else gym.spec(task).max_episode_steps
+        assert authors[task] == hyperparameter_entry(configuration, method, entry, None if task == "default" else task,
+                                                     steps), task
+        assert unknown_hyperparameters(method, authors[task]) == [], task
+        if task != "default":
+            assert authors[task]["env_kwargs"] == {"horizon": steps} and authors[task]["normalize"] is False
+            gym.make(task, **authors[task]["env_kwargs"]).close()  # the task takes the option
+    if method == "dnc":  # the paper's iterations: one context's batch more per iteration (n_steps // 4 per slot)
+        picking = authors["Picking-v0"]
+        assert picking["n_timesteps"] == 1000 * 8 * (15_000 + 3_750) and picking["penalty"] == pytest.approx(0.0375)

@@ -263,3 +263,15 @@ def test_default_entry_policy_follows_the_observation_space() -> None:
     model.learn(64)
     box_model = ALGOS["trpo"](policy=AutoPolicy, env="Pendulum-v1", n_steps=64, batch_size=64)
     assert type(box_model.policy) is MlpPolicy
+
+
+def test_train_with_the_authors_file_trains_the_central_policy_by_rl(tmp_path: Path) -> None:
+    conf = ROOT / "sb3_dnc" / "hyperparams" / "authors" / "dnc.yml"
+    result = run(
+        [str(ROOT / "train.py"), "--algo", "dnc", "--env", "Catching-v0", "-n", "640", "--seed", "0",
+         "--num-threads", "1", "--conf-file", str(conf), "-f", "logs", "--eval-freq", "-1", "-params", *TINY],
+        cwd=tmp_path,
+    )
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    # the central policy's own learner logged its update (the central_rl step of the authors' code)
+    assert "central/" in result.stdout and "kl_divergence_loss" in result.stdout
