@@ -165,10 +165,10 @@ def test_authors_configuration_ends_the_project_tasks_at_their_horizon(configura
 def test_authors_hyperparameter_files_are_the_paper_files_under_the_authors_configuration(method):
     from importlib import resources
 
+    import dnc_envs  # noqa: F401  (registers the tasks)
     import gymnasium as gym
     import yaml
 
-    import dnc_envs  # noqa: F401  (registers the tasks)
     from sb3_dnc.configurations import hyperparameter_entry
     from sb3_dnc.dnc.shipped import hyperparams_file
     from sb3_dnc.train import unknown_hyperparameters
