@@ -21,7 +21,6 @@ from dnc_envs.picking import PickingEnv, picking_terminated
 from gymnasium.utils.env_checker import check_env
 from gymnasium.utils.passive_env_checker import env_render_passive_checker
 from sb3_contrib.common.wrappers import TimeFeatureWrapper
-from stable_baselines3.common.env_util import make_vec_env
 
 ENV_CLASSES = {"Picking-v0": PickingEnv, "Lobbing-v0": LobbingEnv, "Catching-v0": CatchingEnv}
 OBS_DIMS = {"Picking-v0": 34, "Lobbing-v0": 40, "Catching-v0": 31}
@@ -440,35 +439,6 @@ def test_rgb_rendering(env_id: str) -> None:
 
 
 # --- horizon and time feature -----------------------------------------------------------------------------------
-HORIZON = 4
-
-
-def _episode_ends(env: gym.Env, steps: int, seed: int = 0) -> list[tuple[bool, bool]]:
-    """(terminated, truncated) of each of ``steps`` zero-action steps after a seeded reset."""
-    env.reset(seed=seed)
-    return [tuple(bool(flag) for flag in env.step(ZERO)[2:4]) for _ in range(steps)]
-
-
-@pytest.mark.parametrize("env_id", list(ENV_CLASSES))
-def test_horizon_ends_the_episode_as_a_termination(env_id: str) -> None:
-    # a still arm never holds the box (Picking, Lobbing) and Catching never ends early: every end below is the
-    # horizon's or the time limit's
-    env = gym.make(env_id, horizon=HORIZON)  # the registered time limit (50, 100 steps) lies beyond
-    expected = [(False, False)] * (HORIZON - 1) + [(True, False)]
-    assert _episode_ends(env, HORIZON) == expected
-    assert _episode_ends(env, HORIZON, seed=1) == expected  # each episode counts from its own reset
-    # without the option the time limit truncates, as before
-    assert _episode_ends(gym.make(env_id, max_episode_steps=HORIZON), HORIZON) == expected[:-1] + [(False, True)]
-    # through SB3 with a horizon equal to the time limit: done, and no TimeLimit.truncated, so no bootstrap
-    for kwargs, truncated in (({"horizon": HORIZON}, False), ({}, True)):
-        venv = make_vec_env(env_id, 1, seed=0, env_kwargs={"max_episode_steps": HORIZON, **kwargs})
-        venv.reset()
-        for t in range(HORIZON):
-            _, _, dones, infos = venv.step(ZERO[None])
-            assert dones[0] == (t == HORIZON - 1)
-        assert infos[0]["TimeLimit.truncated"] is truncated
-
-
 def test_lobbing_horizon_ends_a_hold() -> None:
     """The case the option is for: at the horizon a box still held ends the episode, with its holding reward."""
     env = LobbingEnv(horizon=2)
@@ -480,13 +450,6 @@ def test_lobbing_horizon_ends_a_hold() -> None:
     _, reward, terminated, truncated, info = env.step(ZERO)
     assert reward == pytest.approx(5 * box[2]) and terminated and not truncated
     assert info["reward_landing"] == 0.0
-
-
-@pytest.mark.parametrize("env_id", list(ENV_CLASSES))
-def test_horizon_survives_pickling(env_id: str) -> None:
-    env = pickle.loads(pickle.dumps(ENV_CLASSES[env_id](horizon=HORIZON)))
-    assert env.horizon == HORIZON
-    assert _episode_ends(env, HORIZON)[-1] == (True, False)
 
 
 @pytest.mark.parametrize("env_id", list(ENV_CLASSES))

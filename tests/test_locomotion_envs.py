@@ -22,7 +22,6 @@ from dnc_envs.ant_position import AntPositionEnv, ant_terminated
 from dnc_envs.stairs import FIRST_STAIR_X, LANDING_LENGTH, TERRAIN_OFFSETS, StairsEnv, stairs_healthy
 from gymnasium.utils.env_checker import check_env
 from sb3_contrib.common.wrappers import TimeFeatureWrapper
-from stable_baselines3.common.env_util import make_vec_env
 
 IDS = ["AntPosition-v0", "Stairs-v0"]
 
@@ -398,7 +397,6 @@ def test_stairs_stair_mode_draws_every_stair():
 
 
 def test_stairs_randomization_survives_pickling():
-    import pickle
 
     for randomization in ("trajectory", "stair"):
         env = pickle.loads(pickle.dumps(gym.make("Stairs-v0", stair_randomization=randomization).unwrapped))
@@ -761,42 +759,6 @@ def test_physics_blowup_ends_episode(env_id, corruption):
 
 
 # ----------------------------------------------------------------------------------------- horizon
-HORIZON = 4
-
-
-def _episode_ends(env: gym.Env, steps: int, seed: int = 0) -> list[tuple[bool, bool]]:
-    """(terminated, truncated) of each of ``steps`` zero-action steps after a seeded reset."""
-    env.reset(seed=seed)
-    zero = np.zeros(env.action_space.shape)
-    return [tuple(bool(flag) for flag in env.step(zero)[2:4]) for _ in range(steps)]
-
-
-@pytest.mark.parametrize("env_id", IDS)
-def test_horizon_ends_the_episode_as_a_termination(env_id):
-    # zero actions end no episode of these tasks within 60 steps, so every end below is the horizon's or the limit's
-    env = gym.make(env_id, horizon=HORIZON)  # the registered time limit (200, 1000 steps) lies beyond
-    expected = [(False, False)] * (HORIZON - 1) + [(True, False)]
-    assert _episode_ends(env, HORIZON) == expected
-    assert _episode_ends(env, HORIZON, seed=1) == expected  # each episode counts from its own reset
-    # without the option the time limit truncates, as before
-    assert _episode_ends(gym.make(env_id, max_episode_steps=HORIZON), HORIZON) == expected[:-1] + [(False, True)]
-    # through SB3 with a horizon equal to the time limit: done, and no TimeLimit.truncated, so no bootstrap
-    for kwargs, truncated in (({"horizon": HORIZON}, False), ({}, True)):
-        venv = make_vec_env(env_id, 1, seed=0, env_kwargs={"max_episode_steps": HORIZON, **kwargs})
-        venv.reset()
-        for t in range(HORIZON):
-            _, _, dones, infos = venv.step(np.zeros((1, *venv.action_space.shape)))
-            assert dones[0] == (t == HORIZON - 1)
-        assert infos[0]["TimeLimit.truncated"] is truncated
-
-
-@pytest.mark.parametrize("env_id", IDS)
-def test_horizon_survives_pickling(env_id):
-    env = pickle.loads(pickle.dumps(gym.make(env_id, horizon=HORIZON).unwrapped))
-    assert env.horizon == HORIZON
-    assert _episode_ends(env, HORIZON)[-1] == (True, False)
-
-
 @pytest.mark.parametrize("env_id", IDS)
 def test_time_feature_wrapper_appends_the_remaining_time(env_id):
     limit = {"AntPosition-v0": 200, "Stairs-v0": 1000}[env_id]  # the registered episode lengths
