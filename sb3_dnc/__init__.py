@@ -1,9 +1,18 @@
 """sb3-dnc: Divide-and-Conquer Reinforcement Learning as a Stable-Baselines3 plugin."""
 
-import dnc_envs  # noqa: F401  (registers the paper's tasks, so DnC("Picking-v0") works)
+import dnc_envs  # registers the paper's tasks with Gymnasium
 
 from sb3_dnc import dnc
 from sb3_dnc.dnc import *  # noqa: F403  (the public API is the algorithm package's)
+from sb3_dnc.dnc.vec_env_factory import register_vec_env_factory
+
+
+def _make_task_vec_env(spec, n_envs: int, seed: int | None):
+    """The project's tasks step in one batched VecEnv (MuJoCo's threads), so DnC("Picking-v0") makes that."""
+    return dnc_envs.make_batched_vec_env(spec, n_envs, seed=seed)
+
+
+register_vec_env_factory(dnc_envs.TASKS, _make_task_vec_env)
 
 __version__ = "0.1.0"
 

@@ -24,9 +24,9 @@ from rl_zoo3.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 from sb3_dnc.dnc.policies import MlpPolicy, MultiInputPolicy
-from sb3_dnc.dnc.shipped import hyperparams_file
 from sb3_dnc.hyperparams_opt import DNC_CONVERTERS, DNC_SAMPLERS
 from sb3_dnc.methods import METHODS
+from sb3_dnc.shipped import hyperparams_file
 
 
 class AutoPolicy(ActorCriticPolicy):

@@ -170,7 +170,7 @@ def test_authors_hyperparameter_files_are_the_paper_files_under_the_authors_conf
     import yaml
 
     from sb3_dnc.configurations import hyperparameter_entry
-    from sb3_dnc.dnc.shipped import hyperparams_file
+    from sb3_dnc.shipped import hyperparams_file
     from sb3_dnc.train import unknown_hyperparameters
 
     paper = yaml.safe_load(hyperparams_file(method).read_text())

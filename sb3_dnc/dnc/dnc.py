@@ -11,7 +11,6 @@ from typing import Any, ClassVar, TypeVar
 import gymnasium as gym
 import numpy as np
 import torch as th
-from dnc_envs.batched import make_any_vec_env
 from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
@@ -37,9 +36,9 @@ from sb3_dnc.dnc.local_learner import LocalLearner
 from sb3_dnc.dnc.observations import index_observations
 from sb3_dnc.dnc.penalty import Iteration, pairwise_kl_matrix
 from sb3_dnc.dnc.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
-from sb3_dnc.dnc.shipped import shipped_timesteps, task_id
 from sb3_dnc.dnc.stacked import RolloutOutputs, StackedCritics, StackedPolicies, forward_each, stackable
 from sb3_dnc.dnc.variants import Variant, get_variant
+from sb3_dnc.dnc.vec_env_factory import make_env_vec_env
 
 SelfDnC = TypeVar("SelfDnC", bound="DnC")
 
@@ -662,6 +661,9 @@ class DnC(OnPolicyAlgorithm):
         :return: the trained model
         """
         if total_timesteps is None:
+            # the budgets live with the zoo's files, outside the algorithm package
+            from sb3_dnc.shipped import shipped_timesteps, task_id
+
             if self.env is None:
                 raise ValueError("learn() needs an environment: DnC.load(path, env=...) or set_env(env) first")
             method = self.local_algorithm_settings.method(self.variant_settings.method)
@@ -717,13 +719,13 @@ def _is_policy(policy: Any, aliases: dict[str, type[BasePolicy]]) -> bool:
 
 def _make_context_env(env: GymEnv | str, n_envs: int, seed: int | None) -> GymEnv:
     """
-    Make the VecEnv from an env id or an Env with a spec (the project's tasks as one batched VecEnv stepped by
-    MuJoCo's threads, other ids as a DummyVecEnv); other envs are used as given.
+    Make the VecEnv from an env id or an Env with a spec (:func:`~sb3_dnc.dnc.vec_env_factory.make_env_vec_env`:
+    the factory its task package registered, else a DummyVecEnv); other envs are used as given.
     """
     if isinstance(env, str):
-        return make_any_vec_env(env, n_envs=n_envs, seed=seed)
+        return make_env_vec_env(env, n_envs, seed)
     if isinstance(env, gym.Env) and env.spec is not None:
-        return make_any_vec_env(env.spec, n_envs=n_envs, seed=seed)
+        return make_env_vec_env(env.spec, n_envs, seed)
     return env
 
 
