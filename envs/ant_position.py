@@ -24,7 +24,7 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 from gymnasium.spaces import Box
 
 from .simulation import Readout, Simulation
-from .task import EVERY, Columns, Slots, Task, TaskEnv
+from .task import EVERY, Columns, Records, Slots, Task, TaskEnv
 from .validation import check_horizon, check_interval, check_scalar, render_kwargs
 
 #: Gymnasium's ant model, edited in :meth:`AntPositionEnv._initialize_simulation`
@@ -194,7 +194,8 @@ class AntPositionTask(Task):
         self._reset_noise_scale = reset_noise_scale
         # the authors' initial pose: the model's numeric "init_qpos" (ant standing, goal body upright)
         self._init_qpos = model.numeric("init_qpos").data.copy()
-        self._torso = model.body("torso").id
+        #: body id of the torso (its subtree is the whole ant); the env reads it from here
+        self.torso_body = model.body("torso").id
         self._floor_contact = int(model.sensor(TORSO_FLOOR_SENSOR).adr[0])
         self._goals = np.tile([goal_radius, 0.0], (n, 1))
 
@@ -215,12 +216,12 @@ class AntPositionTask(Task):
 
     def observe(self, slots: Slots, sim: Simulation) -> np.ndarray:
         return ant_observation(
-            sim.qpos[slots], sim.qvel[slots], sim.field("cfrc_ext")[slots], sim.field("xmat")[slots, self._torso],
-            sim.field("subtree_com")[slots, self._torso], self._goals[slots],
+            sim.qpos[slots], sim.qvel[slots], sim.field("cfrc_ext")[slots], sim.field("xmat")[slots, self.torso_body],
+            sim.field("subtree_com")[slots, self.torso_body], self._goals[slots],
         )
 
     def state_info(self, slots: Slots, sim: Simulation) -> Columns:
-        distance = planar_distance(sim.field("subtree_com")[slots, self._torso], self._goals[slots])
+        distance = planar_distance(sim.field("subtree_com")[slots, self.torso_body], self._goals[slots])
         return {
             "goal": self._goals[slots].copy(),
             "distance_to_goal": distance,
@@ -235,13 +236,13 @@ class AntPositionTask(Task):
         :return: the rewards and their terms
         """
         reward_info = ant_reward_terms(
-            sim.field("subtree_com")[:, self._torso], self._goals, ctrl, sim.field("cfrc_ext"), self._goal_radius,
+            sim.field("subtree_com")[:, self.torso_body], self._goals, ctrl, sim.field("cfrc_ext"), self._goal_radius,
             self._ctrl_cost_weight, self._contact_cost_weight,
         )
         return sum(reward_info.values()), reward_info
 
-    def evaluate(
-        self, sim: Simulation, records: dict[str, np.ndarray], ctrl: np.ndarray, qpos_before: np.ndarray
+    def score_step(
+        self, sim: Simulation, records: Records, ctrl: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Columns]:
         reward, reward_info = self._get_rew(sim, ctrl)
         torso_on_floor = sim.field("sensordata")[:, self._floor_contact] > 0
@@ -339,13 +340,8 @@ class AntPositionEnv(TaskEnv, MujocoEnv, utils.EzPickle):
         MujocoEnv.__init__(
             self, ANT_XML, FRAME_SKIP, observation_space, default_camera_config=camera, **render_options
         )
-        self.observation_structure = {
-            "qpos": _N_QPOS, "qvel": _N_QVEL, "cfrc_ext": 6 * _N_BODIES, "torso_xmat": 9, "goal": 2, "ant_com": 3,
-            "com_minus_goal": 2,
-        }
         # the authors' initial pose: the model's numeric "init_qpos" (ant standing, goal body upright)
         self.init_qpos = self.model.numeric("init_qpos").data.copy()
-        self._torso = self.model.body("torso").id
         self._init_task()
 
     def make_task(self, n: int) -> AntPositionTask:
@@ -395,7 +391,7 @@ class AntPositionEnv(TaskEnv, MujocoEnv, utils.EzPickle):
 
     def distance_to_goal(self) -> float:
         """Planar distance from the ant's centre of mass to the goal in metres."""
-        return float(np.linalg.norm(self.data.subtree_com[self._torso, :2] - self._task.goal(0)))
+        return float(np.linalg.norm(self.data.subtree_com[self._task.torso_body, :2] - self._task.goal(0)))
 
     def torso_on_floor(self) -> bool:
         """Whether the torso geom touches the floor (within the contact margin) in MuJoCo's last contact detection."""

@@ -8,10 +8,11 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from .jaco import JacoEnv, JacoTask, check_number, check_point, distance, uniform_square
+from .jaco import JacoEnv, JacoTask, distance, uniform_square
 from .jaco_model import add_free_body, add_jaco, add_motors, new_scene
 from .simulation import Readout, Simulation
-from .task import EVERY, Columns, Slots
+from .task import EVERY, Columns, Records, Slots
+from .validation import check_point, check_scalar
 
 #: the authors' ``catch.xml`` motors: joint 1, joints 2-6, finger tendon (Picking's, with twice the grip)
 CATCHING_GEARS = (5.0, 10.0, 10.0, 10.0, 10.0, 10.0, 20.0)
@@ -103,8 +104,8 @@ class CatchingTask(JacoTask):
         self._steps_in_hand += reward.astype(np.int64)
         return reward, {"reward_catch": reward}
 
-    def evaluate(
-        self, sim: Simulation, records: dict[str, np.ndarray], ctrl: np.ndarray, qpos_before: np.ndarray
+    def score_step(
+        self, sim: Simulation, records: Records, ctrl: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Columns]:
         reward, reward_info = self._get_rew(sim)
         terminated = np.zeros(self.n, dtype=bool)  # the episode never ends early
@@ -161,7 +162,7 @@ class CatchingEnv(JacoEnv):
         horizon: int | None = None,
     ) -> None:
         self._start_yz = check_point("start_yz", start_yz)
-        self._start_noise = check_number("start_noise", start_noise)
+        self._start_noise = check_scalar("start_noise", start_noise)
         self.context_grid = ((1, float(self._start_yz[0])), (2, float(self._start_yz[1])))
         camera = default_camera_config or {"distance": 3.6, "azimuth": 95.0, "elevation": -10.0,
                                            "lookat": np.array([1.4, 0.0, 0.8])}

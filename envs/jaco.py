@@ -6,7 +6,9 @@ paper's Appendix B and from the authors' code is listed in ``docs/environments_j
 
 Each task is defined once, over a batch of simulations, by a :class:`JacoTask` (reset sampling,
 observation, reward, termination, info), from plain functions of state arrays that broadcast over leading
-batch axes (:func:`finger_centre`, :func:`holding_reward`, and the tasks' own). The Gymnasium env
+batch axes (:func:`finger_centre`, :func:`holding_reward`, and the tasks' own). What Picking and Lobbing
+share, the box, its start and the holding test, is here too (:func:`add_box`, :func:`box_start_state`,
+:class:`HoldingTask`). The Gymnasium env
 (a :class:`JacoEnv`) is one slot of it on its own ``MjData``; ``dnc_envs.make_batched_vec_env`` runs many
 slots on MuJoCo's batch.
 
@@ -28,10 +30,10 @@ from gymnasium import spaces
 from gymnasium.envs.mujoco import MujocoEnv
 from gymnasium.utils import EzPickle
 
-from .jaco_model import FINGER_BODIES, TIMESTEP, kinova_mesh_dir
+from .jaco_model import FINGER_BODIES, TIMESTEP, add_free_body, kinova_mesh_dir
 from .simulation import Simulation
-from .task import Columns, Slots, Task, TaskEnv
-from .validation import check_horizon
+from .task import Columns, Records, Slots, Task, TaskEnv
+from .validation import check_horizon, check_image_size, check_render_mode
 
 #: the authors' holding test: the object counts as held while its centre is at least this high (m) ...
 HOLD_MIN_HEIGHT = 0.08
@@ -39,6 +41,18 @@ HOLD_MIN_HEIGHT = 0.08
 HOLD_REACH = 0.1
 #: ... and in front of the arm (x above this, m)
 HOLD_MIN_X = 0.2
+#: the box of Picking and Lobbing: an 8 cm cube of 0.2 kg
+BOX_HALF_SIZE = 0.04
+BOX_MASS = 0.2
+#: the authors place the box's centre 3 cm high, 1 cm into the ground; the contact pushes it out
+BOX_START_HEIGHT = 0.03
+#: the authors' reset of Picking and Lobbing: the shoulder (joint 2) starts at -1 rad, every velocity gets
+#: uniform noise this wide
+SHOULDER_START = -1.0
+VELOCITY_NOISE = 0.005
+_SHOULDER_QPOS = 1
+_BOX_QPOS = slice(9, 12)
+_BOX_LINEAR_QVEL = slice(9, 12)
 
 
 def finger_centre(finger_coms: np.ndarray) -> np.ndarray:
@@ -84,31 +98,38 @@ def cached_model(key: type, build: Callable[[], mujoco.MjSpec]) -> mujoco.MjMode
     return copy.deepcopy(_MODEL_CACHE[key])
 
 
-def check_number(name: str, value: Any, minimum: float = 0.0) -> float:
-    """Return ``value`` as a float; raise ``ValueError`` unless it is a finite number >= ``minimum``."""
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        number = float("nan")
-    if not (np.isfinite(number) and number >= minimum):
-        raise ValueError(f"{name} must be a finite number >= {minimum}, got {value!r}")
-    return number
-
-
-def check_point(name: str, value: Any, size: int = 2) -> np.ndarray:
-    """Return ``value`` as a float array; raise ``ValueError`` unless it is ``size`` finite numbers."""
-    try:
-        point = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        point = np.full(0, np.nan)
-    if point.shape != (size,) or not np.all(np.isfinite(point)):
-        raise ValueError(f"{name} must be {size} finite numbers, got {value!r}")
-    return point
-
-
 def uniform_square(rng: np.random.Generator, centre: Sequence[float], half_width: float) -> np.ndarray:
     """A point uniform in the square ``centre +- half_width`` (the authors' ``2 (rand - 0.5) noise``)."""
     return np.asarray(centre, dtype=np.float64) + rng.uniform(-half_width, half_width, size=len(centre))
+
+
+def add_box(spec: mujoco.MjSpec) -> mujoco.MjsBody:
+    """Add the box of Picking and Lobbing (the body ``object``), at its compiled position (the reset moves it).
+
+    :param spec: the scene, after the arm (the box's free joint follows the arm's joints in qpos)
+    """
+    return add_free_body(spec, "object", (0.4, 0.1, BOX_START_HEIGHT), type=mujoco.mjtGeom.mjGEOM_BOX,
+                         size=[BOX_HALF_SIZE] * 3, mass=BOX_MASS, rgba=[0.85, 0.25, 0.2, 1.0])
+
+
+def box_start_state(
+    init_qpos: np.ndarray, init_qvel: np.ndarray, box_position: np.ndarray, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """The authors' start of Picking and Lobbing: the model's initial pose with the shoulder at -1 rad,
+    uniform noise of +-0.005 on every velocity, then the box put at ``box_position`` at rest.
+
+    :param init_qpos: the model's initial positions (the box's free joint at indices 9-15)
+    :param init_qvel: the model's initial velocities
+    :param box_position: the box's start centre (m)
+    :param rng: the episode's random generator (draws the velocity noise)
+    :return: the start qpos and qvel (new arrays)
+    """
+    qvel = init_qvel + rng.uniform(-VELOCITY_NOISE, VELOCITY_NOISE, size=init_qvel.shape)
+    qpos = init_qpos.copy()
+    qpos[_SHOULDER_QPOS] = SHOULDER_START
+    qpos[_BOX_QPOS] = box_position
+    qvel[_BOX_LINEAR_QVEL] = 0.0  # the authors zero the box's linear velocity only
+    return qpos, qvel
 
 
 class JacoTask(Task):
@@ -125,14 +146,16 @@ class JacoTask(Task):
 
     def __init__(self, model: mujoco.MjModel, n: int) -> None:
         super().__init__(model, n)
-        self._object = model.body("object").id
-        self._fingers = np.array([model.body(name).id for name in FINGER_BODIES])
+        #: body id of the box or ball (``object``); the env reads it from here
+        self.object_body = model.body("object").id
+        #: body ids of the three finger links
+        self.finger_bodies = np.array([model.body(name).id for name in FINGER_BODIES])
         self._reading_object = np.zeros((n, 3))
         self._reading_fingers = np.zeros((n, 3))
 
     def _positions(self, coms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(object centres, finger centres) from ``subtree_com`` arrays (..., nbody, 3)."""
-        return coms[..., self._object, :], finger_centre(coms[..., self._fingers, :])
+        return coms[..., self.object_body, :], finger_centre(coms[..., self.finger_bodies, :])
 
     def _read(self, slots: Slots, objects: np.ndarray, fingers: np.ndarray) -> None:
         self._reading_object[slots] = objects
@@ -155,7 +178,7 @@ class HoldingTask(JacoTask):
     """
     A Jaco task scored per physics step by the authors' holding reward (Picking, Lobbing): it records the
     positions after every physics step and counts the steps with the box held. Its episodes start from
-    the model's initial state (see :func:`dnc_envs.picking.box_start_state`).
+    the model's initial state (see :func:`box_start_state`).
 
     :param model: the task's compiled model
     :param n: number of slots
@@ -176,7 +199,7 @@ class HoldingTask(JacoTask):
         """Time a slot's box has been held this episode (s)."""
         return float(self._held_substeps[slot] * TIMESTEP)
 
-    def _hold(self, records: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    def _hold(self, records: Records) -> tuple[np.ndarray, np.ndarray]:
         """
         Score the holding over a step's physics steps, count the held ones and keep the last reading.
 
@@ -220,11 +243,9 @@ class JacoEnv(TaskEnv, MujocoEnv, EzPickle):
         horizon: int | None = None,
     ) -> None:
         self.horizon = check_horizon(horizon)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
-        for name, size in (("width", width), ("height", height)):
-            if not (isinstance(size, int | np.integer) and size > 0):
-                raise ValueError(f"{name} must be a positive integer (pixels), got {size!r}")
+        check_render_mode(render_mode, self.metadata["render_modes"])
+        check_image_size("width", width)
+        check_image_size("height", height)
         EzPickle.__init__(self, **ezpickle_kwargs)
         obs_space = spaces.Box(-np.inf, np.inf, shape=(obs_size,), dtype=np.float64)
         # the model is built in code; the path given to MujocoEnv is the folder its meshes are read from
@@ -232,8 +253,6 @@ class JacoEnv(TaskEnv, MujocoEnv, EzPickle):
             self, kinova_mesh_dir(), frame_skip, obs_space, render_mode=render_mode, width=width, height=height,
             default_camera_config=default_camera_config,
         )
-        self._object = self.model.body("object").id
-        self._fingers = np.array([self.model.body(name).id for name in FINGER_BODIES])
         self._init_task()
 
     # --- model -------------------------------------------------------------------------------------------------
@@ -252,9 +271,9 @@ class JacoEnv(TaskEnv, MujocoEnv, EzPickle):
     @property
     def object_position(self) -> np.ndarray:
         """Centre of mass of the box or ball as MuJoCo last computed it (m, a copy)."""
-        return self.data.subtree_com[self._object].copy()
+        return self.data.subtree_com[self._task.object_body].copy()
 
     @property
     def finger_centre(self) -> np.ndarray:
         """Mean of the three finger links' centres of mass as MuJoCo last computed it (m, a copy)."""
-        return finger_centre(self.data.subtree_com[self._fingers])
+        return finger_centre(self.data.subtree_com[self._task.finger_bodies])

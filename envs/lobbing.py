@@ -8,11 +8,11 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from .jaco import HoldingTask, JacoEnv, check_number, check_point, uniform_square
-from .jaco_model import TIMESTEP, add_free_body, add_geom, add_jaco, add_limited_joint, add_motors, new_scene
-from .picking import BOX_HALF_SIZE, BOX_MASS, BOX_START_HEIGHT, box_start_state
+from .jaco import BOX_START_HEIGHT, HoldingTask, JacoEnv, add_box, box_start_state, uniform_square
+from .jaco_model import TIMESTEP, add_geom, add_jaco, add_limited_joint, add_motors, new_scene
 from .simulation import Readout, Simulation
-from .task import EVERY, Columns, Slots
+from .task import EVERY, Columns, Records, Slots
+from .validation import check_point, check_scalar
 
 #: the authors' ``lob.xml`` motors (twice Picking's): joint 1, joints 2-6, finger tendon
 LOBBING_GEARS = (10.0, 20.0, 20.0, 20.0, 20.0, 20.0, 20.0)
@@ -87,7 +87,8 @@ class LobbingTask(HoldingTask):
     def __init__(self, model: mujoco.MjModel, n: int, offset_centre: np.ndarray, goal_noise: float) -> None:
         super().__init__(model, n)
         self._offset_centre, self._goal_noise = offset_centre, goal_noise
-        self._goal = model.body("goal").id
+        #: body id of the goal box; the env reads it from here
+        self.goal_body = model.body("goal").id
         self._landing_sensors = np.array([model.sensor(f"box_on_{name}").adr[0] for name in LANDING_GEOMS])
         self._offset = np.tile(offset_centre, (n, 1))
         self._initial_distance = np.ones(n)
@@ -102,7 +103,7 @@ class LobbingTask(HoldingTask):
     def begin(self, slots: Slots, sim: Simulation) -> None:
         super().begin(slots, sim)
         coms = sim.field("subtree_com")[slots]
-        self._initial_distance[slots] = np.linalg.norm(coms[:, self._object] - coms[:, self._goal], axis=-1)
+        self._initial_distance[slots] = np.linalg.norm(coms[:, self.object_body] - coms[:, self.goal_body], axis=-1)
 
     def observe(self, slots: Slots, sim: Simulation) -> np.ndarray:
         return np.concatenate(
@@ -110,7 +111,7 @@ class LobbingTask(HoldingTask):
         )
 
     def state_info(self, slots: Slots, sim: Simulation) -> Columns:
-        goal = sim.field("subtree_com")[slots, self._goal]
+        goal = sim.field("subtree_com")[slots, self.goal_body]
         distance = np.linalg.norm(self._reading_object[slots, :2] - goal[:, :2], axis=-1)
         return {
             **super().state_info(slots, sim),
@@ -120,7 +121,7 @@ class LobbingTask(HoldingTask):
             "is_success": distance < ON_TARGET,
         }
 
-    def _get_rew(self, sim: Simulation, records: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, Columns]:
+    def _get_rew(self, sim: Simulation, records: Records) -> tuple[np.ndarray, np.ndarray, Columns]:
         """
         :param sim: the simulation after the step
         :param records: the step's substep records
@@ -129,12 +130,12 @@ class LobbingTask(HoldingTask):
         hold, box = self._hold(records)
         touching = sim.field("sensordata")[:, self._landing_sensors].sum(axis=1) > 0
         landed = lobbing_landed(touching, self._held_substeps)
-        goal = sim.field("subtree_com")[:, self._goal]
+        goal = sim.field("subtree_com")[:, self.goal_body]
         landing = np.where(landed, landing_reward(box, goal, self._initial_distance), 0.0)
         return hold + landing, landed, {"reward_hold": hold, "reward_landing": landing}
 
-    def evaluate(
-        self, sim: Simulation, records: dict[str, np.ndarray], ctrl: np.ndarray, qpos_before: np.ndarray
+    def score_step(
+        self, sim: Simulation, records: Records, ctrl: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Columns]:
         reward, landed, reward_info = self._get_rew(sim, records)
         return self.observe(EVERY, sim), reward, landed, {**self.state_info(EVERY, sim), **reward_info}
@@ -197,7 +198,7 @@ class LobbingEnv(JacoEnv):
         horizon: int | None = None,
     ) -> None:
         self._offset_centre = check_point("goal_offset_centre", goal_offset_centre)
-        self._goal_noise = check_number("goal_noise", goal_noise)
+        self._goal_noise = check_scalar("goal_noise", goal_noise)
         self.context_grid = ((38, float(self._offset_centre[0])), (39, float(self._offset_centre[1])))
         camera = default_camera_config or {"distance": 2.9, "azimuth": 150.0, "elevation": -28.0,
                                            "lookat": np.array([0.8, -0.1, 0.2])}
@@ -209,7 +210,6 @@ class LobbingEnv(JacoEnv):
                                  horizon=horizon),
             horizon=horizon,
         )
-        self._goal = self.model.body("goal").id
 
     def make_task(self, n: int) -> LobbingTask:
         """The task with this env's arguments, for ``n`` slots."""
@@ -218,8 +218,7 @@ class LobbingEnv(JacoEnv):
     def _build_spec(self) -> mujoco.MjSpec:
         spec = new_scene("lobbing")
         add_jaco(spec, base_collides=False)
-        add_free_body(spec, "object", (0.4, 0.1, BOX_START_HEIGHT), type=mujoco.mjtGeom.mjGEOM_BOX,
-                      size=[BOX_HALF_SIZE] * 3, mass=BOX_MASS, rgba=[0.85, 0.25, 0.2, 1.0])
+        add_box(spec)
         goal = spec.worldbody.add_body(name="goal", pos=list(GOAL_HOME))
         for name, kind, pos, size, conaffinity, mass, rgba in _GOAL_GEOMS:
             extra = {} if mass is None else {"mass": mass}
@@ -239,7 +238,7 @@ class LobbingEnv(JacoEnv):
     @property
     def goal_position(self) -> np.ndarray:
         """Centre of mass of the goal body (its centre, 4.4 cm above the ground) as last computed (m, a copy)."""
-        return self.data.subtree_com[self._goal].copy()
+        return self.data.subtree_com[self._task.goal_body].copy()
 
     def box_touches_landing(self) -> bool:
         """Whether the box is in contact with the ground or a goal wall (in MuJoCo's last contact detection)."""

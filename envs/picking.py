@@ -7,47 +7,17 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from .jaco import HoldingTask, JacoEnv, check_number, check_point, uniform_square
-from .jaco_model import TIMESTEP, add_free_body, add_jaco, add_motors, new_scene
+from .jaco import BOX_START_HEIGHT, HoldingTask, JacoEnv, add_box, box_start_state, uniform_square
+from .jaco_model import TIMESTEP, add_jaco, add_motors, new_scene
 from .simulation import Readout, Simulation
-from .task import EVERY, Columns, Slots
+from .task import EVERY, Columns, Records, Slots
+from .validation import check_point, check_scalar
 
 #: the authors' ``picker.xml`` motors: joint 1, joints 2-6, finger tendon
 PICKING_GEARS = (5.0, 10.0, 10.0, 10.0, 10.0, 10.0, 10.0)
 FRAME_SKIP = 5
-#: the box: an 8 cm cube of 0.2 kg
-BOX_HALF_SIZE = 0.04
-BOX_MASS = 0.2
-#: the authors place the box's centre 3 cm high, 1 cm into the ground; the contact pushes it out
-BOX_START_HEIGHT = 0.03
-#: the authors' reset: the shoulder (joint 2) starts at -1 rad, every velocity gets uniform noise this wide
-SHOULDER_START = -1.0
-VELOCITY_NOISE = 0.005
 #: the authors' "PctPicked": an episode picked the box if it was held for more than this (s)
 PICKED_TIME = 0.3
-_SHOULDER_QPOS = 1
-_BOX_QPOS = slice(9, 12)
-_BOX_LINEAR_QVEL = slice(9, 12)
-
-
-def box_start_state(
-    init_qpos: np.ndarray, init_qvel: np.ndarray, box_position: np.ndarray, rng: np.random.Generator
-) -> tuple[np.ndarray, np.ndarray]:
-    """The authors' start of Picking and Lobbing: the model's initial pose with the shoulder at -1 rad,
-    uniform noise of +-0.005 on every velocity, then the box put at ``box_position`` at rest.
-
-    :param init_qpos: the model's initial positions (the box's free joint at indices 9-15)
-    :param init_qvel: the model's initial velocities
-    :param box_position: the box's start centre (m)
-    :param rng: the episode's random generator (draws the velocity noise)
-    :return: the start qpos and qvel (new arrays)
-    """
-    qvel = init_qvel + rng.uniform(-VELOCITY_NOISE, VELOCITY_NOISE, size=init_qvel.shape)
-    qpos = init_qpos.copy()
-    qpos[_SHOULDER_QPOS] = SHOULDER_START
-    qpos[_BOX_QPOS] = box_position
-    qvel[_BOX_LINEAR_QVEL] = 0.0  # the authors zero the box's linear velocity only
-    return qpos, qvel
 
 
 def picking_terminated(step_reward: np.ndarray | float, held_substeps: np.ndarray | int) -> np.ndarray:
@@ -88,7 +58,7 @@ class PickingTask(HoldingTask):
         time_in_hand = self._held_substeps[slots] * TIMESTEP
         return {**super().state_info(slots, sim), "time_in_hand": time_in_hand, "is_success": time_in_hand > PICKED_TIME}
 
-    def _get_rew(self, records: dict[str, np.ndarray]) -> tuple[np.ndarray, Columns]:
+    def _get_rew(self, records: Records) -> tuple[np.ndarray, Columns]:
         """
         :param records: the step's substep records
         :return: the rewards (the holding reward summed over the physics steps) and their terms
@@ -96,8 +66,8 @@ class PickingTask(HoldingTask):
         hold, _ = self._hold(records)
         return hold, {"reward_hold": hold}
 
-    def evaluate(
-        self, sim: Simulation, records: dict[str, np.ndarray], ctrl: np.ndarray, qpos_before: np.ndarray
+    def score_step(
+        self, sim: Simulation, records: Records, ctrl: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Columns]:
         reward, reward_info = self._get_rew(records)
         terminated = picking_terminated(reward, self._held_substeps)
@@ -158,7 +128,7 @@ class PickingEnv(JacoEnv):
         horizon: int | None = None,
     ) -> None:
         self._box_centre = check_point("box_centre", box_centre)
-        self._box_noise = check_number("box_noise", box_noise)
+        self._box_noise = check_scalar("box_noise", box_noise)
         self.context_grid = ((9, float(self._box_centre[0])), (10, float(self._box_centre[1])))
         camera = default_camera_config or {"distance": 1.7, "azimuth": 135.0, "elevation": -25.0,
                                            "lookat": np.array([0.35, 0.1, 0.25])}
@@ -177,8 +147,7 @@ class PickingEnv(JacoEnv):
     def _build_spec(self) -> mujoco.MjSpec:
         spec = new_scene("picking")
         add_jaco(spec)
-        add_free_body(spec, "object", (0.4, 0.1, BOX_START_HEIGHT), type=mujoco.mjtGeom.mjGEOM_BOX,
-                      size=[BOX_HALF_SIZE] * 3, mass=BOX_MASS, rgba=[0.85, 0.25, 0.2, 1.0])
+        add_box(spec)
         add_motors(spec, PICKING_GEARS)
         return spec
 

@@ -25,7 +25,7 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 from gymnasium.spaces import Box
 
 from .simulation import Readout, Simulation
-from .task import EVERY, Columns, Slots, Task, TaskEnv
+from .task import EVERY, Columns, Records, Slots, Task, TaskEnv
 from .validation import check_horizon, check_interval, check_scalar, render_kwargs
 
 #: Gymnasium's walker model (RK4, 0.002 s), stepped 4 times per env step as in Walker2d-v5
@@ -379,6 +379,7 @@ class StairsTask(Task):
         for slot in range(n):
             self.layouts.install(slot, mid_heights, mid_lengths, None)
         self._x_start = np.zeros(n)
+        self._x_before = np.zeros(n)  # the torso's x before the step being scored (see before_step)
 
     def stair_heights(self, slot: int) -> np.ndarray:
         """Rise of each stair in a slot's episode (metres, a copy)."""
@@ -451,10 +452,14 @@ class StairsTask(Task):
         )
         return sum(reward_info.values()), reward_info
 
-    def evaluate(
-        self, sim: Simulation, records: dict[str, np.ndarray], ctrl: np.ndarray, qpos_before: np.ndarray
+    def before_step(self, sim: Simulation) -> None:
+        """Keep the torso's x before the step, for its velocity over the step."""
+        np.copyto(self._x_before, sim.qpos[:, 0])
+
+    def score_step(
+        self, sim: Simulation, records: Records, ctrl: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Columns]:
-        x_velocity = (sim.qpos[:, 0] - qpos_before[:, 0]) / self.dt
+        x_velocity = (sim.qpos[:, 0] - self._x_before) / self.dt
         reward, reward_info = self._get_rew(x_velocity, ctrl)
         terrain = self.layouts.terrain(EVERY, sim.qpos)  # one lookup serves the observation and the health check
         obs = self.observe(EVERY, sim, terrain)
@@ -578,7 +583,6 @@ class StairsEnv(TaskEnv, MujocoEnv, utils.EzPickle):
         MujocoEnv.__init__(
             self, WALKER_XML, FRAME_SKIP, observation_space, default_camera_config=camera, **render_options
         )
-        self.observation_structure = {"torso_height": 1, "qpos": 7, "qvel": 9, "terrain_heights": len(TERRAIN_OFFSETS)}
         self.context_features, grid = _context_indices(
             self._height_range, self._length_range, self._reset_noise_scale + 1e-3
         )
@@ -602,7 +606,7 @@ class StairsEnv(TaskEnv, MujocoEnv, utils.EzPickle):
 
         One body rather than one per stair: MuJoCo's per-body work in every RK4 stage made 21 extra bodies
         cost about 50 us per env step. The body gets an explicit identity inertial frame so that its
-        bounding-volume tree is expressed in world coordinates (see :meth:`_apply_layout`). The boxes reach
+        bounding-volume tree is expressed in world coordinates (see :meth:`StairLayouts.install`). The boxes reach
         down to the floor; they collide with the walker (conaffinity=1) but not with each other or the
         floor (contype=0, and MuJoCo skips pairs within one body or between world-fixed bodies).
         """

@@ -2,7 +2,7 @@
 
 A :class:`Task` holds what a task adds to the physics: its episode variables (one row per slot), how an
 episode starts (:meth:`Task.start_state`), and its observation, reward, termination and ``info``
-(:meth:`Task.begin`, :meth:`Task.evaluate`), all over arrays with a leading slot axis read from a
+(:meth:`Task.begin`, :meth:`Task.score_step`), all over arrays with a leading slot axis read from a
 :class:`~dnc_envs.simulation.Simulation`. :class:`Episodes` adds what every task shares: resets, the
 reward as the sum of its terms, and the handling of a physics blow-up.
 
@@ -25,6 +25,8 @@ from .validation import ActionChecker
 
 #: info columns: name -> (k,) scalars or (k, ...) arrays, one row per slot
 Columns = dict[str, np.ndarray]
+#: a step's substep records: field name -> (n, frame_skip, ...), see :meth:`~dnc_envs.simulation.Simulation.step`
+Records = Mapping[str, np.ndarray]
 #: slot indices (sorted) or :data:`EVERY`
 Slots = np.ndarray | slice
 #: every slot, as an index that keeps the simulation's arrays views
@@ -90,17 +92,27 @@ class Task(ABC):
         :param sim: the simulation
         """
 
+    def before_step(self, sim: Simulation) -> None:
+        """
+        Keep what scoring the coming step needs from the state before it (e.g. a position, for a velocity).
+
+        :class:`Episodes` calls it before every step only where a task overrides it, so the others pay nothing.
+
+        :param sim: the simulation, before the step
+        """
+        return  # by default a step is scored from the state after it
+
     @abstractmethod
-    def evaluate(
-        self, sim: Simulation, records: Mapping[str, np.ndarray], ctrl: np.ndarray, qpos_before: np.ndarray
+    def score_step(
+        self, sim: Simulation, records: Records, ctrl: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Columns]:
         """
-        Score the control step every slot just took.
+        Score the control step every slot just took: its observation, reward, termination and info.
 
         :param sim: the simulation, after the step
-        :param records: the readout's substep records, (n, frame_skip, ...)
-        :param ctrl: the controls applied (n, nu)
-        :param qpos_before: positions before the step (n, nq)
+        :param records: the readout's substep records, (n, frame_skip, ...); empty unless the task's
+            :attr:`Readout.substep_fields` names fields (Picking and Lobbing read them)
+        :param ctrl: the controls applied (n, nu), clipped to the bounds (the control costs read them)
         :return: observations (n, obs_size), rewards (n,), terminated (n,) and info columns (the reward
             terms among them, as ``_get_rew`` returns them)
         """
@@ -136,6 +148,8 @@ class Episodes:
         self._elapsed = np.zeros(sim.n, dtype=np.int64)
         self._last_obs = np.zeros((sim.n, task.obs_size))
         self._last_info: list[dict[str, Any]] = [{} for _ in range(sim.n)]
+        # the task's before_step where it has one, else nothing to call
+        self._before_step = None if type(task).before_step is Task.before_step else task.before_step
 
     def reset(self, slots: np.ndarray, rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, list[dict[str, Any]]]:
         """
@@ -168,13 +182,14 @@ class Episodes:
         :return: observations (n, obs_size), rewards (n,), terminated (n,) and info dicts
         """
         sim = self.sim
-        qpos_before = sim.qpos.copy()
+        if self._before_step is not None:
+            self._before_step(sim)
         records = sim.step(ctrl)
         unstable = sim.unstable()
         # a blown-up slot's figures are replaced below: silence numpy's warnings about them
         quiet = np.errstate(invalid="ignore", over="ignore") if unstable.any() else contextlib.nullcontext()
         with quiet:
-            obs, reward, terminated, columns = self.task.evaluate(sim, records, ctrl, qpos_before)
+            obs, reward, terminated, columns = self.task.score_step(sim, records, ctrl)
         columns["physics_unstable"] = np.zeros(sim.n, dtype=bool)
         infos = _info_dicts(columns, sim.n)
         if unstable.any():

@@ -6,14 +6,15 @@ episode end:
 * :class:`ActionChecker` checks an action's (or a VecEnv's batch of actions') shape and finiteness
   (``ValueError`` otherwise) and returns a float64 copy clipped to the action bounds, so NaN or inf can
   never reach ``data.ctrl``. (A physics blow-up is told by :meth:`dnc_envs.simulation.Simulation.unstable`.)
-* :func:`check_scalar`, :func:`check_interval`, :func:`check_horizon` and :func:`render_kwargs` check constructor arguments, so
-  that every argument a task accepts either acts or raises a ``ValueError`` naming it.
+* :func:`check_scalar`, :func:`check_interval`, :func:`check_point`, :func:`check_horizon`,
+  :func:`check_render_mode`, :func:`check_image_size` and :func:`render_kwargs` check constructor arguments,
+  so that every argument a task accepts either acts or raises a ``ValueError`` naming it.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -107,6 +108,53 @@ def check_interval(name: str, value: Iterable[float], minimum: float = -math.inf
     if low < minimum or (strict and low == minimum):
         raise ValueError(f"{name} must have low {'>' if strict else '>='} {minimum}, got {value!r}.")
     return low, high
+
+
+def check_point(name: str, value: Any, size: int = 2) -> np.ndarray:
+    """
+    Check a constructor argument that must be a point: ``size`` finite numbers (e.g. a centre (x, y)).
+
+    :param name: the argument's name, quoted in the error
+    :param value: the value given
+    :param size: number of coordinates
+    :return: the value as a float64 array (``np.asarray``: a float64 array given is returned as it is)
+    :raises ValueError: if the value is not ``size`` finite numbers
+    """
+    try:
+        point = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        point = np.full(0, np.nan)
+    if point.shape != (size,) or not np.all(np.isfinite(point)):
+        raise ValueError(f"{name} must be {size} finite numbers, got {value!r}.")
+    return point
+
+
+def check_render_mode(value: str | None, modes: Sequence[str]) -> str | None:
+    """
+    Check a ``render_mode`` argument against an env's ``metadata["render_modes"]``.
+
+    :param value: None or the mode given
+    :param modes: the modes the env renders
+    :return: the value, unchanged
+    :raises ValueError: for any other value
+    """
+    if value is not None and value not in modes:
+        raise ValueError(f"render_mode must be None or one of {modes}, got {value!r}.")
+    return value
+
+
+def check_image_size(name: str, value: int) -> int:
+    """
+    Check an image size argument (``width``, ``height``) in pixels.
+
+    :param name: the argument's name, quoted in the error
+    :param value: the value given
+    :return: the value, unchanged
+    :raises ValueError: unless the value is a positive integer (Python's or numpy's)
+    """
+    if not (isinstance(value, int | np.integer) and value > 0):
+        raise ValueError(f"{name} must be a positive integer (pixels), got {value!r}.")
+    return value
 
 
 def check_horizon(value: int | None) -> int | None:

@@ -386,6 +386,20 @@ def test_pickled_env_continues_the_same_task(env_id: str) -> None:
     np.testing.assert_array_equal(_rollout(copy, 3), _rollout(env, 3))
 
 
+def test_no_task_module_imports_another() -> None:
+    """Picking and Lobbing share the box and the holding test through dnc_envs.jaco, not through each other."""
+    import ast
+    import importlib
+
+    tasks = {"picking", "lobbing", "catching"}
+    for name in tasks:
+        module = importlib.import_module(f"dnc_envs.{name}")
+        with open(module.__file__) as f:
+            tree = ast.parse(f.read())
+        imported = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom) and node.level == 1}
+        assert not imported & (tasks - {name}), (name, imported)
+
+
 def test_out_of_range_actions_are_clipped() -> None:
     env = PickingEnv()
     env.reset(seed=0)
