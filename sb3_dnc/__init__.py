@@ -5,6 +5,7 @@ import dnc_envs  # registers the paper's tasks with Gymnasium
 from sb3_dnc import dnc
 from sb3_dnc.dnc import *  # noqa: F403  (the public API is the algorithm package's)
 from sb3_dnc.dnc.vec_env_factory import register_vec_env_factory
+from sb3_dnc.methods import LEARNERS, METHODS, Learner, register_learner
 
 
 def _make_task_vec_env(spec, n_envs: int, seed: int | None):
@@ -16,4 +17,4 @@ register_vec_env_factory(dnc_envs.TASKS, _make_task_vec_env)
 
 __version__ = "0.1.0"
 
-__all__ = [*dnc.__all__, "__version__"]
+__all__ = [*dnc.__all__, "LEARNERS", "METHODS", "Learner", "__version__", "register_learner"]

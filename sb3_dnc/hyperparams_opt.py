@@ -12,7 +12,9 @@ constant whatever the number of contexts, as in the paper's comparison of 2, 4 a
 The variants with PPO learners (``dnc_ppo``, ...) tune the same DnC hyperparameters, and PPO's step instead of
 TRPO's: the learning rate (log scale), the epochs and the clip range, from rl-zoo3's PPO sampler's ranges. The
 learner's two go in ``local_kwargs``, which rl-zoo3 replaces whole: the shipped files' ``local_kwargs`` hold
-exactly these two, so nothing of a file is lost. ``ppo`` keeps rl-zoo3's own PPO sampler.
+exactly these two, so nothing of a file is lost. ``ppo`` keeps rl-zoo3's own PPO sampler. The variants with A2C
+learners tune A2C's learning rate and the DnC hyperparameters. Each learner's entry in the registry of methods
+(:mod:`sb3_dnc.methods`) names its sampler; :func:`variant_sampler` gives each variant the part it uses.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ PPO_LEARNING_RATE_RANGE = (1e-5, 2e-3)  # rl-zoo3's PPO sampler's
 PPO_EPOCH_CHOICES = (5, 10, 20)
 PPO_CLIP_RANGE_CHOICES = (0.1, 0.2, 0.3)
 PPO_LOCAL_KWARGS = ("n_epochs", "clip_range")  # the PPO learner's own: DnC passes them on in local_kwargs
+A2C_LEARNING_RATE_RANGE = (1e-5, 1e-2)  # about rl-zoo3's A2C sampler's (log scale)
 
 Sampler = Callable[[optuna.Trial, int, int, dict], dict[str, Any]]
 
@@ -151,7 +154,41 @@ def convert_dnc_params(sampled_params: dict[str, Any]) -> dict[str, Any]:
     return dict(sampled_params)
 
 
-def _sampler(tune_penalty: bool, tune_distillation_period: bool, sampler: Callable[..., dict[str, Any]]) -> Sampler:
+def sample_dnc_a2c_params(
+    trial: optuna.Trial,
+    n_actions: int,
+    n_envs: int,
+    additional_args: dict,
+    tune_penalty: bool = True,
+    tune_distillation_period: bool = True,
+) -> dict[str, Any]:
+    """
+    Sample the hyperparameters of a DnC variant with A2C learners: A2C's learning rate (log scale) and the
+    contexts, penalty and period.
+
+    :param trial: the Optuna trial
+    :param n_actions: action dimension (unused, part of rl-zoo3's signature)
+    :param n_envs: number of environments of the trial
+    :param additional_args: rl-zoo3's extra arguments (unused)
+    :param tune_penalty: sample the penalty (False for variants without one)
+    :param tune_distillation_period: sample the period (False for variants that do not use it)
+    :return: keyword arguments of the algorithm
+    """
+    return {
+        "learning_rate": trial.suggest_float("learning_rate", *A2C_LEARNING_RATE_RANGE, log=True),
+        **sample_context_params(trial, n_envs, tune_penalty, tune_distillation_period),
+    }
+
+
+def variant_sampler(sampler: Sampler, tune_penalty: bool, tune_distillation_period: bool) -> Sampler:
+    """
+    A learner's sampler for one variant, in rl-zoo3's signature: it samples only what the variant uses.
+
+    :param sampler: the learner's sampler (with the ``tune_penalty`` and ``tune_distillation_period`` arguments)
+    :param tune_penalty: sample the penalty
+    :param tune_distillation_period: sample the period
+    """
+
     if tune_penalty and tune_distillation_period:
         return sampler
 
@@ -159,26 +196,3 @@ def _sampler(tune_penalty: bool, tune_distillation_period: bool, sampler: Callab
         return sampler(trial, n_actions, n_envs, additional_args, tune_penalty, tune_distillation_period)
 
     return sample
-
-
-# per variant: (tune the penalty, tune the distillation period)
-VARIANT_TUNING = {
-    "dnc": (True, True),
-    "centralized_dnc": (True, True),
-    "distral": (True, False),  # distils every iteration
-    "unconstrained_dnc": (False, True),  # no penalty
-    "dnc_no_distillation": (True, False),  # never distils
-}
-# per learner: the suffix of its methods' names, their sampler and the converter of their stored trials
-LEARNER_TUNING = {"": (sample_dnc_params, convert_dnc_params), "_ppo": (sample_dnc_ppo_params, convert_dnc_ppo_params)}
-
-#: sampler of each DnC method of :data:`sb3_dnc.methods.METHODS`
-DNC_SAMPLERS: dict[str, Sampler] = {
-    variant + suffix: _sampler(*tuning, sampler)
-    for variant, tuning in VARIANT_TUNING.items()
-    for suffix, (sampler, _) in LEARNER_TUNING.items()
-}
-#: converter of the stored trials of each method of :data:`DNC_SAMPLERS` (rl-zoo3's ``--trial-id``)
-DNC_CONVERTERS: dict[str, Callable[[dict[str, Any]], dict[str, Any]]] = {
-    variant + suffix: converter for variant in VARIANT_TUNING for suffix, (_, converter) in LEARNER_TUNING.items()
-}

@@ -1,24 +1,39 @@
-"""The paper's comparison methods (Section 5) by the names the training commands use.
+"""The registry of methods: every method is a DnC variant (Section 5) times a local learner, or a learner's baseline.
 
-Each DnC variant is a subclass of :class:`DnC` that declares its variant, so tools that look algorithms up by
-name (rl-zoo3's ``ALGOS``, the benchmark grid) create and load it, and read what it is from the class. The TRPO
-baseline is sb3-contrib's ``TRPO``, given the paper's step size.
+A learner entry (:class:`Learner`) owns everything that differs per learner: the local learner class and the DnC
+arguments it takes, the suffix of its methods' names, its Optuna sampler, its hyperparameter file, its baseline
+and what the benchmark grid gives its methods. :data:`METHODS` (the names of the training commands, rl-zoo3's
+``--algo``), the samplers, the grid's methods and the report's rows are derived from the entries and the
+variants (:data:`sb3_dnc.dnc.variants.VARIANTS`). :func:`register_learner` adds one, with all of that::
 
-Every variant also exists with PPO local learners (``dnc_ppo``, ``centralized_dnc_ppo``, ...: the class
-declares ``default_local_algorithm = "ppo"``), beside SB3's ``PPO`` as their baseline (``ppo``).
+    register_learner(Learner("mylearner", MyPenalizedLearner, MyBaseline, label="Mine", method_suffix="_mine",
+                             sampler=..., grid_settings=lambda target_kl: {}))
+
+Each variant with the paper's learner (TRPO) is a class of its own here (``CentralizedDnC``, ``Distral``, ...)
+that declares its variant; with another learner the class is derived from it (``DnCPPO``, ``DistralA2C``, ...)
+and declares its learner, so tools that look algorithms up by name create and load it, and read what it is
+from the class.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 from sb3_contrib import TRPO
-from stable_baselines3 import PPO
+from stable_baselines3 import A2C, PPO
 from stable_baselines3.common.base_class import BaseAlgorithm
 
+from sb3_dnc import hyperparams_opt
 from sb3_dnc.dnc import DnC
-from sb3_dnc.dnc.penalized_trpo import averaged_action_dims
+from sb3_dnc.dnc.learners import LEARNER_ARGUMENTS, PPO_ARGUMENTS, LocalAlgorithm, register_local_algorithm
+from sb3_dnc.dnc.local_learner import LocalLearner
+from sb3_dnc.dnc.penalized_a2c import PenalizedA2C
+from sb3_dnc.dnc.penalized_ppo import PenalizedPPO
+from sb3_dnc.dnc.penalized_trpo import PenalizedTRPO, averaged_action_dims
 from sb3_dnc.dnc.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
+from sb3_dnc.dnc.variants import VARIANTS, Variant
 
 
 class CentralizedDnC(DnC):
@@ -45,34 +60,10 @@ class DnCNoDistillation(DnC):
     default_variant = "no_distillation"
 
 
-class DnCPPO(DnC):
-    """DnC with PPO local learners (see :class:`sb3_dnc.DnC` and :class:`sb3_dnc.PenalizedPPO`)."""
-
-    default_local_algorithm = "ppo"
-
-
-class CentralizedDnCPPO(CentralizedDnC):
-    """Centralized DnC with PPO local learners (see :class:`sb3_dnc.DnC` and :class:`sb3_dnc.PenalizedPPO`)."""
-
-    default_local_algorithm = "ppo"
-
-
-class DistralPPO(Distral):
-    """Distral with PPO local learners (see :class:`sb3_dnc.DnC` and :class:`sb3_dnc.PenalizedPPO`)."""
-
-    default_local_algorithm = "ppo"
-
-
-class UnconstrainedDnCPPO(UnconstrainedDnC):
-    """Unconstrained DnC with PPO local learners (see :class:`sb3_dnc.DnC` and :class:`sb3_dnc.PenalizedPPO`)."""
-
-    default_local_algorithm = "ppo"
-
-
-class DnCNoDistillationPPO(DnCNoDistillation):
-    """DnC without distillation, with PPO local learners (see :class:`sb3_dnc.DnC` and :class:`sb3_dnc.PenalizedPPO`)."""
-
-    default_local_algorithm = "ppo"
+#: the class of each variant with the paper's learner, by variant name
+VARIANT_CLASSES: dict[str, type[DnC]] = {
+    cls.default_variant: cls for cls in (DnC, CentralizedDnC, Distral, UnconstrainedDnC, DnCNoDistillation)
+}
 
 
 class PaperTRPO(TRPO):
@@ -103,28 +94,178 @@ class PaperTRPO(TRPO):
             self.target_kl = target_kl / averaged_action_dims(self.action_space)
 
 
-METHODS: dict[str, type[BaseAlgorithm]] = {
-    "dnc": DnC,
-    "centralized_dnc": CentralizedDnC,
-    "distral": Distral,
-    "unconstrained_dnc": UnconstrainedDnC,
-    "dnc_no_distillation": DnCNoDistillation,
-    "trpo": PaperTRPO,
-    "dnc_ppo": DnCPPO,
-    "centralized_dnc_ppo": CentralizedDnCPPO,
-    "distral_ppo": DistralPPO,
-    "unconstrained_dnc_ppo": UnconstrainedDnCPPO,
-    "dnc_no_distillation_ppo": DnCNoDistillationPPO,
-    "ppo": PPO,
+@dataclass(frozen=True)
+class Learner:
+    """
+    A local learner of DnC and everything the tools need of it.
+
+    :param name: its name: ``DnC(local_algorithm=name)``, and the method name of its baseline
+    :param learner_class: the local learner of each context
+    :param baseline: the algorithm the learner's DnC methods are compared against (the method ``name``)
+    :param label: its name in the report (the baseline's row, and ``DnC-<label>`` for its DnC methods)
+    :param method_suffix: what it adds to a variant's method name (``dnc`` + ``_ppo``); "" for the paper's
+        learner, whose methods are the variants' own names
+    :param dnc_arguments: DnC's constructor arguments that are hyperparameters of this learner (passed on when
+        set); its other hyperparameters go in ``local_kwargs``
+    :param sampler: the Optuna sampler of its DnC methods, ``sampler(trial, n_actions, n_envs, additional_args,
+        tune_penalty, tune_distillation_period)`` (None: rl-zoo3 cannot tune them)
+    :param converter: turns a stored trial's parameters into the algorithm's arguments (rl-zoo3's ``--trial-id``)
+    :param grid_settings: what the benchmark grid gives every method of the learner, from the budget's TRPO step
+        size D_KL (the same samples per iteration are given to all)
+    :param hyperparameters: the name of its hyperparameter file under ``sb3_dnc/hyperparams/`` (the pairwise
+        DnC's entries per task; the other variants' and the baseline's are derived from it), None: none
+    """
+
+    name: str
+    learner_class: type[LocalLearner]
+    baseline: type[BaseAlgorithm]
+    label: str
+    method_suffix: str
+    dnc_arguments: tuple[str, ...] = ()
+    sampler: Callable[..., dict[str, Any]] | None = None
+    converter: Callable[[dict[str, Any]], dict[str, Any]] = hyperparams_opt.convert_dnc_params
+    grid_settings: Callable[[float], dict[str, Any]] = lambda target_kl: {}
+    hyperparameters: str | None = None
+
+    def method(self, variant: Variant) -> str:
+        """The method name of a variant with this learner."""
+        return variant.method + self.method_suffix
+
+    def label_of(self, variant: Variant) -> str:
+        """The report's name of a variant with this learner."""
+        return variant.label.format("-" + self.label if self.method_suffix else "")
+
+
+#: the learners, by name; the first is the paper's (its DnC methods are the variant classes themselves)
+LEARNERS: dict[str, Learner] = {}
+#: every method by its name in the training commands: each variant with each learner, and each baseline
+METHODS: dict[str, type[BaseAlgorithm]] = {}
+#: which (variant, learner) each DnC method is, and which learner each baseline is (variant None)
+METHOD_PARTS: dict[str, tuple[Variant | None, Learner]] = {}
+#: Table 1's methods, in the paper's order: the paper learner's baseline and four variants
+TABLE1_VARIANTS = ("distral", "unconstrained", "centralized", "dnc")
+#: the variant whose partitions Appendix C compares, and the oracle ablations of Appendix D
+#: (ablation: variant trained, policy evaluated)
+PARTITIONED_VARIANT = "dnc"
+ABLATIONS: dict[str, tuple[str, str]] = {
+    "final_local": ("dnc", "local_ensemble"),
+    "no_distillation": ("no_distillation", "local_ensemble"),
 }
+
+
+def register_learner(learner: Learner) -> None:
+    """
+    Add a learner: DnC accepts ``local_algorithm=learner.name``, and every variant with it becomes a method
+    (training commands, rl-zoo3's ``--algo`` and ``-optimize``, the grid and its report), beside its baseline.
+
+    :param learner: the entry
+    """
+    if learner.name in LEARNERS:
+        raise ValueError(f"A learner named {learner.name!r} is registered already")
+    if not LEARNERS and learner.method_suffix:
+        raise ValueError("the first learner is the paper's: its methods are the variants' own names "
+                         "(method_suffix='')")
+    LEARNERS[learner.name] = learner
+    register_local_algorithm(learner.name, LocalAlgorithm(learner.learner_class, learner.dnc_arguments,
+                                                          learner.method_suffix))
+    for name, variant in VARIANTS.items():
+        method = learner.method(variant)
+        METHODS[method] = _variant_class(VARIANT_CLASSES[name], learner)
+        METHOD_PARTS[method] = (variant, learner)
+    METHODS[learner.name] = learner.baseline
+    METHOD_PARTS[learner.name] = (None, learner)
+
+
+def _variant_class(variant_class: type[DnC], learner: Learner) -> type[DnC]:
+    """The class of a variant with a learner: the variant's own for the paper's learner, else derived from it."""
+    if not learner.method_suffix:
+        return variant_class
+    name = variant_class.__name__ + learner.label
+    derived = type(name, (variant_class,), {
+        "__doc__": f"{variant_class.__name__} with {learner.label} local learners "
+                   f"(:class:`{learner.learner_class.__module__}.{learner.learner_class.__name__}`).",
+        "__module__": __name__,
+        "default_local_algorithm": learner.name,
+    })
+    globals()[name] = derived  # importable as sb3_dnc.methods.<name>, as the variant classes are
+    return derived
+
+
+def method_parts(method: str) -> tuple[Variant | None, Learner]:
+    """The (variant, learner) of a method (variant None for a baseline), or a ValueError listing the methods."""
+    if method not in METHOD_PARTS:
+        raise ValueError(f"Unknown method {method!r}; expected one of {sorted(METHODS)}")
+    return METHOD_PARTS[method]
+
+
+def is_dnc(method: str) -> bool:
+    """Whether a method is a DnC variant (has contexts and local policies)."""
+    return method_parts(method)[0] is not None
+
+
+def uses_penalty(method: str) -> bool:
+    """Whether a method has a KL penalty to sweep (DnC variants other than the unconstrained one)."""
+    variant, _ = method_parts(method)
+    return variant is not None and variant.penalty is not None
+
+
+def learner_of(method: str) -> Learner:
+    """The learner that makes a method's policy steps: its local learner, or the baseline's own."""
+    return method_parts(method)[1]
+
+
+def method_label(method: str) -> str:
+    """The report's name of a method: ``DnC``, ``Distral-PPO``, ``TRPO``, ... (the name itself if unknown)."""
+    if method not in METHOD_PARTS:
+        return method
+    variant, learner = METHOD_PARTS[method]
+    return learner.label if variant is None else learner.label_of(variant)
+
+
+def method_name(variant: str, learner: str) -> str:
+    """The method of a variant (a key of VARIANTS) with a learner (a key of LEARNERS)."""
+    return LEARNERS[learner].method(VARIANTS[variant])
+
+
+def paper_learner() -> Learner:
+    """The paper's learner (TRPO): the first registered."""
+    return next(iter(LEARNERS.values()))
+
+
+def table1_methods(learner: str | None = None) -> list[str]:
+    """Table 1's methods with a learner (None: the paper's): its baseline, then the variants in the paper's order."""
+    entry = LEARNERS[learner] if learner is not None else paper_learner()
+    return [entry.name, *(entry.method(VARIANTS[name]) for name in TABLE1_VARIANTS)]
 
 
 def local_algorithm_of(method: str) -> str:
     """
-    The algorithm that makes a method's policy steps: its learner for the DnC variants, the baseline itself otherwise.
+    The name of the learner that makes a method's policy steps (kept for the tools that ask by name).
 
     :param method: a key of :data:`METHODS`
-    :return: "trpo" or "ppo" for the project's methods
+    :return: a key of :data:`LEARNERS`
     """
-    algorithm = METHODS[method]
-    return algorithm.default_local_algorithm if issubclass(algorithm, DnC) else method
+    return learner_of(method).name
+
+
+register_learner(Learner(
+    "trpo", PenalizedTRPO, PaperTRPO, label="TRPO", method_suffix="", dnc_arguments=LEARNER_ARGUMENTS,
+    sampler=hyperparams_opt.sample_dnc_params,
+    grid_settings=lambda target_kl: dict(target_kl=target_kl),
+    hyperparameters="dnc.yml",
+))
+# SB3's PPO defaults, rl-zoo3's entry for the MuJoCo tasks (10 epochs, clip 0.2), with the learning rate and
+# minibatch given in the grid since DnC's defaults are its TRPO critic's
+register_learner(Learner(
+    "ppo", PenalizedPPO, PPO, label="PPO", method_suffix="_ppo", dnc_arguments=PPO_ARGUMENTS,
+    sampler=hyperparams_opt.sample_dnc_ppo_params, converter=hyperparams_opt.convert_dnc_ppo_params,
+    grid_settings=lambda target_kl: dict(learning_rate=3e-4, batch_size=64),
+    hyperparameters="dnc_ppo.yml",
+))
+# SB3's A2C: one gradient step per iteration on the whole batch, RMSprop at SB3's learning rate
+register_learner(Learner(
+    "a2c", PenalizedA2C, A2C, label="A2C", method_suffix="_a2c",
+    sampler=hyperparams_opt.sample_dnc_a2c_params,
+    grid_settings=lambda target_kl: dict(learning_rate=7e-4),
+    hyperparameters="dnc_a2c.yml",
+))

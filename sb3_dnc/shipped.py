@@ -1,7 +1,15 @@
-"""The project's shipped hyperparameter files (``sb3_dnc/hyperparams/<method>.yml``) as DnC reads them."""
+"""The project's hyperparameter files for rl-zoo3 and ``DnC.learn()``: one shipped file per learner, the rest derived.
+
+Each learner of the registry (:mod:`sb3_dnc.methods`) ships one file, ``sb3_dnc/hyperparams/<file>`` (the
+pairwise DnC method's entries: ``dnc.yml`` for TRPO, ``dnc_ppo.yml`` for PPO, ...). Every other method's entries
+follow from it and the variant (:func:`derive_entry`): a variant without a penalty drops ``penalty``, one that
+does not distil periodically drops the period and schedule, Distral distils one epoch per iteration, and the
+baseline keeps what its constructor takes, with the learner's ``local_kwargs`` as its own arguments.
+"""
 
 from __future__ import annotations
 
+import tempfile
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -9,32 +17,100 @@ from typing import Any
 import yaml
 from stable_baselines3.common.vec_env import VecEnv
 
+# Distral distils every iteration, one epoch each time, as the authors' code did (30 would cost it about 1.7
+# times DnC's time per sample)
+DISTRAL_EPOCHS = 1
+# the keys rl-zoo3 reads itself (and the project's batched_env), kept for every method
+ZOO_KEYS = ("policy", "n_envs", "n_timesteps", "normalize", "batched_env", "env_kwargs", "env_wrapper",
+            "vec_env_wrapper", "frame_stack", "callback", "monitor_kwargs")
+
+
+def shipped_file(name: str) -> Path:
+    """A file of ``sb3_dnc/hyperparams/`` (package data)."""
+    return Path(str(resources.files("sb3_dnc") / "hyperparams" / name))
+
+
+def method_entries(method: str) -> dict[str, dict[str, Any]]:
+    """
+    A method's hyperparameter entries by task (and ``default``), from its learner's shipped file.
+
+    :param method: a key of :data:`sb3_dnc.methods.METHODS`
+    :return: the entries
+    """
+    from sb3_dnc.methods import method_parts
+
+    variant, learner = method_parts(method)
+    if learner.hyperparameters is None:
+        raise ValueError(f"The {learner.name} learner ships no hyperparameter file: pass --conf-file (or "
+                         "total_timesteps to learn())")
+    entries = yaml.safe_load(shipped_file(learner.hyperparameters).read_text())
+    return {task: derive_entry(entry, method) for task, entry in entries.items()}
+
+
+def derive_entry(entry: dict[str, Any], method: str) -> dict[str, Any]:
+    """
+    A method's entry from its learner's (the pairwise DnC method's) entry of the same task.
+
+    :param entry: the learner file's entry
+    :param method: a key of :data:`sb3_dnc.methods.METHODS`
+    :return: the method's entry
+    """
+    from sb3_dnc.methods import METHODS, method_parts
+    from sb3_dnc.train import constructor_parameters
+
+    variant, _ = method_parts(method)
+    if variant is None:  # the baseline: what its constructor takes, the learner's own arguments at top level
+        accepted = constructor_parameters(METHODS[method]) | set(ZOO_KEYS)
+        own = entry.get("local_kwargs", {})
+        return {**{key: value for key, value in entry.items() if key in accepted}, **own}
+    out = dict(entry)
+    if not variant.tunes_penalty:
+        out.pop("penalty", None)
+    if not variant.tunes_distillation_period:
+        out.pop("distillation_period", None)
+        out.pop("distillation_schedule", None)
+    if variant.distillation == "every_iteration":
+        out["distillation_epochs"] = DISTRAL_EPOCHS
+    return out
+
 
 def hyperparams_file(method: str) -> Path:
     """
-    The shipped hyperparameter file of a method (package data).
+    The hyperparameter file of a method for rl-zoo3's ``--conf-file``: its learner's shipped file for the
+    pairwise DnC method, else its derived entries written to a temporary folder (rl-zoo3 copies the entries
+    it used into each run's ``config.yml``).
 
-    :param method: the method's name in the training commands (``dnc``, ``distral``, ..., ``trpo``)
-    :return: the path of ``sb3_dnc/hyperparams/<method>.yml``
+    :param method: a key of :data:`sb3_dnc.methods.METHODS`
+    :return: the path
     """
-    return Path(str(resources.files("sb3_dnc") / "hyperparams" / f"{method}.yml"))
+    from sb3_dnc.methods import method_parts
+
+    _, learner = method_parts(method)
+    if learner.hyperparameters == f"{method}.yml":
+        return shipped_file(learner.hyperparameters)
+    folder = Path(tempfile.gettempdir()) / "sb3_dnc_hyperparams"
+    folder.mkdir(exist_ok=True)
+    path = folder / f"{method}.yml"
+    header = f"# {method}: derived from sb3_dnc/hyperparams/{learner.hyperparameters} (sb3_dnc.shipped.derive_entry)\n"
+    path.write_text(header + yaml.safe_dump(method_entries(method), sort_keys=False))
+    return path
 
 
 def shipped_timesteps(method: str, env_id: str | None) -> int:
     """
-    A task's shipped training budget: ``n_timesteps`` of its entry in the method's hyperparameter file.
+    A task's shipped training budget: ``n_timesteps`` of its entry in the method's hyperparameters.
 
-    :param method: the method's name (the file's)
+    :param method: the method's name
     :param env_id: the task's Gymnasium id (None: an env without a registered id)
     :return: the budget in environment steps
     """
-    entries: dict[str, Any] = yaml.safe_load(hyperparams_file(method).read_text())
+    entries = method_entries(method)
     tasks = sorted(key for key in entries if key != "default")
     if env_id not in tasks:
         raise ValueError(
             f"learn() needs total_timesteps for {env_id or 'an environment without a registered id'}: only the "
             f"project's tasks ({', '.join(tasks)}) have a shipped budget (n_timesteps in "
-            f"sb3_dnc/hyperparams/{method}.yml); call learn(total_timesteps=...)"
+            f"sb3_dnc/hyperparams/, method {method}); call learn(total_timesteps=...)"
         )
     return int(entries[env_id]["n_timesteps"])
 

@@ -55,7 +55,7 @@ FLAG_ARGUMENTS = {"seed": "--seed", "verbose": "--verbose", "device": "--device"
 def _pre_parser() -> argparse.ArgumentParser:
     """The few rl-zoo3 options this wrapper needs to read before handing the command line over."""
     parser = argparse.ArgumentParser(prog="train.py", add_help=False, exit_on_error=False)
-    parser.add_argument("--algo", default="ppo")
+    parser.add_argument("--algo", default=None)  # rl-zoo3's own default is none of the project's methods
     parser.add_argument("--env", default="CartPole-v1")
     parser.add_argument("-conf", "--conf-file", default=None)
     parser.add_argument("-params", "--hyperparams", nargs="+", action=StoreDict, default=None)

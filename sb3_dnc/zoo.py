@@ -24,8 +24,8 @@ from rl_zoo3.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 from sb3_dnc.dnc.policies import MlpPolicy, MultiInputPolicy
-from sb3_dnc.hyperparams_opt import DNC_CONVERTERS, DNC_SAMPLERS
-from sb3_dnc.methods import METHODS
+from sb3_dnc.hyperparams_opt import variant_sampler
+from sb3_dnc.methods import METHOD_PARTS, METHODS
 from sb3_dnc.shipped import hyperparams_file
 
 
@@ -80,10 +80,11 @@ def command_line(program: str, argv: Sequence[str]) -> Iterator[None]:
 def register() -> None:
     """Register every method of METHODS in rl-zoo3, and the DnC samplers for ``-optimize`` (idempotent)."""
     ALGOS.update(METHODS)
-    for name, sampler in DNC_SAMPLERS.items():
-        HYPERPARAMS_SAMPLER[name] = sampler
-        HYPERPARAMS_CONVERTER[name] = DNC_CONVERTERS[name]
-    # "trpo" and "ppo" keep rl-zoo3's own samplers and converters
+    for method, (variant, learner) in METHOD_PARTS.items():
+        if variant is not None and learner.sampler is not None:  # baselines keep rl-zoo3's own samplers
+            HYPERPARAMS_SAMPLER[method] = variant_sampler(learner.sampler, variant.tunes_penalty,
+                                                          variant.tunes_distillation_period)
+            HYPERPARAMS_CONVERTER[method] = learner.converter
 
 
 class ProjectExperimentManager(ExperimentManager):

@@ -373,7 +373,7 @@ def test_learn_without_a_budget_uses_the_tasks_shipped_budget(monkeypatch, tmp_p
     # a tiny budget in place of the shipped file: learn() trains exactly for it
     tiny = tmp_path / "dnc.yml"
     tiny.write_text(yaml.safe_dump({"Picking-v0": {"n_timesteps": 2 * 4 * 8}, "default": {"n_timesteps": 1}}))
-    monkeypatch.setattr(shipped, "hyperparams_file", lambda method: tiny)
+    monkeypatch.setattr(shipped, "shipped_file", lambda name: tiny)
     model = DnC("Picking-v0", n_steps=8, n_partition_samples=100, n_critic_updates=1, distillation_epochs=1, seed=0)
     model.learn()
     assert model.num_timesteps == 2 * 4 * 8

@@ -275,3 +275,28 @@ def test_train_with_the_authors_file_trains_the_central_policy_by_rl(tmp_path: P
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     # the central policy's own learner logged its update (the central_rl step of the authors' code)
     assert "central/" in result.stdout and "kl_divergence_loss" in result.stdout
+
+
+@pytest.mark.parametrize("algo", sorted(METHODS))
+def test_every_methods_entries_are_its_constructors_and_cover_the_tasks(algo: str) -> None:
+    entries = yaml.safe_load(hyperparams_path(algo).read_text())
+    assert set(entries) == {*TASKS, "default"}
+    for env_id, entry in entries.items():
+        assert not unknown_hyperparameters(algo, entry), (env_id, unknown_hyperparameters(algo, entry))
+        if env_id != "default":
+            steps, iterations, _, _ = APPENDIX_A[env_id]
+            assert entry["n_timesteps"] == 4 * steps * iterations
+
+
+def test_train_a_learner_added_to_the_registry(tmp_path: Path) -> None:
+    # A2C: the third learner, registered in sb3_dnc.methods only; its zoo method, file and sampler follow
+    result = run(
+        [str(ROOT / "train.py"), "--algo", "distral_a2c", "--env", "Pendulum-v1", "-n", "512", "--seed", "0",
+         "--num-threads", "1", "-f", "logs", "--eval-freq", "-1", "-params", "n_steps:16", "n_partition_samples:64"],
+        cwd=tmp_path,
+    )
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    (config,) = (tmp_path / "logs" / "distral_a2c").glob("Pendulum-v1_*/Pendulum-v1/config.yml")
+    used = dict(yaml.unsafe_load(config.read_text()))
+    assert used["distillation_epochs"] == 1 and "distillation_period" not in used  # Distral's, derived
+    assert used["learning_rate"] == 7e-4  # the A2C learner's file

@@ -9,13 +9,22 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from sb3_dnc.benchmark.budgets import BUDGETS, PAPER_TASKS
-from sb3_dnc.benchmark.trial import TrialSettings, is_dnc, run_trial, uses_penalty
+from sb3_dnc.benchmark.trial import TrialSettings, run_trial
 from sb3_dnc.configurations import get_configuration
-from sb3_dnc.methods import METHODS, PaperTRPO
+from sb3_dnc.dnc.variants import VARIANTS
+from sb3_dnc.methods import (
+    ABLATIONS,
+    PARTITIONED_VARIANT,
+    is_dnc,
+    method_parts,
+    paper_learner,
+    table1_methods,
+    uses_penalty,
+)
 
 EXPERIMENT_NAME = "grid"  # Tune's experiment folder under --out; fixed so that a rerun finds and resumes it
 SPEC_FILE = "grid_spec.json"
-TABLE1_METHODS = ["trpo", "distral", "unconstrained_dnc", "centralized_dnc", "dnc"]
+TABLE1_METHODS = table1_methods()
 # Appendix C: k-means with 2, 4, 8 contexts and the manual 2 x 2 grid ("grid4").
 PARTITIONS: dict[str, tuple[int, str | None]] = {
     "kmeans2": (2, None),
@@ -24,11 +33,6 @@ PARTITIONS: dict[str, tuple[int, str | None]] = {
     "grid4": (4, "grid"),
 }
 DEFAULT_PARTITION = "kmeans4"
-# Appendix D: (method trained, what is evaluated) of each oracle ablation.
-ABLATIONS: dict[str, tuple[str, str]] = {
-    "final_local": ("dnc", "local_ensemble"),
-    "no_distillation": ("dnc_no_distillation", "local_ensemble"),
-}
 
 
 @dataclass
@@ -88,8 +92,15 @@ def cell(method: str, penalty: float, partition: str, evaluate: str = "central",
 
 
 def sweeps_step_size(method: str) -> bool:
-    """Whether a method is the TRPO baseline, whose step size Section 6 sweeps per task."""
-    return issubclass(METHODS[method], PaperTRPO)
+    """Whether a method is the paper learner's (TRPO's) baseline, whose step size Section 6 sweeps per task."""
+    variant, learner = method_parts(method)
+    return variant is None and learner is paper_learner()
+
+
+def sweeps_partitions(method: str) -> bool:
+    """Whether a method is the variant whose partitions Appendix C compares (DnC, with any learner)."""
+    variant, _ = method_parts(method)
+    return variant is VARIANTS[PARTITIONED_VARIANT]
 
 
 def cells(spec: GridSpec) -> list[dict[str, Any]]:
@@ -110,11 +121,11 @@ def cells(spec: GridSpec) -> list[dict[str, Any]]:
                     out.append(candidate)
 
     for method in spec.methods:
-        for partition in spec.partitions if method == "dnc" else [DEFAULT_PARTITION]:
+        for partition in spec.partitions if sweeps_partitions(method) else [DEFAULT_PARTITION]:
             add(method, partition)
     for ablation in spec.ablations:
-        method, evaluate = ABLATIONS[ablation]
-        add(method, DEFAULT_PARTITION, evaluate)
+        variant, evaluate = ABLATIONS[ablation]
+        add(paper_learner().method(VARIANTS[variant]), DEFAULT_PARTITION, evaluate)
     return out
 
 

@@ -14,24 +14,9 @@ import pandas as pd
 
 from sb3_dnc.benchmark.budgets import TASK_METRICS, resolve_task
 from sb3_dnc.benchmark.grid import DEFAULT_PARTITION, TABLE1_METHODS, experiment_dir
-from sb3_dnc.dnc import DnC
-from sb3_dnc.dnc.variants import get_variant
-from sb3_dnc.methods import METHODS
+from sb3_dnc.dnc.variants import VARIANTS
+from sb3_dnc.methods import ABLATIONS, LEARNERS, METHODS, PARTITIONED_VARIANT, method_label, paper_learner, uses_penalty
 
-METHOD_NAMES = {
-    "trpo": "TRPO",
-    "distral": "Distral",
-    "unconstrained_dnc": "Unconstrained",
-    "centralized_dnc": "Centralized DnC",
-    "dnc": "DnC",
-    "dnc_no_distillation": "DnC without distillation",
-    "ppo": "PPO",
-    "distral_ppo": "Distral-PPO",
-    "unconstrained_dnc_ppo": "Unconstrained-PPO",
-    "centralized_dnc_ppo": "Centralized DnC-PPO",
-    "dnc_ppo": "DnC-PPO",
-    "dnc_no_distillation_ppo": "DnC-PPO without distillation",
-}
 PARTITION_NAMES = {"kmeans2": "2 Contexts", "kmeans4": "4 Contexts", "grid4": "4 Contexts (Manual)", "kmeans8": "8 Contexts"}
 CONFIG_COLUMNS = ["budget", "configuration", "task", "method", "label", "penalty", "step_size", "partition_name",
                   "n_contexts", "evaluate", "seed"]
@@ -55,7 +40,7 @@ def row_label(method: str, partition_name: str, evaluate: str, configuration: st
     :param configuration: "paper" or "authors"
     :return: e.g. "DnC", "DnC (8 Contexts)", "DnC [local ensemble]", "DnC {authors}"
     """
-    label = METHOD_NAMES.get(method, method)
+    label = method_label(method)
     if partition_name not in ("none", DEFAULT_PARTITION):
         label += f" ({PARTITION_NAMES.get(partition_name, partition_name)})"
     if evaluate == "local_ensemble":
@@ -203,16 +188,9 @@ def _cell(row: pd.Series, column: str, n_max: int) -> str:
     return text if row["n"] >= n_max else f"{text} (n={int(row['n'])})"
 
 
-def uses_penalty(method: str) -> bool:
-    """Whether a method's penalty coefficient acts: a DnC variant with a penalty (not the baselines, not unconstrained)."""
-    algorithm = METHODS.get(method)
-    return isinstance(algorithm, type) and issubclass(algorithm, DnC) and (
-        get_variant(algorithm.default_variant).penalty is not None)
-
-
 def main_rows(summary: pd.DataFrame) -> list[tuple[str, str]]:
     """Table 1's rows: the methods at the default partition, central policy, in the paper's order."""
-    order = [m for m in TABLE1_METHODS] + [m for m in METHOD_NAMES if m not in TABLE1_METHODS]
+    order = [m for m in TABLE1_METHODS] + [m for m in METHODS if m not in TABLE1_METHODS]
     present = set(summary["label"]) if len(summary) else set()
     configurations = list(dict.fromkeys(summary["configuration"])) if "configuration" in summary else ["paper"]
     # baselines ("none") get the same label
@@ -223,7 +201,8 @@ def main_rows(summary: pd.DataFrame) -> list[tuple[str, str]]:
 def partition_rows(summary: pd.DataFrame) -> list[tuple[str, str]]:
     """Appendix C's rows (DnC with 2, 4, 8 k-means contexts and the manual grid), if more than one was run."""
     present = set(summary["label"]) if len(summary) else set()
-    rows = [(name, row_label("dnc", key, "central")) for key, name in PARTITION_NAMES.items()]
+    dnc = paper_learner().method(VARIANTS[PARTITIONED_VARIANT])
+    rows = [(name, row_label(dnc, key, "central")) for key, name in PARTITION_NAMES.items()]
     rows = [row for row in rows if row[1] in present]
     return rows if len(rows) > 1 else []
 
@@ -231,12 +210,14 @@ def partition_rows(summary: pd.DataFrame) -> list[tuple[str, str]]:
 def oracle_tables(summary: pd.DataFrame, tasks: list[str]) -> list[str]:
     """Appendix D's tables (final local policies; no distillation), for the ablations that were run."""
     present = set(summary["label"]) if len(summary) else set()
-    dnc = row_label("dnc", DEFAULT_PARTITION, "central")
+    learner = paper_learner()
+    trained = {name: learner.method(VARIANTS[variant]) for name, (variant, _) in ABLATIONS.items()}
+    dnc = row_label(learner.method(VARIANTS[PARTITIONED_VARIANT]), DEFAULT_PARTITION, "central")
     out = []
     pairs = [("Final local policies", "Final Global Policy (DnC)", "Final Local Policies",
-              row_label("dnc", DEFAULT_PARTITION, "local_ensemble")),
+              row_label(trained["final_local"], DEFAULT_PARTITION, "local_ensemble")),
              ("No distillation", "Distillation (DnC)", "No Distillation",
-              row_label("dnc_no_distillation", DEFAULT_PARTITION, "local_ensemble"))]
+              row_label(trained["no_distillation"], DEFAULT_PARTITION, "local_ensemble"))]
     for title, dnc_name, name, label in pairs:
         if label in present:
             rows = [(dnc_name, dnc), (name, label)]
@@ -333,8 +314,8 @@ def dnc_vs_baseline(summary: pd.DataFrame, tasks: list[str]) -> str:
     lines = ["| Task | Method | Baseline | gap | sd method | sd baseline | seeds | beats by more than the sds |",
              "|---|---|---|---:|---:|---:|---:|---|"]
     configurations = list(dict.fromkeys(summary["configuration"])) if "configuration" in summary else ["paper"]
-    pairs = [(method, baseline, configuration) for configuration in configurations
-             for method, baseline in (("dnc", "trpo"), ("dnc_ppo", "ppo"))]
+    pairs = [(learner.method(VARIANTS[PARTITIONED_VARIANT]), learner.name, configuration)
+             for configuration in configurations for learner in LEARNERS.values()]
     for task in tasks:
         for method, baseline, configuration in pairs:
             ours, theirs = (best[(best["task"] == task)

@@ -27,10 +27,8 @@ from sb3_dnc.benchmark.budgets import (
     with_overrides,
 )
 from sb3_dnc.configurations import Configuration, get_configuration
-from sb3_dnc.dnc import DnC
 from sb3_dnc.dnc.policies import MlpPolicy
-from sb3_dnc.dnc.variants import get_variant
-from sb3_dnc.methods import METHODS, local_algorithm_of
+from sb3_dnc.methods import METHODS, is_dnc, learner_of
 
 # Keys of the last step's info recorded at the end of every evaluation episode (whichever the task reports).
 INFO_KEYS = ("is_success", "distance_to_target", "distance_to_goal", "forward_progress", "distance_to_hand")
@@ -42,9 +40,6 @@ CHECKPOINT_VECNORMALIZE = "vecnormalize.pkl"
 CHECKPOINT_CLOCK = "clock.json"
 # the central policy as the authors trained it: also one distillation epoch every iteration (never R iterations stale)
 DISTILLATION_SCHEDULE = "authors"
-# PPO-based methods (the baseline and DnC's PPO learners): SB3's PPO defaults, rl-zoo3's entry for the MuJoCo tasks
-# (10 epochs, clip 0.2), with the learning rate and minibatch given since DnC's defaults are its TRPO critic's
-PPO_SETTINGS = dict(learning_rate=3e-4, batch_size=64)
 
 
 @dataclass(frozen=True)
@@ -138,18 +133,6 @@ def samples_per_iteration(settings: TrialSettings) -> int:
     return budget + settings.n_contexts * max(1, n_steps // settings.n_contexts)
 
 
-def uses_penalty(method: str) -> bool:
-    """Whether a method has a KL penalty to sweep (DnC variants other than the unconstrained one)."""
-    return is_dnc(method) and get_variant(METHODS[method].default_variant).penalty is not None
-
-
-def is_dnc(method: str) -> bool:
-    """Whether a method is a DnC variant (has contexts and local policies)."""
-    if method not in METHODS:
-        raise ValueError(f"Unknown method {method!r}; expected one of {sorted(METHODS)}")
-    return issubclass(METHODS[method], DnC)
-
-
 def make_env(spec: TaskSpec, n_envs: int, seed: int, schedule: Budget, configuration: Configuration) -> VecEnv:
     """
     ``n_envs`` monitored copies of the task: the project's tasks as one VecEnv stepped by MuJoCo's threads
@@ -197,8 +180,9 @@ def build_model(settings: TrialSettings, tensorboard_log: str | None) -> BaseAlg
     the 4-context reference) and train the central policy on the authors' schedule (one distillation epoch
     on every iteration's states), so every evaluation scores a central policy distilled from the local
     policies of that iteration. TRPO gets all the samples in one batch from ``REFERENCE_CONTEXTS`` env copies.
-    Every TRPO-based method is given the paper's step size D_KL (``METHODS["trpo"]`` hands sb3-contrib
-    ``D_KL / |A|``); PPO and DnC's PPO learners get :data:`PPO_SETTINGS`, so at equal samples per iteration
+    Every method gets its learner's grid settings (:class:`sb3_dnc.methods.Learner`): the TRPO-based ones the
+    paper's step size D_KL (the baseline hands sb3-contrib ``D_KL / |A|``), PPO's and A2C's their learning rate
+    (PPO's minibatch too), so at equal samples per iteration
     they take the same number of minibatch steps of the same size.
 
     :param settings: the trial
@@ -207,7 +191,7 @@ def build_model(settings: TrialSettings, tensorboard_log: str | None) -> BaseAlg
     """
     schedule = settings.schedule
     total = schedule.samples_per_iteration
-    steps = PPO_SETTINGS if local_algorithm_of(settings.method) == "ppo" else dict(target_kl=schedule.target_kl)
+    steps = learner_of(settings.method).grid_settings(schedule.target_kl)
     common = dict(seed=settings.seed, tensorboard_log=tensorboard_log, device="cpu", **steps)
     options = settings.options
     env = make_train_env(settings)

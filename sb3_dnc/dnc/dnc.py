@@ -37,7 +37,7 @@ from sb3_dnc.dnc.observations import index_observations
 from sb3_dnc.dnc.penalty import Iteration, pairwise_kl_matrix
 from sb3_dnc.dnc.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 from sb3_dnc.dnc.stacked import RolloutOutputs, StackedCritics, StackedPolicies, forward_each, stackable
-from sb3_dnc.dnc.variants import Variant, get_variant
+from sb3_dnc.dnc.variants import DEFAULT_VARIANT, Variant, get_variant
 from sb3_dnc.dnc.vec_env_factory import make_env_vec_env
 
 SelfDnC = TypeVar("SelfDnC", bound="DnC")
@@ -106,7 +106,8 @@ class DnC(OnPolicyAlgorithm):
         core is free; None: when this process may run on more than one CPU
     :param learning_rate: learning rate of the local learners' Adam (TRPO: its critic), can be a schedule
     :param n_steps: steps per slot per iteration (a context's batch is ``n_steps * n_envs_per_context``)
-    :param batch_size: minibatch size of the local learners (TRPO: of its critic updates)
+    :param batch_size: minibatch size of the local learners that take one (TRPO: of its critic updates; PPO);
+        None: the learner's default (TRPO 128, PPO 64); a learner without minibatches (A2C) takes none
     :param gamma: discount factor
     :param gae_lambda: GAE lambda
     :param kl_direction: the trust region's KL of the TRPO learners: "new_old" (KL(new || old), sb3-contrib's) or
@@ -122,7 +123,8 @@ class DnC(OnPolicyAlgorithm):
     :param normalize_advantage: normalize advantages per context
     :param sub_sampling_factor: sub-sample each context's batch in the TRPO step
         (``target_kl`` to ``sub_sampling_factor`` except ``normalize_advantage`` are the TRPO learner's: None
-        leaves the learner's default, 0.01, 15, 0.1, 0.8, 10, 10 and 1; with another learner they must stay None)
+        leaves the learner's default, 0.01, 15, 0.1, 0.8, 10, 10 and 1; with a learner that does not take one
+        (``LOCAL_ALGORITHMS[name].dnc_arguments``) it must stay None)
     :param distillation_lr: Adam learning rate of the distillation
     :param distillation_batch_size: minibatch size of the distillation
     :param distillation_epochs: epochs over the recorded states per (full) distillation
@@ -145,7 +147,7 @@ class DnC(OnPolicyAlgorithm):
         "MultiInputPolicy": MultiInputPolicy,
     }
     #: the variant this class trains when ``variant`` is not given (each method of sb3_dnc.methods declares its own)
-    default_variant: ClassVar[str] = "dnc"
+    default_variant: ClassVar[str] = DEFAULT_VARIANT
     #: the learner of each context when ``local_algorithm`` is not given
     default_local_algorithm: ClassVar[str] = "trpo"
     policy: ActorCriticPolicy
@@ -173,7 +175,7 @@ class DnC(OnPolicyAlgorithm):
         concurrent_critics: bool | None = None,
         learning_rate: float | Schedule = 1e-3,
         n_steps: int = 2048,
-        batch_size: int = 128,
+        batch_size: int | None = None,
         gamma: float = 0.99,
         gae_lambda: float = 0.95,
         target_kl: float | None = None,
@@ -357,7 +359,7 @@ class DnC(OnPolicyAlgorithm):
     def _learner_kwargs(self) -> dict[str, Any]:
         """The learner's hyperparameters: DnC's shared ones, those of its own DnC takes, then ``local_kwargs``."""
         algorithm = self.local_algorithm_settings
-        shared = dict(learning_rate=self.learning_rate, n_steps=self.n_steps, batch_size=self.batch_size,
+        shared = dict(learning_rate=self.learning_rate, n_steps=self.n_steps,
                       gamma=self.gamma, gae_lambda=self.gae_lambda, normalize_advantage=self.normalize_advantage,
                       stats_window_size=self._stats_window_size, policy_kwargs=self.policy_kwargs, device=self.device)
         own = {name: getattr(self, name) for name in LEARNER_ARGUMENTS if getattr(self, name) is not None}

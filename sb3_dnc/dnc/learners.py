@@ -1,16 +1,20 @@
-"""The local algorithms DnC can give its contexts (``DnC(local_algorithm=...)``), by name."""
+"""The local algorithms DnC can give its contexts (``DnC(local_algorithm=...)``), by name.
+
+The table is filled by the registry of methods (:func:`sb3_dnc.methods.register_learner`), which owns every
+learner's entry; DnC only reads it.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 from sb3_dnc.dnc.local_learner import LocalLearner
-from sb3_dnc.dnc.penalized_ppo import PenalizedPPO
-from sb3_dnc.dnc.penalized_trpo import PenalizedTRPO
 
-# DnC's constructor arguments that configure one learner only (TRPO, the paper's method); None where not set
-LEARNER_ARGUMENTS = ("target_kl", "kl_direction", "cg_max_steps", "cg_damping", "line_search_shrinking_factor",
-                     "line_search_max_iter", "n_critic_updates", "sub_sampling_factor")
+# DnC's constructor arguments that are hyperparameters of some learners only; None where not set
+TRPO_ARGUMENTS = ("target_kl", "kl_direction", "cg_max_steps", "cg_damping", "line_search_shrinking_factor",
+                  "line_search_max_iter", "n_critic_updates", "sub_sampling_factor", "batch_size")
+PPO_ARGUMENTS = ("batch_size",)
+LEARNER_ARGUMENTS = TRPO_ARGUMENTS  # every one of them (TRPO takes them all)
 
 
 @dataclass(frozen=True)
@@ -19,8 +23,8 @@ class LocalAlgorithm:
     A local learner and how DnC configures it.
 
     :param learner_class: the learner of each context
-    :param dnc_arguments: the DnC constructor arguments that are hyperparameters of this learner (passed on
-        when set); its other hyperparameters go in ``local_kwargs``
+    :param dnc_arguments: the DnC constructor arguments (of :data:`LEARNER_ARGUMENTS`) that are hyperparameters
+        of this learner (passed on when set); its other hyperparameters go in ``local_kwargs``
     :param method_suffix: what the learner adds to a variant's method name (``dnc`` + ``_ppo``), which names
         the shipped hyperparameter file; None: the learner has no shipped files
     """
@@ -34,17 +38,29 @@ class LocalAlgorithm:
         return None if self.method_suffix is None else variant_method + self.method_suffix
 
 
-LOCAL_ALGORITHMS: dict[str, LocalAlgorithm] = {
-    "trpo": LocalAlgorithm(PenalizedTRPO, LEARNER_ARGUMENTS, method_suffix=""),
-    "ppo": LocalAlgorithm(PenalizedPPO, method_suffix="_ppo"),
-}
+LOCAL_ALGORITHMS: dict[str, LocalAlgorithm] = {}
+
+
+def register_local_algorithm(name: str, algorithm: LocalAlgorithm) -> None:
+    """
+    Make ``DnC(local_algorithm=name)`` build ``algorithm``'s learners (the registry of methods calls it).
+
+    :param name: the learner's name
+    :param algorithm: the learner and the DnC arguments it takes
+    """
+    unknown = sorted(set(algorithm.dnc_arguments) - set(LEARNER_ARGUMENTS))
+    if unknown:
+        raise ValueError(f"{', '.join(unknown)}: not DnC arguments; expected some of {LEARNER_ARGUMENTS} (the "
+                         "learner's other hyperparameters go in local_kwargs)")
+    LOCAL_ALGORITHMS[name] = algorithm
 
 
 def get_local_algorithm(spec: str | type[LocalLearner]) -> LocalAlgorithm:
     """
     The local algorithm of a name of :data:`LOCAL_ALGORITHMS` or of a :class:`LocalLearner` subclass.
 
-    :param spec: "trpo", "ppo", or a learner class (a class of the table gets the table's settings)
+    :param spec: a registered name ("trpo", "ppo", "a2c", ...), or a learner class (a class of the table gets
+        the table's settings)
     :return: the local algorithm
     """
     if isinstance(spec, type) and issubclass(spec, LocalLearner):

@@ -25,12 +25,14 @@ class Variant:
         Eq. 5), :class:`CentralKLPenalty` (KL to the central policy on each local's own states) or None
     :param distillation: "periodic" (every ``distillation_period`` iterations), "every_iteration" or "never"
     :param reset_locals: whether the local actors are reset to the central policy after a distillation
+    :param label: its name in the report, ``{}`` standing for a learner's (``"Distral{}"``: ``Distral-PPO``)
     """
 
     method: str
     penalty: type[PairwiseKLPenalty] | type[CentralKLPenalty] | None
     distillation: Literal["periodic", "every_iteration", "never"]
     reset_locals: bool
+    label: str
 
     def penalty_for(
         self, context: int, iteration: Iteration, alpha: float, form: str = "paper"
@@ -65,6 +67,16 @@ class Variant:
         return PENALTY_FORMS[form]
 
     @property
+    def tunes_penalty(self) -> bool:
+        """Whether the penalty coefficient acts (and a tuner samples it)."""
+        return self.penalty is not None
+
+    @property
+    def tunes_distillation_period(self) -> bool:
+        """Whether the distillation period acts (and a tuner samples it)."""
+        return self.distillation == "periodic"
+
+    @property
     def distils(self) -> bool:
         """Whether the central policy is trained at all."""
         return self.distillation != "never"
@@ -84,12 +96,19 @@ class Variant:
         return self.distillation == "every_iteration"
 
 
+#: the variant of ``DnC`` itself (its subclasses of sb3_dnc.methods declare theirs)
+DEFAULT_VARIANT = "dnc"
+
 VARIANTS: dict[str, Variant] = {
-    "dnc": Variant("dnc", PairwiseKLPenalty, distillation="periodic", reset_locals=True),
-    "centralized": Variant("centralized_dnc", CentralKLPenalty, distillation="periodic", reset_locals=True),
-    "distral": Variant("distral", CentralKLPenalty, distillation="every_iteration", reset_locals=False),
-    "unconstrained": Variant("unconstrained_dnc", None, distillation="periodic", reset_locals=True),
-    "no_distillation": Variant("dnc_no_distillation", PairwiseKLPenalty, distillation="never", reset_locals=False),
+    "dnc": Variant("dnc", PairwiseKLPenalty, distillation="periodic", reset_locals=True, label="DnC{}"),
+    "centralized": Variant("centralized_dnc", CentralKLPenalty, distillation="periodic", reset_locals=True,
+                           label="Centralized DnC{}"),
+    "distral": Variant("distral", CentralKLPenalty, distillation="every_iteration", reset_locals=False,
+                       label="Distral{}"),
+    "unconstrained": Variant("unconstrained_dnc", None, distillation="periodic", reset_locals=True,
+                             label="Unconstrained{}"),
+    "no_distillation": Variant("dnc_no_distillation", PairwiseKLPenalty, distillation="never", reset_locals=False,
+                               label="DnC{} without distillation"),
 }
 
 

@@ -10,6 +10,11 @@
 # iteration's states after every iteration, distillation_epochs (30) and the reset every R iterations; the
 # reset keeps each local log-std. Every iteration's central policy is thus distilled from that iteration's
 # local policies, which is what the paper's curves evaluate.
+# This file is the PPO learner's (its entry in sb3_dnc.methods): the entries of the other variants and of the
+# ppo baseline are derived from it (sb3_dnc.shipped.derive_entry): unconstrained DnC drops the penalty, Distral
+# and DnC without distillation drop the distillation period and schedule, Distral distils one epoch per
+# iteration (as the authors' code), and the baseline keeps what its constructor takes (the same N * B samples
+# per update: n_steps * n_envs = 4 * B), with local_kwargs as its own arguments.
 # batched_env (the project's train.py): the task's slots are one VecEnv stepped by MuJoCo's threads.
 
 # B = 30000 per context, 1000 iterations, R = 100

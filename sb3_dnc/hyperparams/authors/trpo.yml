@@ -1,9 +1,9 @@
 # The TRPO baseline as the authors' released code ran it: the `authors` configuration of
-# sb3_dnc.configurations applied to sb3_dnc/hyperparams/trpo.yml (a test checks that every entry here is exactly
-# that, via sb3_dnc.configurations.hyperparameter_entry). Train with
+# sb3_dnc.configurations applied to the trpo entries (derived from sb3_dnc/hyperparams/dnc.yml; a test checks
+# that every entry here is exactly that, via sb3_dnc.configurations.hyperparameter_entry). Train with
 #   python train.py --algo trpo --env Picking-v0 --conf-file sb3_dnc/hyperparams/authors/trpo.yml
-# What differs from trpo.yml, and why, is in docs/algorithm.rst ("The paper and the authors' code"): rllab's
-# cg_max_steps and line_search_max_iter (10 and 15), gae_lambda 1, no VecNormalize, min_std 0.01, gamma 1 on
+# What differs from the paper's trpo entries, and why, is in docs/algorithm.rst ("The paper and the authors'
+# code"): rllab's cg_max_steps and line_search_max_iter (10 and 15), gae_lambda 1, no VecNormalize, min_std 0.01, gamma 1 on
 # Picking (the pick script) and env_kwargs horizon (the episode's last step ends it). The trust region's KL
 # stays sb3-contrib's KL(new || old): its TRPO has no option for rllab's direction.
 

@@ -1,5 +1,5 @@
-"""DnC with PPO learners: what works with TRPO learners works with PPO ones, the penalty pulls the local
-policies together, and the central policy learns."""
+"""DnC with the learners built on SB3's gradient algorithms (PPO, A2C): what works with TRPO learners works
+with them, the penalty pulls the local policies together, and the central policy learns."""
 
 import numpy as np
 import pytest
@@ -10,6 +10,7 @@ from stable_baselines3.common.vec_env import SubprocVecEnv, VecNormalize
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from sb3_dnc import DnC
+from sb3_dnc.dnc.penalized_a2c import PenalizedA2C
 from sb3_dnc.dnc.penalized_ppo import PenalizedPPO
 from sb3_dnc.dnc.penalized_trpo import PenalizedTRPO
 from tests.point_env import PointGoalEnv
@@ -17,19 +18,29 @@ from tests.test_dnc import FAST, actors_equal, goal_quadrant, point_env
 from tests.test_learning import central_returns_before_and_after, mean_pairwise_kl
 
 PPO_FAST = dict(FAST, n_critic_updates=None, local_algorithm="ppo", batch_size=32, local_kwargs=dict(n_epochs=2))
+A2C_FAST = dict(FAST, n_critic_updates=None, local_algorithm="a2c")
+FAST_BY_LEARNER = {"ppo": PPO_FAST, "a2c": A2C_FAST}
+LEARNER_CLASSES = {"ppo": PenalizedPPO, "a2c": PenalizedA2C}
 SMALL = dict(n_steps=200, n_partition_samples=1000, local_algorithm="ppo", batch_size=50, learning_rate=1e-3,
              local_kwargs=dict(n_epochs=10), policy_kwargs=dict(net_arch=[64, 64]), seed=0)
+# A2C: one RMSprop step per iteration on the whole batch, at a larger step than SB3's 7e-4 for this tiny task
+SMALL_A2C = dict(n_steps=200, n_partition_samples=1000, local_algorithm="a2c", learning_rate=3e-3,
+                 policy_kwargs=dict(net_arch=[64, 64]), seed=0)
+SMALL_BY_LEARNER = {"ppo": SMALL, "a2c": SMALL_A2C}
 
 
+@pytest.mark.parametrize("learner", ["ppo", "a2c"])
 @pytest.mark.parametrize(
     "variant, distillations, reset",
     [("dnc", 2, True), ("centralized", 2, True), ("unconstrained", 2, True), ("distral", 4, False),
      ("no_distillation", 0, False)],
 )
-def test_every_variant_with_ppo_learners(variant, distillations, reset):
-    model = DnC("MlpPolicy", point_env(), variant=variant, penalty=0.5, distillation_period=2, **PPO_FAST, seed=1)
-    assert all(type(learner) is PenalizedPPO for learner in model.learners)
-    assert model.learners[0].n_epochs == 2 and model.learners[0].batch_size == 32
+def test_every_variant_with_gradient_learners(learner, variant, distillations, reset):
+    model = DnC("MlpPolicy", point_env(), variant=variant, penalty=0.5, distillation_period=2,
+                **FAST_BY_LEARNER[learner], seed=1)
+    assert all(type(local) is LEARNER_CLASSES[learner] for local in model.learners)
+    if learner == "ppo":
+        assert model.learners[0].n_epochs == 2 and model.learners[0].batch_size == 32
     model.learn(4 * 4 * FAST["n_steps"])
     assert model._n_updates == 4 and model.n_distillations == distillations
     assert all(actors_equal(local, model.policy) for local in model.local_policies) == reset
@@ -41,35 +52,44 @@ def test_trpo_stays_the_default_learner():
     assert DnC("MlpPolicy", point_env(), **{**PPO_FAST, "local_algorithm": PenalizedPPO}).learners[0].n_epochs == 2
 
 
-def test_save_load_restores_the_ppo_learners_and_learning_continues(tmp_path):
-    local_kwargs = dict(n_epochs=3, clip_range=0.1, ent_coef=0.01)
-    model = DnC("MlpPolicy", point_env(), distillation_period=2, **{**PPO_FAST, "local_kwargs": local_kwargs}, seed=0)
+@pytest.mark.parametrize("learner, local_kwargs, read", [
+    ("ppo", dict(n_epochs=3, clip_range=0.1, ent_coef=0.01), lambda local: (local.n_epochs, local.clip_range(1.0),
+                                                                            local.ent_coef)),
+    ("a2c", dict(ent_coef=0.01, vf_coef=0.3, max_grad_norm=0.7), lambda local: (local.ent_coef, local.vf_coef,
+                                                                                local.max_grad_norm)),
+])
+def test_save_load_restores_the_learners_and_learning_continues(tmp_path, learner, local_kwargs, read):
+    settings = {**FAST_BY_LEARNER[learner], "local_kwargs": local_kwargs}
+    model = DnC("MlpPolicy", point_env(), distillation_period=2, **settings, seed=0)
     model.learn(3 * 4 * FAST["n_steps"])
     model.save(tmp_path / "dnc")
     loaded = DnC.load(tmp_path / "dnc", env=point_env(seed=5))
-    assert loaded.local_algorithm == "ppo" and loaded.local_kwargs == local_kwargs
-    for learner in loaded.learners:
-        assert type(learner) is PenalizedPPO
-        assert (learner.n_epochs, learner.clip_range(1.0), learner.ent_coef) == (3, 0.1, 0.01)
+    assert loaded.local_algorithm == learner and loaded.local_kwargs == local_kwargs
+    for local in loaded.learners:
+        assert type(local) is LEARNER_CLASSES[learner]
+        assert read(local) == tuple(local_kwargs.values())
     obs = np.stack([PointGoalEnv().reset(seed=s)[0] for s in range(16)])
     np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
     for a, b in zip(model.local_policies, loaded.local_policies):
         for (name, x), (_, y) in zip(a.state_dict().items(), b.state_dict().items()):
             assert th.equal(x, y), name
-        assert len(b.optimizer.state_dict()["state"]) > 0  # PPO's Adam moments, actor and critic
+        assert len(b.optimizer.state_dict()["state"]) > 0  # the optimizer's moments (Adam, RMSprop), actor and critic
     loaded.learn(4 * FAST["n_steps"], reset_num_timesteps=False)
     assert loaded._n_updates == 4 and loaded.n_distillations == 2
 
 
-def test_tensorboard_keys_per_context(tmp_path):
-    model = DnC("MlpPolicy", point_env(), tensorboard_log=str(tmp_path), distillation_period=1, **PPO_FAST, seed=0)
+@pytest.mark.parametrize("learner, own_keys", [("ppo", ("approx_kl", "clip_fraction", "policy_gradient_loss")),
+                                               ("a2c", ("policy_loss", "entropy_loss"))])
+def test_tensorboard_keys_per_context(tmp_path, learner, own_keys):
+    model = DnC("MlpPolicy", point_env(), tensorboard_log=str(tmp_path), distillation_period=1,
+                **FAST_BY_LEARNER[learner], seed=0)
     model.learn(2 * 4 * FAST["n_steps"])
     (event_file,) = tmp_path.glob("DnC_1/events.out.tfevents.*")
     keys = set(EventAccumulator(str(event_file)).Reload().Tags()["scalars"])
     expected = {"rollout/ep_rew_mean", "dnc/pairwise_kl_mean", "distillation/loss_after"}
     for i in range(4):
-        expected |= {f"context_{i}/{key}" for key in ("ep_rew_mean", "penalty", "approx_kl", "clip_fraction",
-                                                       "policy_gradient_loss", "value_loss", "rho", "kl_to_central")}
+        expected |= {f"context_{i}/{key}" for key in ("ep_rew_mean", "penalty", "value_loss", "std", "rho",
+                                                       "kl_to_central", *own_keys)}
     assert expected <= keys, expected - keys
 
 
@@ -82,9 +102,11 @@ def test_subprocess_envs_under_vec_normalize():
     env.close()
 
 
-def test_dict_observations_and_discrete_actions():
+@pytest.mark.parametrize("learner", ["ppo", "a2c"])
+def test_dict_observations_and_discrete_actions(learner):
     env = point_env(dict_observations=True, discrete=True)
-    model = DnC("MultiInputPolicy", env, context_features=["desired_goal"], penalty=1.0, **PPO_FAST, seed=0)
+    model = DnC("MultiInputPolicy", env, context_features=["desired_goal"], penalty=1.0, **FAST_BY_LEARNER[learner],
+                seed=0)
     model.learn(2 * 4 * FAST["n_steps"])
     assert np.isfinite(model.logger.name_to_value["context_0/penalty"])
     assert evaluate_policy(model, env, n_eval_episodes=2)[0] < 0
@@ -95,7 +117,9 @@ def test_dict_observations_and_discrete_actions():
     [
         (dict(target_kl=0.01), ValueError, "target_kl: not hyperparameters of the PenalizedPPO learner"),
         (dict(local_kwargs=dict(n_steps=64)), ValueError, "n_steps in local_kwargs: already set by DnC"),
-        (dict(local_algorithm="a2c"), ValueError, r"Unknown local algorithm 'a2c'; expected one of \['ppo', 'trpo'\]"),
+        (dict(local_algorithm="a3c"), ValueError,
+         r"Unknown local algorithm 'a3c'; expected one of \['a2c', 'ppo', 'trpo'\]"),
+        (dict(local_algorithm="a2c"), ValueError, "batch_size: not hyperparameters of the PenalizedA2C learner"),
         (dict(local_kwargs=dict(n_epoch=3)), TypeError, "n_epoch"),
     ],
 )
@@ -104,19 +128,22 @@ def test_misplaced_learner_hyperparameters_are_refused(kwargs, error, message):
         DnC("MlpPolicy", point_env(), **{**PPO_FAST, **kwargs})
 
 
-def test_ppo_penalty_pulls_the_local_policies_together():
+# PPO takes 10 epochs of minibatch steps per iteration, A2C one RMSprop step: A2C's locals move less either way
+@pytest.mark.parametrize("learner, most", [("ppo", 0.1), ("a2c", 0.3)])
+def test_penalty_pulls_the_local_policies_together(learner, most):
     divergences = {}
     for alpha in (0.0, 50.0):
         model = DnC("MlpPolicy", make_vec_env(PointGoalEnv, n_envs=4, seed=0), variant="no_distillation",
-                    penalty=alpha, **SMALL)
+                    penalty=alpha, **SMALL_BY_LEARNER[learner])
         model.learn(4 * 200 * 4)
         divergences[alpha] = mean_pairwise_kl(model)
     assert divergences[0.0] > 0.02  # unconstrained locals drift apart on this task
-    assert divergences[50.0] < 0.1 * divergences[0.0]
+    assert divergences[50.0] < most * divergences[0.0]
 
 
-def test_central_policy_return_improves_with_ppo_learners():
-    before, after = central_returns_before_and_after(SMALL, iterations=8)
+@pytest.mark.parametrize("learner", ["ppo", "a2c"])
+def test_central_policy_return_improves_with_gradient_learners(learner):
+    before, after = central_returns_before_and_after(SMALL_BY_LEARNER[learner], iterations=8)
     # standing still scores -20 (distance 1 for 20 steps); reaching the goal at full speed scores about -5.5
     assert before < -18
     assert after > -14
