@@ -31,7 +31,7 @@ from sb3_dnc.dnc.learners import LEARNER_ARGUMENTS, PPO_ARGUMENTS, LocalAlgorith
 from sb3_dnc.dnc.local_learner import LocalLearner
 from sb3_dnc.dnc.penalized_a2c import PenalizedA2C
 from sb3_dnc.dnc.penalized_ppo import PenalizedPPO
-from sb3_dnc.dnc.penalized_trpo import PenalizedTRPO, averaged_action_dims
+from sb3_dnc.dnc.penalized_trpo import PenalizedTRPO, averaged_action_dims, per_dimension
 from sb3_dnc.dnc.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 from sb3_dnc.dnc.variants import VARIANTS, Variant
 
@@ -71,9 +71,11 @@ class PaperTRPO(TRPO):
     sb3-contrib's TRPO, unchanged, with the step size given as the paper's D_KL.
 
     The paper (rllab's TRPO) bounds the KL of the full action distribution, summed over the action dimensions
-    and averaged over states; sb3-contrib's ``target_kl`` averages over the action dimensions too. This class
-    passes ``target_kl = D_KL / |A|`` to it, the same constraint in its convention, so the baseline steps as
-    far as the paper's TRPO and as DnC's local learners. ``model.target_kl`` is then sb3-contrib's value.
+    and averaged over states; sb3-contrib's ``target_kl`` averages over the action dimensions too.
+    ``model.target_kl`` is the paper's D_KL, as on every class of this package; for sb3-contrib's update it
+    reads ``per_dim_target_kl = D_KL / |A|``, the same constraint in its convention, so the baseline steps as
+    far as the paper's TRPO and as DnC's local learners. A model saved before the two were told apart (its
+    ``target_kl`` was the per-dimension value) is converted when it loads.
     Its policies are DnC's (:mod:`sb3_dnc.dnc.policies`: sb3-contrib's, with an optional ``min_std``).
 
     :param policy: the policy model, as for ``TRPO``
@@ -88,10 +90,31 @@ class PaperTRPO(TRPO):
         "MultiInputPolicy": MultiInputPolicy,
     }
 
-    def __init__(self, policy: Any, env: Any, target_kl: float = 0.01, **kwargs: Any) -> None:
-        super().__init__(policy, env, target_kl=target_kl, **kwargs)
-        if self.action_space is not None:  # None while loading: the saved (converted) value is restored then
-            self.target_kl = target_kl / averaged_action_dims(self.action_space)
+    def __init__(self, policy: Any, env: Any, target_kl: float = 0.01, _init_setup_model: bool = True,
+                 **kwargs: Any) -> None:
+        if _init_setup_model:  # else a load, which restores the saved convention (none: a per-dimension value)
+            self.target_kl_convention = "paper"
+        super().__init__(policy, env, target_kl=target_kl, _init_setup_model=_init_setup_model, **kwargs)
+
+    @property
+    def per_dim_target_kl(self) -> float:
+        """``target_kl`` (the paper's D_KL) in sb3-contrib's convention, the step its ``train`` takes."""
+        return per_dimension(self.target_kl, self.action_space)
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        if getattr(self, "target_kl_convention", None) != "paper":  # saved by an older version: per dimension
+            self.target_kl *= averaged_action_dims(self.action_space)
+            self.target_kl_convention = "paper"
+
+    def train(self) -> None:
+        """sb3-contrib's update, which reads ``target_kl`` in its own convention for its duration."""
+        d_kl = self.target_kl
+        self.target_kl = self.per_dim_target_kl
+        try:
+            super().train()
+        finally:
+            self.target_kl = d_kl
 
 
 @dataclass(frozen=True)

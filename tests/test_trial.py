@@ -61,7 +61,8 @@ def test_every_method_takes_the_papers_step(task, tmp_path):
     trial = settings("trpo", task)
     trpo = build_model(trial, None)
     assert isinstance(trpo, TRPO)  # sb3-contrib's TRPO, given the paper's D_KL in its per-dimension convention
-    assert trpo.target_kl == pytest.approx(trial.schedule.target_kl / N_ACTION_DIMS[task])
+    assert trpo.target_kl == trial.schedule.target_kl  # one meaning of target_kl: the paper's D_KL
+    assert trpo.per_dim_target_kl == pytest.approx(trial.schedule.target_kl / N_ACTION_DIMS[task])
     trpo.save(tmp_path / "trpo")
     loaded = type(trpo).load(tmp_path / "trpo", env=trpo.get_env())  # the saved value, not converted again
     assert loaded.target_kl == trpo.target_kl
@@ -83,3 +84,23 @@ def test_a_trial_continued_from_its_checkpoint_starts_from_its_model_and_clock(t
     assert 1000.0 <= reading["wall_time_s"] < 1100.0 and reading["cpu_time_s"] >= 400.0
     new, new_clock = start_trial(trial, None, None)  # a new trial: no samples, its clock from 0
     assert new.num_timesteps == 0 and new_clock.reading()["wall_time_s"] < 100.0
+
+
+def test_a_trpo_model_saved_with_the_per_dimension_step_loads_as_the_papers(tmp_path):
+    # before target_kl had one meaning, PaperTRPO kept sb3-contrib's per-dimension value and no convention
+    trpo = build_model(settings("trpo", "Swimmer-v5"), None)
+    d_kl = trpo.target_kl
+    trpo.target_kl = d_kl / N_ACTION_DIMS["Swimmer-v5"]
+    del trpo.target_kl_convention
+    trpo.save(tmp_path / "old")
+    loaded = type(trpo).load(tmp_path / "old", env=trpo.get_env())
+    assert loaded.target_kl == pytest.approx(d_kl) and loaded.target_kl_convention == "paper"
+
+
+def test_the_trpo_baseline_steps_within_its_per_dimension_bound():
+    trial = settings("trpo", "Swimmer-v5")  # |A| = 2
+    trpo = build_model(trial, None)
+    trpo.learn(trial.schedule.samples_per_iteration)
+    # sb3-contrib logs its own (per-dimension) KL of the accepted step; the model's target_kl is back to D_KL after
+    assert 0 < trpo.logger.name_to_value["train/kl_divergence_loss"] <= trpo.per_dim_target_kl
+    assert trpo.target_kl == trial.schedule.target_kl

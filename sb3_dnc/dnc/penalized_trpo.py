@@ -29,6 +29,18 @@ from sb3_dnc.dnc.policies import gaussian_log_std
 KL_DIRECTIONS = ("new_old", "old_new")
 
 
+def per_dimension(target_kl: float, action_space: spaces.Space) -> float:
+    """
+    The paper's step size D_KL in sb3-contrib's convention (averaged over the action dimensions): the one place
+    the two meet.
+
+    :param target_kl: the paper's D_KL (summed over the action dimensions)
+    :param action_space: the action space
+    :return: ``D_KL / |A|`` (Box, MultiBinary), ``D_KL`` (Discrete, MultiDiscrete)
+    """
+    return target_kl / averaged_action_dims(action_space)
+
+
 def averaged_action_dims(action_space: spaces.Space) -> int:
     """
     The number of action dimensions sb3-contrib's TRPO averages its KL over: those of a diagonal Gaussian
@@ -102,6 +114,11 @@ class PenalizedTRPO(LocalLearner, TRPO):
     #: run :meth:`fit_critic` in ``train`` (DnC turns it off where it fits the critics of all contexts itself)
     fit_critic_in_train: bool = True
 
+    @property
+    def per_dim_target_kl(self) -> float:
+        """``target_kl`` (the paper's D_KL) in sb3-contrib's per-dimension convention, which its CG step uses."""
+        return per_dimension(self.target_kl, self.action_space)
+
     def __init__(self, *args: Any, kl_direction: str = "new_old", **kwargs: Any) -> None:
         if kl_direction not in KL_DIRECTIONS:
             raise ValueError(f"Unknown kl_direction {kl_direction!r}; expected \"new_old\" (KL(new || old), as "
@@ -172,7 +189,7 @@ class PenalizedTRPO(LocalLearner, TRPO):
         fisher_product = partial(self.hessian_vector_product, params, kl_grad)
         direction = conjugate_gradient_solver(fisher_product, objective_grad, max_iter=self.cg_max_steps)
         curvature = th.dot(direction, fisher_product(direction, retain_graph=False))
-        max_step = th.sqrt(2 * (self.target_kl / dims) / curvature)
+        max_step = th.sqrt(2 * self.per_dim_target_kl / curvature)
         if not (th.isfinite(max_step) and th.isfinite(direction).all()):
             self._warn_nonfinite("search direction")
             return start, False
