@@ -26,8 +26,8 @@ import numpy as np
 import torch as th
 
 from sb3_dnc.benchmark.trial import TrialSettings, build_model
-from sb3_dnc.dnc.distillation import actor_parameters
 from sb3_dnc.dnc.penalty import Iteration, PairwiseKLPenalty
+from sb3_dnc.dnc.policies import actor_parameters
 
 
 def cpu_ms(run: Callable[[], object], repeats: int = 1) -> float:

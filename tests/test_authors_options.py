@@ -8,7 +8,7 @@ import pytest
 import torch as th
 
 from sb3_dnc import DnC
-from sb3_dnc.dnc.distillation import actor_parameters
+from sb3_dnc.dnc.policies import actor_parameters
 from tests.test_dnc import FAST, full_gaussian_kl, point_env
 
 ITERATION = 4 * FAST["n_steps"]  # 4 slots, one per context

@@ -14,8 +14,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNorm
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from sb3_dnc import DnC, shipped
-from sb3_dnc.dnc.distillation import actor_parameters
-from sb3_dnc.dnc.policies import MlpPolicy, MultiInputPolicy
+from sb3_dnc.dnc.policies import MlpPolicy, MultiInputPolicy, actor_parameters
 from sb3_dnc.methods import METHODS, CentralizedDnC, Distral, DnCNoDistillation, UnconstrainedDnC
 from tests.point_env import ConstantStartEnv, GoalFixedAfterResets, NaNInThirdQuadrantEnv, PointGoalEnv
 

@@ -14,8 +14,8 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.logger import configure
 from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
-from sb3_dnc.dnc.distillation import actor_parameters
 from sb3_dnc.dnc.penalized_trpo import PenalizedTRPO
+from sb3_dnc.dnc.policies import actor_parameters
 from tests.point_env import PointGoalEnv
 
 N_ENVS, N_STEPS = 2, 64

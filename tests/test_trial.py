@@ -17,8 +17,8 @@ from sb3_dnc.benchmark.trial import (
     save_checkpoint,
     start_trial,
 )
-from sb3_dnc.dnc.distillation import actor_parameters
 from sb3_dnc.dnc.penalty import action_distribution, kl_per_state
+from sb3_dnc.dnc.policies import actor_parameters
 
 TASK = "Pendulum-v1"  # |A| = 1
 N_ACTION_DIMS = {"Pendulum-v1": 1, "Swimmer-v5": 2}

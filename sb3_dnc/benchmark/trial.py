@@ -27,6 +27,7 @@ from sb3_dnc.benchmark.budgets import (
     with_overrides,
 )
 from sb3_dnc.configurations import Configuration, get_configuration
+from sb3_dnc.dnc.dnc import PAPER_NET_ARCH
 from sb3_dnc.dnc.policies import MlpPolicy
 from sb3_dnc.methods import METHODS, is_dnc, learner_of
 
@@ -208,7 +209,7 @@ def build_model(settings: TrialSettings, tensorboard_log: str | None) -> BaseAlg
             concurrent_critics=False, **dnc_options, **common,  # one core per trial
         )
     # Appendix A's net, as DnC's default
-    policy_kwargs = dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]), **options.policy_kwargs)
+    policy_kwargs = dict(net_arch=dict(pi=list(PAPER_NET_ARCH), vf=list(PAPER_NET_ARCH)), **options.policy_kwargs)
     return METHODS[settings.method](MlpPolicy, env, n_steps=total // REFERENCE_CONTEXTS, policy_kwargs=policy_kwargs,
                                     **options.method_options(METHODS[settings.method], settings.spec.budget_key),
                                     **common)

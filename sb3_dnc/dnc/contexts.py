@@ -136,7 +136,6 @@ class KMeansPartition(ContextPartition):
         self, observation_space: spaces.Space, n_contexts: int, features: FeatureSpec = None, seed: int | None = None
     ) -> None:
         super().__init__(observation_space, n_contexts, features)
-        self.seed = seed
         self.scaler = StandardScaler()
         self.kmeans = KMeans(n_clusters=n_contexts, n_init=10, random_state=seed)
 

@@ -16,13 +16,9 @@ from torch.distributions import Distribution as TorchDistribution
 
 from sb3_dnc.dnc.observations import concat_observations, index_observations
 from sb3_dnc.dnc.penalty import action_distribution, concat_distributions, distribution_rows, kl_per_state
+from sb3_dnc.dnc.policies import actor_parameters, named_actor_parameters
 
 DISTILLATION_LOSSES = ("kl", "nll")
-
-
-def actor_parameters(policy: ActorCriticPolicy) -> list[th.nn.Parameter]:
-    """The actor's parameters (mean network and log-std); by SB3 convention critic names contain "value"."""
-    return [param for name, param in policy.named_parameters() if "value" not in name]
 
 
 def reset_actor(local: ActorCriticPolicy, central: ActorCriticPolicy, log_std: bool = True) -> None:
@@ -34,13 +30,9 @@ def reset_actor(local: ActorCriticPolicy, central: ActorCriticPolicy, log_std: b
     :param log_std: copy the log-std too (else the local keeps its own, as in the authors' code)
     """
     with th.no_grad():
-        for (name, target), source in zip(_named_actor_parameters(local), actor_parameters(central), strict=True):
+        for (name, target), source in zip(named_actor_parameters(local), actor_parameters(central), strict=True):
             if log_std or name != "log_std":
                 target.copy_(source)
-
-
-def _named_actor_parameters(policy: ActorCriticPolicy) -> list[tuple[str, th.nn.Parameter]]:
-    return [(name, param) for name, param in policy.named_parameters() if "value" not in name]
 
 
 @dataclass(frozen=True)

@@ -491,7 +491,7 @@ class DnC(OnPolicyAlgorithm):
 
     def _defer_critics(self) -> None:
         """Let learners with a separate critic regression (TRPO's) leave it to DnC (:meth:`_start_critic_fit`)."""
-        if all(hasattr(learner, "fit_critic_in_train") for learner in self.learners) and stackable(self.local_policies):
+        if all(learner.separate_critic for learner in self.learners) and stackable(self.local_policies):
             for learner in self.learners:
                 learner.fit_critic_in_train = False
 
@@ -501,7 +501,7 @@ class DnC(OnPolicyAlgorithm):
         penalties, so they can run beside the policy updates): every context's at once in one stacked network
         where the critics' Adam states allow, started on ``pool`` if critics are fitted concurrently.
         """
-        deferred = [learner for learner in self.learners if not getattr(learner, "fit_critic_in_train", True)]
+        deferred = [learner for learner in self.learners if not learner.fit_critic_in_train]
         if not deferred:
             return None
         # the learning rate the learners' own schedules set for this update
@@ -752,4 +752,4 @@ class CriticFit:
             return [learner.fit_critic() for learner in self.learners]
         buffers = [learner.rollout_buffer for learner in self.learners]
         first = self.learners[0]
-        return self.critics.fit(buffers, n_epochs=first.n_critic_updates, batch_size=first.batch_size)
+        return self.critics.fit(buffers, n_epochs=first.critic_epochs, batch_size=first.critic_batch_size)

@@ -54,6 +54,12 @@ class LocalLearner(OnPolicyAlgorithm):
     #: whether ``_update`` reads the whole batch; a learner that draws its minibatches from its buffer itself
     #: (PPO) gets ``rollout=None`` when ``train`` is called without one, and no batch is fetched for it
     uses_whole_batch: ClassVar[bool] = True
+    #: whether the critic's regression is separate from the policy step (TRPO's): then DnC may fit every
+    #: context's critic itself, at once and beside the policy updates (:meth:`fit_critic`, ``critic_epochs``,
+    #: ``critic_batch_size``), after setting ``fit_critic_in_train`` to False
+    separate_critic: ClassVar[bool] = False
+    #: with a separate critic: run :meth:`fit_critic` in ``train`` (DnC turns it off where it fits them itself)
+    fit_critic_in_train: bool = True
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         _refuse_unsupported(type(self).__name__, kwargs)
@@ -121,6 +127,24 @@ class LocalLearner(OnPolicyAlgorithm):
         :param penalty: the penalty callback (None: none)
         """
         raise NotImplementedError
+
+    def fit_critic(self) -> float:
+        """
+        Regress the critic on the buffer's returns (learners with ``separate_critic`` only).
+
+        :return: the mean minibatch loss
+        """
+        raise NotImplementedError(f"{type(self).__name__} fits its critic inside its update (separate_critic=False)")
+
+    @property
+    def critic_epochs(self) -> int:
+        """Passes over the buffer of :meth:`fit_critic` (learners with ``separate_critic`` only)."""
+        raise NotImplementedError(f"{type(self).__name__} has no separate critic regression")
+
+    @property
+    def critic_batch_size(self) -> int:
+        """Minibatch size of :meth:`fit_critic` (learners with ``separate_critic`` only)."""
+        raise NotImplementedError(f"{type(self).__name__} has no separate critic regression")
 
     def record_episodes(self, infos: list[dict[str, Any]], dones: np.ndarray) -> None:
         """

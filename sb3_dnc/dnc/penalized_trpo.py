@@ -23,7 +23,7 @@ from torch.nn.utils import parameters_to_vector, vector_to_parameters
 from sb3_dnc.dnc.local_learner import LocalLearner, PenaltyCallback
 from sb3_dnc.dnc.observations import index_observations
 from sb3_dnc.dnc.penalty import mean_kl
-from sb3_dnc.dnc.policies import gaussian_log_std
+from sb3_dnc.dnc.policies import actor_parameters, gaussian_log_std
 
 # the directions of the trust-region KL: KL(new || old) as sb3-contrib's TRPO, KL(old || new) as rllab's
 KL_DIRECTIONS = ("new_old", "old_new")
@@ -111,8 +111,17 @@ class PenalizedTRPO(LocalLearner, TRPO):
     :param kwargs: the keyword arguments of :class:`sb3_contrib.TRPO`
     """
 
-    #: run :meth:`fit_critic` in ``train`` (DnC turns it off where it fits the critics of all contexts itself)
-    fit_critic_in_train: bool = True
+    separate_critic = True
+
+    @property
+    def critic_epochs(self) -> int:
+        """Critic epochs per update (``n_critic_updates``)."""
+        return self.n_critic_updates
+
+    @property
+    def critic_batch_size(self) -> int:
+        """Minibatch size of the critic's regression."""
+        return self.batch_size
 
     @property
     def per_dim_target_kl(self) -> float:
@@ -217,7 +226,7 @@ class PenalizedTRPO(LocalLearner, TRPO):
         through the penalty (the policy on every context's states) that cost dominates, so here each gradient
         is one backward pass over all actor parameters.
         """
-        candidates = [param for name, param in self.policy.named_parameters() if "value" not in name]
+        candidates = actor_parameters(self.policy)
         kl_grads = th.autograd.grad(kl_div, candidates, create_graph=True, retain_graph=True, allow_unused=True)
         params = [param for param, grad in zip(candidates, kl_grads) if grad is not None]
         kl_grads = [grad for grad in kl_grads if grad is not None]
@@ -236,7 +245,7 @@ class PenalizedTRPO(LocalLearner, TRPO):
 
         :return: the mean minibatch loss (NaN if every step was skipped)
         """
-        actor_params = [param for name, param in self.policy.named_parameters() if "value" not in name]
+        actor_params = actor_parameters(self.policy)
         losses = []
         for _ in range(self.n_critic_updates):
             for rollout in self.rollout_buffer.get(self.batch_size):

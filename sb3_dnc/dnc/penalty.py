@@ -253,7 +253,6 @@ class CentralKLPenalty:
     def __init__(
         self, context: int, central: ActorCriticPolicy, observations: PyTorchObs, weight: float, alpha: float
     ) -> None:
-        self.context = context
         self.observations = observations
         self.scale = alpha * float(weight)
         with th.no_grad():

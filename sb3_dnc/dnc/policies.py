@@ -24,6 +24,16 @@ def check_min_std(min_std: float | None) -> None:
         raise ValueError(f"min_std must be a positive finite number or None, got {min_std!r}")
 
 
+def named_actor_parameters(policy: ActorCriticPolicy) -> list[tuple[str, th.nn.Parameter]]:
+    """The actor's parameters by name (mean network and log-std); by SB3's convention critic names contain "value"."""
+    return [(name, param) for name, param in policy.named_parameters() if "value" not in name]
+
+
+def actor_parameters(policy: ActorCriticPolicy) -> list[th.nn.Parameter]:
+    """The actor's parameters (mean network and log-std), without the critic's."""
+    return [param for _, param in named_actor_parameters(policy)]
+
+
 def gaussian_log_std(policy: ActorCriticPolicy) -> th.Tensor:
     """
     The log-std a policy's diagonal Gaussian uses: the floored one of a :class:`MinStdActorCriticPolicy`, the
