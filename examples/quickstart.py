@@ -42,7 +42,7 @@ def main() -> None:
         ENV_ID,  # an env id: DnC makes n_contexts copies, one per context
         n_contexts=4,
         n_steps=args.n_steps,
-        distillation_period=5,  # distil often: the budget is tiny and predict() uses the central policy
+        distillation_period=3,  # distil often: the budget is tiny (10 iterations) and predict() uses the central policy
         n_partition_samples=args.partition_samples,
         seed=args.seed,
         verbose=1,

@@ -1,6 +1,7 @@
 """The DnC algorithm as an SB3 algorithm: construction, variants, environments, save/load, callbacks, logs."""
 
 import copy
+import warnings
 
 import numpy as np
 import pytest
@@ -474,3 +475,18 @@ def test_paper_schedule_leaves_the_central_policy_between_distillations():
 def test_unknown_distillation_schedule_lists_the_valid_ones():
     with pytest.raises(ValueError, match=r"Unknown distillation schedule 'author'; expected one of \['authors', 'paper'\]"):
         DnC("MlpPolicy", point_env(), distillation_schedule="author")
+
+
+def test_a_budget_that_distils_rarely_warns_with_the_period_that_would_not():
+    model = DnC("MlpPolicy", point_env(), distillation_period=100, **FAST, seed=0)
+    iteration = 4 * FAST["n_steps"]  # 4 slots x 32 steps
+    assert model.samples_per_iteration == iteration
+    # 12 iterations at R = 100: no distillation; R = 4 would give 3
+    with pytest.warns(UserWarning, match=r"runs 12 iterations of 128 samples .* distillation_period=100 .* reset 0 "
+                                         r"time\(s\)\. Set distillation_period=4"):
+        model.learn(12 * iteration)
+    quiet = DnC("MlpPolicy", point_env(), distillation_period=4, **FAST, seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        quiet.learn(12 * iteration)  # 3 distillations: no warning
+        DnC("MlpPolicy", point_env(), variant="distral", **FAST, seed=0).learn(iteration)  # distils every iteration

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
@@ -43,6 +44,8 @@ from sb3_dnc.dnc.vec_env_factory import make_env_vec_env
 SelfDnC = TypeVar("SelfDnC", bound="DnC")
 
 PAPER_NET_ARCH = [150, 100, 50]  # Appendix A: mean network with hidden layers 150, 100, 50
+#: fewer full distillations than this in one learn() call and DnC warns (see DnC.learn)
+MIN_DISTILLATIONS = 3
 
 
 class DnC(OnPolicyAlgorithm):
@@ -654,7 +657,9 @@ class DnC(OnPolicyAlgorithm):
         Train, as SB3's ``learn``.
 
         :param total_timesteps: environment steps to train for; None: the task's shipped budget (``n_timesteps``
-            of its entry in ``sb3_dnc/hyperparams/<method>.yml``), for the project's tasks only
+            of its method's entry, ``sb3_dnc.shipped``), for the project's tasks only. A new run whose budget
+            gives a variant that distils every ``distillation_period`` iterations fewer than 3 distillations
+            warns, naming the period that would give 3
         :param callback: callback(s) called at every step
         :param log_interval: iterations between logs
         :param tb_log_name: name of the TensorBoard run
@@ -673,6 +678,7 @@ class DnC(OnPolicyAlgorithm):
                 raise ValueError(f"learn() needs total_timesteps: the {self.local_algorithm_settings.learner_class.__name__} "
                                  "learner has no shipped hyperparameter files")
             total_timesteps = shipped_timesteps(method, task_id(self.env))
+        self._warn_if_rarely_distilled(total_timesteps, reset_num_timesteps)
         return super().learn(
             total_timesteps=total_timesteps,
             callback=callback,
@@ -681,6 +687,36 @@ class DnC(OnPolicyAlgorithm):
             reset_num_timesteps=reset_num_timesteps,
             progress_bar=progress_bar,
         )
+
+    @property
+    def samples_per_iteration(self) -> int:
+        """Environment steps of one iteration: every context's batch, and the central policy's own rollouts."""
+        slots = self.n_contexts * self.n_envs_per_context
+        return slots * (self.n_steps + (self._central_steps() if self.central_rl else 0))
+
+    def _warn_if_rarely_distilled(self, total_timesteps: int, reset_num_timesteps: bool) -> None:
+        """
+        Warn when a new run's budget gives a periodically distilling variant fewer than ``MIN_DISTILLATIONS`` full
+        distillations (and resets): the paper's R (100) assumes its budgets, a user's million samples may never
+        reach the first one.
+        """
+        variant = self.variant_settings
+        if not (variant.tunes_distillation_period and reset_num_timesteps):  # a continued run's caller knows its plan
+            return
+        iterations = -(-total_timesteps // self.samples_per_iteration)
+        first = first_reset(self.reset_schedule) or self.distillation_period
+        distillations = sum(variant.distils_at(i, self.distillation_period, first) for i in range(1, iterations + 1))
+        if distillations < MIN_DISTILLATIONS:
+            suggested = max(1, iterations // MIN_DISTILLATIONS)
+            warnings.warn(
+                f"learn({total_timesteps}) runs {iterations} iterations of {self.samples_per_iteration} samples "
+                f"(n_steps={self.n_steps} x {self.n_contexts * self.n_envs_per_context} slots): with "
+                f"distillation_period={self.distillation_period} the local policies are distilled into the central "
+                f"policy and reset {distillations} time(s). Set distillation_period={suggested} (or less) for at "
+                f"least {MIN_DISTILLATIONS}, or train longer",
+                UserWarning,
+                stacklevel=3,
+            )
 
     # -------------------------------------------------------------- inference
 
