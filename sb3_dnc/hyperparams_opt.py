@@ -53,30 +53,31 @@ def context_choices(n_envs: int) -> list[int]:
     return choices
 
 
-def sample_dnc_params(
-    trial: optuna.Trial,
-    n_actions: int,
-    n_envs: int,
-    additional_args: dict,
-    tune_penalty: bool = True,
-    tune_distillation_period: bool = True,
-) -> dict[str, Any]:
+def learner_sampler(
+    sample_own: Callable[[optuna.Trial], dict[str, Any]],
+    convert: Callable[[dict[str, Any]], dict[str, Any]] | None = None,
+) -> Callable[..., dict[str, Any]]:
     """
-    Sample DnC hyperparameters.
+    The sampler of a learner's DnC methods, in rl-zoo3's signature with the two flags of :func:`variant_sampler`:
+    the learner's own hyperparameters, then what every variant shares (:func:`sample_context_params`).
 
-    :param trial: the Optuna trial
-    :param n_actions: action dimension (unused, part of rl-zoo3's signature)
-    :param n_envs: number of environments of the trial
-    :param additional_args: rl-zoo3's extra arguments (unused)
-    :param tune_penalty: sample the penalty (False for variants without one)
-    :param tune_distillation_period: sample the period (False for variants that do not use it)
-    :return: keyword arguments of the algorithm
+    :param sample_own: samples the learner's own hyperparameters from a trial
+    :param convert: turns the sampled parameters into the algorithm's arguments (None: as they are)
+    :return: ``sample(trial, n_actions, n_envs, additional_args, tune_penalty=True, tune_distillation_period=True)``
     """
-    params: dict[str, Any] = {
-        "target_kl": trial.suggest_categorical("target_kl", list(TARGET_KL_CHOICES)),
-        **sample_context_params(trial, n_envs, tune_penalty, tune_distillation_period),
-    }
-    return params
+
+    def sample(
+        trial: optuna.Trial,
+        n_actions: int,
+        n_envs: int,
+        additional_args: dict,
+        tune_penalty: bool = True,
+        tune_distillation_period: bool = True,
+    ) -> dict[str, Any]:
+        sampled = {**sample_own(trial), **sample_context_params(trial, n_envs, tune_penalty, tune_distillation_period)}
+        return convert(sampled) if convert is not None else sampled
+
+    return sample
 
 
 def sample_context_params(
@@ -99,34 +100,6 @@ def sample_context_params(
             "distillation_period", list(DISTILLATION_PERIOD_CHOICES)
         )
     return params
-
-
-def sample_dnc_ppo_params(
-    trial: optuna.Trial,
-    n_actions: int,
-    n_envs: int,
-    additional_args: dict,
-    tune_penalty: bool = True,
-    tune_distillation_period: bool = True,
-) -> dict[str, Any]:
-    """
-    Sample the hyperparameters of a DnC variant with PPO learners.
-
-    :param trial: the Optuna trial
-    :param n_actions: action dimension (unused, part of rl-zoo3's signature)
-    :param n_envs: number of environments of the trial
-    :param additional_args: rl-zoo3's extra arguments (unused)
-    :param tune_penalty: sample the penalty (False for variants without one)
-    :param tune_distillation_period: sample the period (False for variants that do not use it)
-    :return: keyword arguments of the algorithm (the learner's own in ``local_kwargs``)
-    """
-    sampled = {
-        "learning_rate": trial.suggest_float("learning_rate", *PPO_LEARNING_RATE_RANGE, log=True),
-        "n_epochs": trial.suggest_categorical("n_epochs", list(PPO_EPOCH_CHOICES)),
-        "clip_range": trial.suggest_categorical("clip_range", list(PPO_CLIP_RANGE_CHOICES)),
-        **sample_context_params(trial, n_envs, tune_penalty, tune_distillation_period),
-    }
-    return convert_dnc_ppo_params(sampled)
 
 
 def convert_dnc_ppo_params(sampled_params: dict[str, Any]) -> dict[str, Any]:
@@ -154,30 +127,21 @@ def convert_dnc_params(sampled_params: dict[str, Any]) -> dict[str, Any]:
     return dict(sampled_params)
 
 
-def sample_dnc_a2c_params(
-    trial: optuna.Trial,
-    n_actions: int,
-    n_envs: int,
-    additional_args: dict,
-    tune_penalty: bool = True,
-    tune_distillation_period: bool = True,
-) -> dict[str, Any]:
-    """
-    Sample the hyperparameters of a DnC variant with A2C learners: A2C's learning rate (log scale) and the
-    contexts, penalty and period.
-
-    :param trial: the Optuna trial
-    :param n_actions: action dimension (unused, part of rl-zoo3's signature)
-    :param n_envs: number of environments of the trial
-    :param additional_args: rl-zoo3's extra arguments (unused)
-    :param tune_penalty: sample the penalty (False for variants without one)
-    :param tune_distillation_period: sample the period (False for variants that do not use it)
-    :return: keyword arguments of the algorithm
-    """
-    return {
-        "learning_rate": trial.suggest_float("learning_rate", *A2C_LEARNING_RATE_RANGE, log=True),
-        **sample_context_params(trial, n_envs, tune_penalty, tune_distillation_period),
-    }
+#: TRPO learners: the paper's step-size grid
+sample_dnc_params = learner_sampler(
+    lambda trial: {"target_kl": trial.suggest_categorical("target_kl", list(TARGET_KL_CHOICES))})
+#: PPO learners: the learning rate (log scale), the epochs and the clip range, the last two in ``local_kwargs``
+sample_dnc_ppo_params = learner_sampler(
+    lambda trial: {
+        "learning_rate": trial.suggest_float("learning_rate", *PPO_LEARNING_RATE_RANGE, log=True),
+        "n_epochs": trial.suggest_categorical("n_epochs", list(PPO_EPOCH_CHOICES)),
+        "clip_range": trial.suggest_categorical("clip_range", list(PPO_CLIP_RANGE_CHOICES)),
+    },
+    convert=convert_dnc_ppo_params,
+)
+#: A2C learners: the learning rate (log scale)
+sample_dnc_a2c_params = learner_sampler(
+    lambda trial: {"learning_rate": trial.suggest_float("learning_rate", *A2C_LEARNING_RATE_RANGE, log=True)})
 
 
 def variant_sampler(sampler: Sampler, tune_penalty: bool, tune_distillation_period: bool) -> Sampler:
