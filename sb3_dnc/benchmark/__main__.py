@@ -21,7 +21,7 @@ import os
 import sys
 from collections.abc import Sequence
 
-from sb3_dnc.benchmark.budgets import BUDGETS, PAPER_TASKS, get_budget
+from sb3_dnc.benchmark.budgets import BUDGETS, PAPER_TASKS, PEER_TASKS, feature_spec, get_budget
 from sb3_dnc.benchmark.grid import (
     ABLATIONS,
     DEFAULT_PARTITION,
@@ -58,15 +58,49 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescript
         return super()._get_help_string(action)
 
 
+def _span(samples: set[int]) -> str:
+    ordered = sorted(samples)
+    return f"{ordered[0]:,}" if len(ordered) == 1 else f"{ordered[0]:,} to {ordered[-1]:,}"
+
+
 def budget_help() -> str:
-    """One line per budget: what it is for and the samples per trial of the paper's tasks."""
+    """One line per budget: what it is for and the samples per trial of the paper's tasks and of the peer tasks."""
     lines = ["budgets (--budget):"]
     for name in BUDGETS:
-        samples = sorted({get_budget(name, task).total_samples for task in PAPER_TASKS})
-        span = f"{samples[0]:,}" if len(samples) == 1 else f"{samples[0]:,} to {samples[-1]:,}"
-        lines.append(f"  {name:6} {BUDGET_PURPOSE[name]}; {span} samples per trial")
-    lines.append("  (the whole table: docs/benchmarks/grid.rst, sb3_dnc/benchmark/budgets.py)")
+        paper = _span({get_budget(name, task).total_samples for task in PAPER_TASKS})
+        peers = _span({get_budget(name, task).total_samples for task in PEER_TASKS})
+        lines.append(f"  {name:6} {BUDGET_PURPOSE[name]}; {paper} samples per trial (peer tasks: {peers})")
+    lines.append("  (the whole table: docs/benchmarks/grid.rst, docs/benchmarks/peer_tasks.rst, "
+                 "sb3_dnc/benchmark/budgets.py)")
     return "\n".join(lines)
+
+
+def parse_context_features(entries: Sequence[str], tasks: Sequence[str]) -> dict[str, list[int | str]]:
+    """
+    The grid's context features from ``--context-features``: either features for every task (``17 18``, or
+    ``achieved_goal desired_goal``), or one ``TASK=F1,F2,...`` entry per task given its own.
+
+    :param entries: the option's values
+    :param tasks: the grid's tasks
+    :return: the features of each task that has them (observation indices or Dict keys)
+    """
+    entries = list(entries)
+    if not entries:
+        return {}
+    per_task = ["=" in entry for entry in entries]
+    if not any(per_task):
+        features = list(feature_spec(entries))
+        return {task: list(features) for task in tasks}
+    if not all(per_task):
+        raise ValueError(f"--context-features {' '.join(entries)}: expected features for every task (17 18) or "
+                         "one TASK=F1,F2 entry per task, not both")
+    out: dict[str, list[int | str]] = {}
+    for entry in entries:
+        task, _, written = entry.partition("=")
+        if task in out:
+            raise ValueError(f"--context-features names {task} twice; expected one TASK=F1,F2 entry per task")
+        out[task] = list(feature_spec([value for value in written.split(",") if value]))
+    return out
 
 
 def run_parser() -> argparse.ArgumentParser:
@@ -78,7 +112,13 @@ def run_parser() -> argparse.ArgumentParser:
                     "and writes the report to OUT/report; the same command again resumes the grid in OUT.")
     parser.add_argument("--tasks", nargs="+", default=["Lobbing-v0"],
                         help="paper tasks (" + ", ".join(PAPER_TASKS) + "), reduced tasks (LobbingShort-v0, "
-                             "AntPositionShort-v0) or any Gymnasium id")
+                             "AntPositionShort-v0), peer tasks (" + ", ".join(PEER_TASKS) + ") or any Gymnasium id")
+    parser.add_argument("--context-features", nargs="+", default=[], metavar="FEATURE",
+                        help="what DnC's k-means clusters the initial states on: observation indices (Box "
+                             "observations) or Dict keys (Dict observations), for every task (17 18) or per task "
+                             "(Pusher-v5=17,18 FetchPushDense-v4=achieved_goal,desired_goal); default: each peer "
+                             "task's own (docs/benchmarks/peer_tasks.rst), else the env's declared context_features, "
+                             "else the whole observation")
     parser.add_argument("--methods", nargs="+", choices=list(METHODS), default=list(TABLE1_METHODS),
                         metavar="METHOD", help=f"methods, among {', '.join(METHODS)}")
     parser.add_argument("--penalties", nargs="+", type=float, default=[0.01, 0.1, 1.0],
@@ -171,12 +211,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     if argv and argv[0] == "run":
         argv = argv[1:]
-    args = run_parser().parse_args(argv)
-    spec = GridSpec(tasks=args.tasks, methods=args.methods, penalties=args.penalties, seeds=args.seeds,
-                    budget=args.budget, partitions=args.partitions, ablations=args.ablations,
-                    normalize=not args.no_normalize,
-                    overrides={} if args.iterations is None else {"iterations": args.iterations},
-                    configuration=args.configuration, step_sizes=args.step_sizes)
+    parser = run_parser()
+    args = parser.parse_args(argv)
+    try:
+        spec = GridSpec(tasks=args.tasks, methods=args.methods, penalties=args.penalties, seeds=args.seeds,
+                        budget=args.budget, partitions=args.partitions, ablations=args.ablations,
+                        normalize=not args.no_normalize,
+                        overrides={} if args.iterations is None else {"iterations": args.iterations},
+                        configuration=args.configuration, step_sizes=args.step_sizes,
+                        context_features=parse_context_features(args.context_features, args.tasks))
+        spec.validate()
+    except ValueError as error:  # e.g. context features the tasks' observations do not have
+        parser.error(str(error))
     from sb3_dnc.benchmark.grid import init_ray
     from sb3_dnc.benchmark.progress import trial_count  # imports Ray: only for a run
 

@@ -11,12 +11,18 @@ all of them in one batch, Appendix A's ``B * N``).
 * ``cpu``: sized so that 5 methods x 1 task x 3 seeds (15 trials, one core each) finish within 2 hours on
   2 cores; the arithmetic and the measured throughput of every task are in ``docs/benchmarks/grid.rst``.
 * ``smoke``: seconds per trial, for tests; episodes are cut to 50 steps.
+
+Besides the paper's tasks and their reduced versions the grid knows the peer tasks of :mod:`sb3_dnc.benchmark.peers`
+by name (:data:`PEER_TASKS`), each with what k-means clusters its initial states on and a cpu budget.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
+
+from sb3_dnc.benchmark.peers import FETCH_OBJECT_AND_GOAL, PUSHER_OBJECT_XY, ROBOTICS_MODULE
 
 REFERENCE_CONTEXTS = 4  # the paper's partition (Section 5); budgets are per local policy of this partition
 
@@ -66,12 +72,19 @@ class TaskSpec:
     :param env_kwargs: keyword arguments of the environment's constructor
     :param max_episode_steps: episode length (None: the registered one)
     :param base: the paper task whose budget and metric apply (None: ``env_id``)
+    :param context_features: what DnC's k-means clusters the initial states on: observation indices (Box
+        observations) or Dict keys (Dict observations); None: ``"auto"`` (the env's declared
+        ``context_features``, else the whole observation)
+    :param package: the module to import before making the env, which registers its id (None: none; see
+        :data:`sb3_dnc.benchmark.peers.TASK_PACKAGES`)
     """
 
     env_id: str
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     max_episode_steps: int | None = None
     base: str | None = None
+    context_features: tuple[int, ...] | tuple[str, ...] | None = None
+    package: str | None = None
 
     @property
     def budget_key(self) -> str:
@@ -90,11 +103,26 @@ NAMED_TASKS: dict[str, TaskSpec] = {
     "StairsPerStair-v0": TaskSpec("Stairs-v0", env_kwargs={"stair_randomization": "stair"}, base="Stairs-v0"),
 }
 
+# Standard tasks with wide goal and object distributions that no one here wrote (issue 24; sb3_dnc.benchmark.peers,
+# docs/benchmarks/peer_tasks.rst): what their contexts are drawn on, and the package that registers their ids.
+PEER_TASKS: dict[str, TaskSpec] = {
+    # the object's x and y; the goal of Pusher-v5 is the same in every episode
+    "Pusher-v5": TaskSpec("Pusher-v5", context_features=PUSHER_OBJECT_XY),
+    # the block's start (achieved_goal at reset) and the goal
+    "FetchPushDense-v4": TaskSpec("FetchPushDense-v4", context_features=FETCH_OBJECT_AND_GOAL,
+                                  package=ROBOTICS_MODULE),
+    "FetchPickAndPlaceDense-v4": TaskSpec("FetchPickAndPlaceDense-v4", context_features=FETCH_OBJECT_AND_GOAL,
+                                          package=ROBOTICS_MODULE),
+}
+
 # The task metric that Section 5 discusses besides the return, as the env reports it in the last step's info.
 TASK_METRICS: dict[str, str] = {
     "Lobbing-v0": "distance_to_target",
     "AntPosition-v0": "distance_to_goal",
     "Stairs-v0": "forward_progress",
+    # Pusher-v5 has no success flag: its last step's reward_dist, minus the object's distance to the goal in metres
+    # (reward_dist_weight 1); the Fetch tasks report info["is_success"] (the success rate) and no metric
+    "Pusher-v5": "reward_dist",
 }
 
 PAPER: dict[str, Budget] = {
@@ -121,6 +149,14 @@ CPU: dict[str, Budget] = {
     # Goals all round the circle: per-episode sd ~15-25 of the return, so 20 episodes per evaluation.
     "AntPosition-v0": Budget(1250, 16, 4, 0.01, eval_every=2, n_eval_episodes=20, n_partition_samples=2000),
     "Stairs-v0": Budget(1250, 24, 4, 0.02, eval_every=4, n_eval_episodes=5, n_partition_samples=2000),
+    # The peer tasks: 4 x 1,600 = 6,400 samples per iteration (16 Pusher episodes of 100 steps or 32 Fetch episodes of
+    # 50 steps per context; 1,600 and 6,400 are multiples of PPO's minibatch of 64), 48 iterations = 307,200 samples
+    # per trial, R = 8: 6 distillations (after iterations 8, 16, ..., 48; DnC warns below 3). Evaluation every 4
+    # iterations (13 with iteration 0); Fetch's success is one flag per episode, so 40 episodes (sd of a success rate
+    # <= 0.5 / sqrt(40) = 0.08), Pusher's return 20. Measured rates, grid durations: docs/benchmarks/peer_tasks.rst.
+    "Pusher-v5": Budget(1600, 48, 8, 0.02, eval_every=4, n_eval_episodes=20, n_partition_samples=2000),
+    "FetchPushDense-v4": Budget(1600, 48, 8, 0.02, eval_every=4, n_eval_episodes=40, n_partition_samples=2000),
+    "FetchPickAndPlaceDense-v4": Budget(1600, 48, 8, 0.02, eval_every=4, n_eval_episodes=40, n_partition_samples=2000),
 }
 
 SMOKE_DEFAULT = Budget(64, 4, 2, 0.02, eval_every=2, n_eval_episodes=2, n_partition_samples=200, max_episode_steps=50)
@@ -136,11 +172,14 @@ DEFAULT_BUDGETS: dict[str, Budget] = {
 
 def resolve_task(name: str) -> TaskSpec:
     """
-    The task a ``--tasks`` entry names: a reduced task of :data:`NAMED_TASKS`, or any Gymnasium id.
+    The task a ``--tasks`` entry names: a peer task of :data:`PEER_TASKS`, a reduced task of :data:`NAMED_TASKS`,
+    or any Gymnasium id.
 
     :param name: the name on the command line
     :return: its specification
     """
+    if name in PEER_TASKS:
+        return PEER_TASKS[name]
     return NAMED_TASKS.get(name, TaskSpec(name))
 
 
@@ -168,3 +207,34 @@ def get_budget(budget: str, task: str) -> Budget:
 def with_overrides(budget: Budget, **overrides: Any) -> Budget:
     """A copy of ``budget`` with the given fields replaced (None values are ignored)."""
     return replace(budget, **{key: value for key, value in overrides.items() if value is not None})
+
+
+def feature_spec(values: Sequence[int | str]) -> tuple[int, ...] | tuple[str, ...]:
+    """
+    Context features from their written form: all observation indices (ints, or strings of ints, for Box
+    observations) or all Dict keys (for Dict observations).
+
+    :param values: the indices or keys, e.g. ``["17", "18"]`` or ``["achieved_goal", "desired_goal"]``
+    :return: a tuple of ints or a tuple of keys
+    """
+    values = list(values)
+    if not values:
+        raise ValueError("Context features need at least one observation index or Dict key, got none")
+    if any(isinstance(value, bool) or not isinstance(value, int | str) or value == "" for value in values):
+        raise ValueError(f"Context features must be observation indices or Dict keys, got {values!r}")
+    as_ints = [_as_index(value) for value in values]
+    if all(index is not None for index in as_ints):
+        return tuple(as_ints)
+    if any(index is not None for index in as_ints):
+        raise ValueError(f"Context features mix observation indices and Dict keys: {values!r}; expected only indices "
+                         "(Box observations) or only keys (Dict observations)")
+    return tuple(str(value) for value in values)
+
+
+def _as_index(value: int | str) -> int | None:
+    if isinstance(value, int):
+        return value
+    try:
+        return int(value)
+    except ValueError:
+        return None

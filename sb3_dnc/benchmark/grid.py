@@ -8,8 +8,8 @@ import os
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from sb3_dnc.benchmark.budgets import BUDGETS, PAPER_TASKS
-from sb3_dnc.benchmark.trial import TrialSettings, run_trial
+from sb3_dnc.benchmark.budgets import BUDGETS, PAPER_TASKS, feature_spec
+from sb3_dnc.benchmark.trial import TrialSettings, check_context_features, run_trial
 from sb3_dnc.configurations import get_configuration
 from sb3_dnc.dnc.variants import VARIANTS
 from sb3_dnc.methods import (
@@ -52,6 +52,8 @@ class GridSpec:
     :param configuration: "paper" or "authors" (:data:`sb3_dnc.configurations.CONFIGURATIONS`), for every trial
     :param step_sizes: the TRPO baseline's step-size sweep (Section 6: five values per task; empty: the
         budget's D_KL only); the DnC variants keep the budget's
+    :param context_features: per task, what DnC's k-means clusters on (observation indices for Box observations,
+        Dict keys for Dict observations) instead of the task's own (``TaskSpec.context_features``, else "auto")
     """
 
     tasks: list[str]
@@ -65,9 +67,14 @@ class GridSpec:
     overrides: dict[str, Any] = field(default_factory=dict)
     configuration: str = "paper"
     step_sizes: list[float] = field(default_factory=list)
+    context_features: dict[str, list[int | str]] = field(default_factory=dict)
 
     def validate(self) -> None:
-        """Raise a ValueError on unknown methods, partitions, ablations, budgets or configurations."""
+        """
+        Raise a ValueError on unknown methods, partitions, ablations, budgets or configurations, or on context
+        features for a task the grid does not run or that its observations do not have (makes one env of each
+        such task).
+        """
         for method in self.methods:
             is_dnc(method)
         get_configuration(self.configuration)
@@ -80,6 +87,12 @@ class GridSpec:
             raise ValueError(f"Unknown budget {self.budget!r}; expected one of {sorted(BUDGETS)}")
         if not (self.tasks and self.methods and self.seeds):
             raise ValueError("A grid needs at least one task, method and seed")
+        others = sorted(set(self.context_features) - set(self.tasks))
+        if others:
+            raise ValueError(f"Context features for {others}, which the grid does not run; expected tasks among "
+                             f"{self.tasks}")
+        for task, features in self.context_features.items():
+            check_context_features(task, feature_spec(features))
 
 
 def cell(method: str, penalty: float, partition: str, evaluate: str = "central",
@@ -141,6 +154,7 @@ def param_space(spec: GridSpec) -> dict[str, Any]:
         "normalize": spec.normalize,
         "overrides": dict(spec.overrides),
         "configuration": spec.configuration,
+        "context_features": {task: list(features) for task, features in spec.context_features.items()},
     }
 
 

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 import torch as th
+from gymnasium import spaces
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
@@ -22,17 +23,22 @@ from sb3_dnc.benchmark.budgets import (
     TASK_METRICS,
     Budget,
     TaskSpec,
+    feature_spec,
     get_budget,
     resolve_task,
     with_overrides,
 )
+from sb3_dnc.benchmark.peers import import_task_package
 from sb3_dnc.configurations import Configuration, get_configuration
+from sb3_dnc.dnc.contexts import select_features
 from sb3_dnc.dnc.dnc import PAPER_NET_ARCH
-from sb3_dnc.dnc.policies import MlpPolicy
+from sb3_dnc.dnc.observations import stack_observations
+from sb3_dnc.dnc.policies import MlpPolicy, MultiInputPolicy
 from sb3_dnc.methods import METHODS, is_dnc, learner_of
 
 # Keys of the last step's info recorded at the end of every evaluation episode (whichever the task reports).
-INFO_KEYS = ("is_success", "distance_to_target", "distance_to_goal", "forward_progress", "distance_to_hand")
+INFO_KEYS = ("is_success", "distance_to_target", "distance_to_goal", "forward_progress", "distance_to_hand",
+             "reward_dist")
 N_EVAL_ENVS = 4  # parallel evaluation envs; evaluate_policy balances the episodes over them
 EVAL_SEED_OFFSET = 10_000  # evaluation episodes are seeded apart from the training envs' seeds
 MARKER_FILE = "invocations.txt"  # one line per start of the trainable in a trial dir (for resume checks)
@@ -60,6 +66,8 @@ class TrialSettings:
     :param overrides: budget fields replaced for this grid
     :param configuration: "paper" or "authors" (:data:`sb3_dnc.configurations.CONFIGURATIONS`)
     :param step_size: the TRPO step size D_KL of this cell (None: the budget's)
+    :param context_features: what DnC's k-means clusters on for this grid (observation indices or Dict keys);
+        None: the task's (:attr:`TaskSpec.context_features`)
     """
 
     task: str
@@ -74,11 +82,13 @@ class TrialSettings:
     overrides: tuple[tuple[str, Any], ...] = ()
     configuration: str = "paper"
     step_size: float | None = None
+    context_features: tuple[int, ...] | tuple[str, ...] | None = None
 
     @classmethod
     def from_config(cls, config: dict[str, Any]) -> TrialSettings:
         """The settings of a Tune config (the cell's keys merged with task, seed and the grid constants)."""
         cell = config["cell"]
+        features = config.get("context_features", {}).get(config["task"])
         return cls(
             task=config["task"],
             method=cell["method"],
@@ -92,12 +102,21 @@ class TrialSettings:
             overrides=tuple(sorted(config.get("overrides", {}).items())),
             configuration=config.get("configuration", "paper"),
             step_size=cell.get("step_size"),
+            context_features=None if features is None else feature_spec(features),
         )
 
     @property
     def spec(self) -> TaskSpec:
         """The task's Gymnasium id and arguments."""
         return resolve_task(self.task)
+
+    @property
+    def features(self) -> tuple[int, ...] | tuple[str, ...] | str:
+        """What DnC's k-means clusters on: this grid's features, else the task's, else ``"auto"``."""
+        for features in (self.context_features, self.spec.context_features):
+            if features is not None:
+                return features
+        return "auto"
 
     @property
     def schedule(self) -> Budget:
@@ -149,6 +168,7 @@ def make_env(spec: TaskSpec, n_envs: int, seed: int, schedule: Budget, configura
     import gymnasium as gym
     from dnc_envs import make_any_vec_env  # also registers the paper's tasks in this worker process
 
+    import_task_package(spec.package)  # a peer task's ids, registered in this worker process
     kwargs = dict(spec.env_kwargs)
     caps = [steps for steps in (spec.max_episode_steps, schedule.max_episode_steps) if steps is not None]
     if caps:
@@ -171,6 +191,46 @@ def make_train_env(settings: TrialSettings) -> VecEnv:
     """The training VecEnv of a trial (DnC restricts its slots to contexts itself), under VecNormalize if asked."""
     return _maybe_normalize(make_env(settings.spec, n_train_envs(settings), settings.seed, settings.schedule,
                                      settings.options), settings.normalized)
+
+
+def policy_for(observation_space: spaces.Space) -> type:
+    """
+    The policy of every method for an observation space: :mod:`sb3_dnc.dnc.policies`' ``MultiInputPolicy`` for
+    Dict observations, its ``MlpPolicy`` for the others (both with the ``min_std`` option).
+    """
+    return MultiInputPolicy if isinstance(observation_space, spaces.Dict) else MlpPolicy
+
+
+def task_observation_space(spec: TaskSpec) -> spaces.Space:
+    """The observation space of a task (one env made and closed), its id registered first where it needs it."""
+    import dnc_envs  # noqa: F401  (registers the project's tasks)
+    import gymnasium as gym
+
+    import_task_package(spec.package)
+    env = gym.make(spec.env_id, **spec.env_kwargs)
+    try:
+        return env.observation_space
+    finally:
+        env.close()
+
+
+def check_context_features(task: str, features: tuple[int, ...] | tuple[str, ...]) -> None:
+    """
+    Refuse context features that a task's observations do not have: Dict keys for a Box observation, indices for
+    a Dict observation (name its keys instead), indices out of range, unknown keys.
+
+    :param task: the task name (see :func:`resolve_task`)
+    :param features: observation indices (Box observations) or Dict keys (Dict observations)
+    """
+    space = task_observation_space(resolve_task(task))
+    keys = all(isinstance(feature, str) for feature in features)
+    if isinstance(space, spaces.Dict) and not keys:
+        raise ValueError(f"Context features {list(features)} of {task}: its observations are a Dict; expected Dict keys, "
+                         f"some of {list(space.spaces)}")
+    try:
+        select_features(stack_observations([space.sample()]), space, list(features))
+    except ValueError as error:
+        raise ValueError(f"Context features of {task}: {error}") from error
 
 
 def build_model(settings: TrialSettings, tensorboard_log: str | None) -> BaseAlgorithm:
@@ -196,21 +256,24 @@ def build_model(settings: TrialSettings, tensorboard_log: str | None) -> BaseAlg
     common = dict(seed=settings.seed, tensorboard_log=tensorboard_log, device="cpu", **steps)
     options = settings.options
     env = make_train_env(settings)
+    policy = policy_for(env.observation_space)
     if is_dnc(settings.method):
         if total % settings.n_contexts:
             raise ValueError(f"{total} samples per iteration do not split over {settings.n_contexts} contexts")
         method = METHODS[settings.method]
         dnc_options = {"distillation_schedule": DISTILLATION_SCHEDULE,
                        **options.method_options(method, settings.spec.budget_key)}
+        features = settings.features
         return method(
-            MlpPolicy, env, n_contexts=settings.n_contexts, penalty=settings.penalty, partition=settings.partition,
+            policy, env, n_contexts=settings.n_contexts, penalty=settings.penalty, partition=settings.partition,
+            context_features=features if isinstance(features, str) else list(features),
             distillation_period=schedule.distillation_period, n_steps=total // settings.n_contexts,
             n_partition_samples=schedule.n_partition_samples, policy_kwargs=dict(options.policy_kwargs),
             concurrent_critics=False, **dnc_options, **common,  # one core per trial
         )
     # Appendix A's net, as DnC's default
     policy_kwargs = dict(net_arch=dict(pi=list(PAPER_NET_ARCH), vf=list(PAPER_NET_ARCH)), **options.policy_kwargs)
-    return METHODS[settings.method](MlpPolicy, env, n_steps=total // REFERENCE_CONTEXTS, policy_kwargs=policy_kwargs,
+    return METHODS[settings.method](policy, env, n_steps=total // REFERENCE_CONTEXTS, policy_kwargs=policy_kwargs,
                                     **options.method_options(METHODS[settings.method], settings.spec.budget_key),
                                     **common)
 

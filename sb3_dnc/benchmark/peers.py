@@ -1,0 +1,133 @@
+"""The peer tasks of the grid (issue 24): standard tasks with wide goal and object distributions, written elsewhere.
+
+* Gymnasium's ``Pusher-v5``: a 7-DoF arm pushes a cylinder to a goal; the cylinder's start is drawn per episode
+  (x offset in U(-0.3, 0), y offset in U(-0.2, 0.2), redrawn until it is more than 0.17 m from the goal), the goal
+  is the same in every episode. Box observation of 23 entries.
+* gymnasium-robotics' ``FetchPushDense-v4`` and ``FetchPickAndPlaceDense-v4``: the Fetch arm moves a block to a
+  goal; the block's start (within 0.15 m of the gripper in x and y, at least 0.1 m from it) and the goal (within
+  0.15 m in each axis; for pick-and-place in the air for half the episodes) are drawn per episode. Dict
+  observations (``observation``, ``achieved_goal``, ``desired_goal``), ``info["is_success"]`` every step.
+
+What k-means clusters the initial states on (``context_features``, see :func:`sb3_dnc.dnc.contexts.select_features`)
+is declared per task here and read by the tasks of :mod:`sb3_dnc.benchmark.budgets`; why each, in
+``docs/benchmarks/peer_tasks.rst``.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+import mujoco
+import numpy as np
+
+#: Pusher-v5's observation entries of the object's x and y (17, 18; 19 is its height, the same in every episode).
+#: 20-22 hold the goal's position, which Pusher-v5 never moves, and 0-16 the arm (joint angles at 0 and velocities
+#: within 0.005 of 0 at the start, and the fingertip's position that follows from them).
+PUSHER_OBJECT_XY = (17, 18)
+#: Fetch's Dict keys: at reset ``achieved_goal`` is the block's position (the same three numbers as
+#: ``observation[3:6]``) and ``desired_goal`` the goal
+FETCH_OBJECT_AND_GOAL = ("achieved_goal", "desired_goal")
+
+ROBOTICS_MODULE = "gymnasium_robotics"
+#: the module that registers a task family's ids -> (the distribution that installs it, the extra of setup.cfg)
+TASK_PACKAGES: dict[str, tuple[str, str]] = {ROBOTICS_MODULE: ("gymnasium-robotics", "peers")}
+
+# Joint types' qpos and qvel sizes, keyed by the plain int of mujoco.mjtJoint
+_JOINT_SIZES = {
+    int(mujoco.mjtJoint.mjJNT_FREE): (7, 6),
+    int(mujoco.mjtJoint.mjJNT_BALL): (4, 3),
+    int(mujoco.mjtJoint.mjJNT_SLIDE): (1, 1),
+    int(mujoco.mjtJoint.mjJNT_HINGE): (1, 1),
+}
+
+
+def import_task_package(module: str | None) -> None:
+    """
+    Import the package that registers a task's Gymnasium ids (nothing for None), and for gymnasium-robotics
+    repair its joint accessors under MuJoCo 4 (:func:`repair_joint_accessors`).
+
+    :param module: the module's name (a key of :data:`TASK_PACKAGES`), or None
+    """
+    if module is None:
+        return
+    if module not in TASK_PACKAGES:
+        raise ValueError(f"Unknown task package {module!r}; expected None or one of {sorted(TASK_PACKAGES)}")
+    distribution, extra = TASK_PACKAGES[module]
+    try:
+        importlib.import_module(module)  # registers the ids
+    except ImportError as error:
+        raise ImportError(
+            f"The task needs {distribution}, which is not installed: pip install -e \".[{extra}]\" (the {extra!r} "
+            f"extra of setup.cfg)"
+        ) from error
+    if module == ROBOTICS_MODULE:
+        repair_joint_accessors()
+
+
+def enum_membership_broken() -> bool:
+    """
+    Whether ``model.jnt_type[j] in (mujoco.mjtJoint.mjJNT_HINGE, ...)`` is False for a hinge, as with MuJoCo 4's
+    enums: ``enum == numpy.int32`` is False there (``numpy.int32 == enum`` is still True), and a tuple's ``in``
+    compares with the enum on the left.
+    """
+    hinge = mujoco.mjtJoint.mjJNT_HINGE
+    return np.int32(int(hinge)) not in (hinge,)
+
+
+def _joint_slice(model: Any, name: str, velocity: bool) -> slice:
+    joint = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+    if joint == -1:
+        raise ValueError(f"Joint {name!r} is not part of the model; expected one of its joint names")
+    size = _JOINT_SIZES[int(model.jnt_type[joint])][int(velocity)]
+    start = int((model.jnt_dofadr if velocity else model.jnt_qposadr)[joint])
+    return slice(start, start + size)
+
+
+def _set(target: np.ndarray, where: slice, name: str, value: Any) -> None:
+    value = np.asarray(value)
+    size = where.stop - where.start
+    if size > 1 and value.shape != (size,):
+        raise ValueError(f"Value of joint {name!r} has shape {value.shape}; expected ({size},)")
+    target[where] = value
+
+
+def set_joint_qpos(model: Any, data: Any, name: str, value: Any) -> None:
+    """gymnasium-robotics' ``set_joint_qpos``, with the joint type read as a plain int."""
+    _set(data.qpos, _joint_slice(model, name, velocity=False), name, value)
+
+
+def set_joint_qvel(model: Any, data: Any, name: str, value: Any) -> None:
+    """gymnasium-robotics' ``set_joint_qvel``, with the joint type read as a plain int."""
+    _set(data.qvel, _joint_slice(model, name, velocity=True), name, value)
+
+
+def get_joint_qpos(model: Any, data: Any, name: str) -> np.ndarray:
+    """gymnasium-robotics' ``get_joint_qpos``, with the joint type read as a plain int."""
+    return data.qpos[_joint_slice(model, name, velocity=False)].copy()
+
+
+def get_joint_qvel(model: Any, data: Any, name: str) -> np.ndarray:
+    """gymnasium-robotics' ``get_joint_qvel``, with the joint type read as a plain int."""
+    return data.qvel[_joint_slice(model, name, velocity=True)].copy()
+
+
+def repair_joint_accessors() -> bool:
+    """
+    Replace gymnasium-robotics' four joint accessors (``gymnasium_robotics.utils.mujoco_utils``) where MuJoCo's
+    enums break them: their ``assert joint_type in (mjJNT_HINGE, mjJNT_SLIDE)`` fails for every hinge and slide
+    joint under MuJoCo 4 (:func:`enum_membership_broken`), so no Fetch env can be made (gymnasium-robotics
+    1.4.2 with mujoco 4.1). The replacements read the same qpos and qvel slices. The Fetch envs call them through
+    the module (``self._utils``), so replacing the module's functions is enough.
+
+    :return: whether the accessors were replaced (False: this MuJoCo's enums compare as the package expects)
+    """
+    if not enum_membership_broken():
+        return False
+    from gymnasium_robotics.utils import mujoco_utils
+
+    mujoco_utils.set_joint_qpos = set_joint_qpos
+    mujoco_utils.set_joint_qvel = set_joint_qvel
+    mujoco_utils.get_joint_qpos = get_joint_qpos
+    mujoco_utils.get_joint_qvel = get_joint_qvel
+    return True
