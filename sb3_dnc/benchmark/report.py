@@ -243,7 +243,8 @@ def markdown(trials: pd.DataFrame, summary: pd.DataFrame, title: str | None = No
              *([f"Final average return with mean actions\n\n{table(summary, rows, tasks)}"]
                if final != "final_return" else []),
              f"Success rate (`info['is_success']` at episode end)\n\n{table(summary, rows, tasks, 'final_success_rate')}",
-             f"Task metric (Lobbing: distance_to_target, AntPosition: distance_to_goal, Stairs: forward_progress)\n\n"
+             "Task metric (Lobbing: distance_to_target, AntPosition: distance_to_goal, Stairs: forward_progress, "
+             "Pusher: reward_dist)\n\n"
              f"{table(summary, rows, tasks, 'final_metric')}"]
     if partition_rows(summary):
         prow = partition_rows(summary)
