@@ -188,3 +188,18 @@ def test_authors_hyperparameter_files_are_the_paper_files_under_the_authors_conf
     if method == "dnc":  # the paper's iterations: one context's batch more per iteration (n_steps // 4 per slot)
         picking = authors["Picking-v0"]
         assert picking["n_timesteps"] == 1000 * 8 * (15_000 + 3_750) and picking["penalty"] == pytest.approx(0.0375)
+
+
+def test_the_report_can_select_on_the_mean_actions_return():
+    # final_return (mean actions) is final_return_stochastic - 100 per trial, except DnC at 0.1, made the best
+    trials = trials_frame([
+        ("dnc", 0.01, None, 30.0, 0), ("dnc", 0.01, None, 20.0, 1),     # sampled mean 25: best on sampled
+        ("dnc", 0.1, None, 21.0, 0), ("dnc", 0.1, None, 23.0, 1),       # sampled mean 22
+    ])
+    trials.loc[trials["penalty"] == 0.1, "final_return"] = [50.0, 52.0]  # mean actions: 51 against -75
+    sampled = summarize(trials)
+    assert sampled[sampled["best"]]["penalty"].tolist() == [0.01]
+    mean = summarize(trials, select_on="mean")
+    assert mean[mean["best"]]["penalty"].tolist() == [0.1] and mean.attrs["selection"] == "final_return"
+    with pytest.raises(ValueError, match=r"Unknown select_on 'median'; expected one of \['sampled', 'mean'\]"):
+        summarize(trials, select_on="median")

@@ -31,7 +31,7 @@ from sb3_dnc.benchmark.grid import (
     experiment_dir,
     run_grid,
 )
-from sb3_dnc.benchmark.report import plot_report, write_report
+from sb3_dnc.benchmark.report import SELECT_ON, plot_report, write_report
 from sb3_dnc.configurations import CONFIGURATIONS
 from sb3_dnc.methods import METHODS
 
@@ -163,6 +163,10 @@ def report_parser() -> argparse.ArgumentParser:
     parser.add_argument("--to", default=None, help="folder of the report (OUT/report when not given)")
     parser.add_argument("--title", default=None, help="heading of the Markdown report")
     parser.add_argument("--tasks", nargs="+", default=None, help="report only these tasks (all when not given)")
+    parser.add_argument("--select-on", choices=list(SELECT_ON), default="sampled",
+                        help="the final return the selection of penalty and step size and the comparisons use: "
+                             "with sampled actions (the authors' diagnostics) or mean actions (informative at small "
+                             "budgets, where the policies' noise swamps the sampled return)")
     return parser
 
 
@@ -196,7 +200,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not_grids:
             parser.error(f"{', '.join(not_grids)}: not a grid's --out (no grid/tuner.pkl in it)")
         try:
-            _print_report(write_report(args.out, args.to, title=args.title, tasks=args.tasks))
+            _print_report(write_report(args.out, args.to, title=args.title, tasks=args.tasks,
+                                       select_on=args.select_on))
         except ValueError as error:  # e.g. --tasks that the grids did not run
             parser.error(str(error))
         return 0

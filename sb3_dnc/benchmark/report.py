@@ -103,15 +103,23 @@ def _first_line(error: BaseException) -> str:
     return next((line for line in reversed(text) if line.strip()), type(error).__name__)[:200]
 
 
-def summarize(trials: pd.DataFrame) -> pd.DataFrame:
+SELECT_ON = ("sampled", "mean")  # the return the selection and comparisons use: sampled actions or mean actions
+
+
+def summarize(trials: pd.DataFrame, select_on: str = "sampled") -> pd.DataFrame:
     """
     Mean, sd (over seeds, ddof=1; NaN for one seed, shown as "n/a") and count of the final metrics of the finished
     trials per (task, row, penalty, step size), with ``best`` marking, per (task, row), the penalty and step size
     of the highest mean final return (Section 6's selection), read from :func:`selection_column`.
 
     :param trials: from :func:`load_grid`
-    :return: one row per (task, label, penalty, step size)
+    :param select_on: "sampled" (the return with sampled actions, the authors' diagnostics; grids evaluated before
+        it existed fall back to mean actions) or "mean" (with mean actions, which at small budgets separates the
+        methods where the policies' noise swamps the sampled return)
+    :return: one row per (task, label, penalty, step size); ``summary.attrs["selection"]`` names the column used
     """
+    if select_on not in SELECT_ON:
+        raise ValueError(f"Unknown select_on {select_on!r}; expected one of {list(SELECT_ON)}")
     done = trials[trials["status"] == FINISHED] if len(trials) else trials
     if not len(done) or "final_return" not in done:
         return pd.DataFrame(columns=["task", "label", "penalty", "step_size", "n", "best"])
@@ -129,7 +137,9 @@ def summarize(trials: pd.DataFrame) -> pd.DataFrame:
         rows.append(row)
     summary = pd.DataFrame(rows)
     summary["step_size"] = summary["step_size"].where(summary["step_size"] >= 0)  # -1 stood for the budget's
-    column = selection_column(summary)
+    stochastic = summary["final_return_stochastic_mean"]
+    column = "final_return_stochastic" if select_on == "sampled" and stochastic.notna().any() else "final_return"
+    summary.attrs["selection"] = column
     ranked = summary[f"{column}_mean"].fillna(-np.inf)
     best = ranked.groupby([summary["task"], summary["label"]]).idxmax()
     summary["best"] = False
@@ -138,12 +148,8 @@ def summarize(trials: pd.DataFrame) -> pd.DataFrame:
 
 
 def selection_column(summary: pd.DataFrame) -> str:
-    """
-    The final return the comparisons use: with sampled actions where the grid evaluated them (the authors'
-    diagnostics, most likely Table 1's), else with mean actions (grids evaluated before both were).
-    """
-    stochastic = summary.get("final_return_stochastic_mean")
-    return "final_return_stochastic" if stochastic is not None and stochastic.notna().any() else "final_return"
+    """The final return the selection and the comparisons use (:func:`summarize`'s ``select_on``)."""
+    return summary.attrs.get("selection", "final_return")
 
 
 def fmt(value: float) -> str:
@@ -446,7 +452,7 @@ def load_grids(outs: Sequence[str]) -> tuple[pd.DataFrame, pd.DataFrame]:
 
 
 def write_report(out: str | Sequence[str], to: str | None = None, title: str | None = None,
-                 tasks: Sequence[str] | None = None) -> list[str]:
+                 tasks: Sequence[str] | None = None, select_on: str = "sampled") -> list[str]:
     """
     Write ``report.md``, ``curves_<task>.png``, ``curves.csv`` (every evaluation of every trial),
     ``summary.csv`` (every task x row x penalty) and ``trials.csv``.
@@ -455,13 +461,14 @@ def write_report(out: str | Sequence[str], to: str | None = None, title: str | N
     :param to: the report's folder (default: ``report`` in the first grid's folder)
     :param title: heading of the Markdown report
     :param tasks: report only these tasks (default: every task of the grids)
+    :param select_on: the return the selection and comparisons use, "sampled" or "mean" (:func:`summarize`)
     :return: the written paths
     """
     outs = [out] if isinstance(out, str) else list(out)
     trials, curves = select_tasks(*load_grids(outs), tasks)
     to = to or os.path.join(outs[0], "report")
     os.makedirs(to, exist_ok=True)
-    summary = summarize(trials)
+    summary = summarize(trials, select_on)
     written = [_write(os.path.join(to, "report.md"), markdown(trials, summary, title))]
     for name, frame in (("curves.csv", curves), ("summary.csv", summary), ("trials.csv", trials)):
         frame.to_csv(os.path.join(to, name), index=False)
