@@ -115,7 +115,7 @@ def get_configuration(name: str) -> Configuration:
 def hyperparameter_entry(configuration: Configuration, method: str, entry: dict[str, Any], task: str | None,
                          max_episode_steps: int | None = None) -> dict[str, Any]:
     """
-    A shipped hyperparameter entry (``sb3_dnc/hyperparams/<method>.yml``, the paper's) under a configuration:
+    A method's hyperparameter entry (the paper's, :func:`sb3_dnc.shipped.method_entries`) under a configuration:
     how ``sb3_dnc/hyperparams/authors/`` is written, and what a test checks it against.
 
     :param configuration: the configuration

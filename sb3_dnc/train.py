@@ -6,7 +6,7 @@ Usage (every rl-zoo3 flag works)::
     python -m sb3_dnc.train --algo trpo --env AntPosition-v0 -n 200000 --tensorboard-log runs
     sb3-dnc-train --algo dnc --env Pendulum-v1 -optimize --n-trials 20 --storage dnc.log --study-name pendulum
 
-Without ``--conf-file`` the project's ``sb3_dnc/hyperparams/<algo>.yml`` is used for the project's methods
+Without ``--conf-file`` the project's hyperparameters of the method (``sb3_dnc.shipped``) are used for its methods
 (rl-zoo3 itself would look in its own folder, which has no ``dnc.yml``). The hyperparameter ``batched_env: true``
 (set for the project's tasks in the shipped files) steps a task in one batched VecEnv (``dnc_envs``).
 Hyperparameter names are checked against the algorithm's constructor before rl-zoo3 builds the model, so a typo

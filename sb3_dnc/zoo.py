@@ -54,7 +54,7 @@ def hyperparams_path(algo: str) -> Path:
     The project's hyperparameter file for a method.
 
     :param algo: a key of :data:`sb3_dnc.methods.METHODS`
-    :return: path of ``sb3_dnc/hyperparams/<algo>.yml`` (package data)
+    :return: the learner's shipped file, or the method's derived entries written out (:func:`sb3_dnc.shipped.hyperparams_file`)
     """
     if algo not in METHODS:
         raise ValueError(f"No project hyperparameters for {algo!r}; expected one of {sorted(METHODS)}")
