@@ -15,6 +15,7 @@ from sb3_contrib import TRPO
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_dnc.dnc import DnC
+from sb3_dnc.dnc.dnc import central_rollout_steps
 from sb3_dnc.dnc.learners import get_local_algorithm
 from sb3_dnc.dnc.local_learner import LocalLearner
 from sb3_dnc.dnc.penalized_trpo import PenalizedTRPO
@@ -140,7 +141,7 @@ def hyperparameter_entry(configuration: Configuration, method: str, entry: dict[
     if out.get("central_rl"):
         n_contexts, n_steps, n_envs = entry["n_contexts"], entry["n_steps"], entry["n_envs"]
         iterations = entry["n_timesteps"] // (n_envs * n_steps)
-        out["n_timesteps"] = iterations * n_envs * (n_steps + max(1, n_steps // n_contexts))
+        out["n_timesteps"] = iterations * n_envs * (n_steps + central_rollout_steps(n_steps, n_contexts))
     if out.get("penalty_form") == "authors" and "penalty" in entry:
         k = entry["n_contexts"]
         out["penalty"] = round(entry["penalty"] * 2 * (k - 1) / k**2, 10)

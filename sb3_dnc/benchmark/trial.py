@@ -31,7 +31,7 @@ from sb3_dnc.benchmark.budgets import (
 from sb3_dnc.benchmark.peers import import_task_package
 from sb3_dnc.configurations import Configuration, get_configuration
 from sb3_dnc.dnc.contexts import select_features
-from sb3_dnc.dnc.dnc import PAPER_NET_ARCH
+from sb3_dnc.dnc.dnc import PAPER_NET_ARCH, central_rollout_steps
 from sb3_dnc.dnc.observations import stack_observations
 from sb3_dnc.dnc.policies import MlpPolicy, MultiInputPolicy
 from sb3_dnc.methods import METHODS, is_dnc, learner_of
@@ -150,7 +150,7 @@ def samples_per_iteration(settings: TrialSettings) -> int:
     if not settings.options.method_options(METHODS[settings.method], settings.spec.budget_key).get("central_rl"):
         return budget
     n_steps = budget // settings.n_contexts
-    return budget + settings.n_contexts * max(1, n_steps // settings.n_contexts)
+    return budget + settings.n_contexts * central_rollout_steps(n_steps, settings.n_contexts)
 
 
 def make_env(spec: TaskSpec, n_envs: int, seed: int, schedule: Budget, configuration: Configuration) -> VecEnv:

@@ -48,6 +48,11 @@ PAPER_NET_ARCH = [150, 100, 50]  # Appendix A: mean network with hidden layers 1
 MIN_DISTILLATIONS = 3
 
 
+def central_rollout_steps(n_steps: int, n_contexts: int) -> int:
+    """Default steps per slot of the central policy's own rollouts: one context's batch over every slot."""
+    return max(1, n_steps // n_contexts)
+
+
 class DnC(OnPolicyAlgorithm):
     """
     Divide-and-Conquer Reinforcement Learning (DnC).
@@ -357,7 +362,9 @@ class DnC(OnPolicyAlgorithm):
 
     def _central_steps(self) -> int:
         """Steps per slot of the central policy's rollouts."""
-        return self.central_n_steps if self.central_n_steps is not None else max(1, self.n_steps // self.n_contexts)
+        if self.central_n_steps is not None:
+            return self.central_n_steps
+        return central_rollout_steps(self.n_steps, self.n_contexts)
 
     def _learner_kwargs(self) -> dict[str, Any]:
         """The learner's hyperparameters: DnC's shared ones, those of its own DnC takes, then ``local_kwargs``."""
