@@ -395,6 +395,23 @@ def test_report_says_which_methods_rise_above_the_untrained_policy():
     assert "| Lobbing-v0 | DnC | 1.50 ± 0.71 | 5.50 ± 0.71 | 4.00 | 2 | no |" in text
 
 
+def test_report_sets_the_central_policy_against_its_local_ensemble():
+    from sb3_dnc.benchmark.report import markdown, summarize
+
+    # DnC's central policy 4, 5, 6 against its ensemble 6, 8, 10; TRPO has no ensemble and gets no row
+    rows = [dict(task="Pusher-v5", method=method, label=label, penalty=0.1, partition_name="kmeans4" if ours else "none",
+                 evaluate="central", seed=seed, status="TERMINATED", final_return=4.0 + seed, final_success_rate=0.0,
+                 final_metric=0.0, error="", final_ensemble_return=6.0 + 2 * seed if ours else float("nan"),
+                 final_central_std=0.5 if ours else float("nan"), final_local_std=0.25 if ours else float("nan"))
+            for method, label, ours in (("dnc", "DnC", True), ("trpo", "TRPO", False)) for seed in (0, 1, 2)]
+    text = markdown(pd.DataFrame(rows), summarize(pd.DataFrame(rows), select_on="mean"))
+    section = text.split("## The central policy against its local ensemble", 1)[1]
+    table = _parse_table(section, "evaluation episodes.").reset_index().set_index("Method")
+    assert list(table.index) == ["DnC"]
+    assert table.loc["DnC", "central, mean"] == "5.00 ± 1.00" and table.loc["DnC", "ensemble, mean"] == "8.00 ± 2.00"
+    assert table.loc["DnC", "central std"] == "0.50 ± 0.00" and table.loc["DnC", "pairwise KL"] == "n/a ± n/a"
+
+
 def test_a_resumed_trial_counts_its_time_on_from_the_checkpoint(tmp_path):
     import time
 

@@ -104,3 +104,26 @@ def test_the_trpo_baseline_steps_within_its_per_dimension_bound():
     # sb3-contrib logs its own (per-dimension) KL of the accepted step; the model's target_kl is back to D_KL after
     assert 0 < trpo.logger.name_to_value["train/kl_divergence_loss"] <= trpo.per_dim_target_kl
     assert trpo.target_kl == trial.schedule.target_kl
+
+
+def test_a_dnc_trial_evaluates_its_local_ensemble_on_the_same_episodes():
+    from sb3_dnc.benchmark.trial import evaluate, make_eval_env
+    from sb3_dnc.dnc.distillation import reset_actor
+
+    trial = settings("dnc")
+    model = build_model(trial, None)
+    model.learn(trial.schedule.samples_per_iteration)
+    eval_env = make_eval_env(trial)
+    apart = evaluate(model, eval_env, trial)
+    assert apart["pairwise_kl"] > 0 and apart["ensemble_to_central_kl"] > 0  # one update moved the locals apart
+    # every local set to the central policy: the ensemble is the central policy, on the same episodes
+    for local in model.local_policies:
+        reset_actor(local, model.policy, log_std=True)
+    same = evaluate(model, eval_env, trial)
+    # (with sampled actions the ensemble draws context by context, so its noise differs from the central policy's)
+    assert same["eval_ensemble_return"] == pytest.approx(same["eval_return"], abs=1e-9)
+    assert same["pairwise_kl"] == pytest.approx(0.0, abs=1e-9)
+    assert same["ensemble_to_central_kl"] == pytest.approx(0.0, abs=1e-9)
+    assert same["central_std"] == pytest.approx(same["local_std"]) == pytest.approx(
+        float(th.exp(model.policy.log_std).mean()))
+    assert "eval_ensemble_return" not in evaluate(build_model(settings("trpo"), None), eval_env, settings("trpo"))

@@ -21,9 +21,17 @@ PARTITION_NAMES = {"kmeans2": "2 Contexts", "kmeans4": "4 Contexts", "grid4": "4
 CONFIG_COLUMNS = ["budget", "configuration", "task", "method", "label", "penalty", "step_size", "partition_name",
                   "n_contexts", "evaluate", "seed"]
 CURVE_COLUMNS = ["iteration", "timesteps", "eval_return", "eval_return_std", "eval_return_stochastic",
-                 "eval_return_stochastic_std", "eval_success_rate", "eval_metric", "wall_time_s", "cpu_time_s"]
+                 "eval_return_stochastic_std", "eval_success_rate", "eval_metric", "wall_time_s", "cpu_time_s",
+                 "eval_ensemble_return", "eval_ensemble_return_stochastic", "eval_ensemble_success_rate",
+                 "central_std", "local_std", "ensemble_to_central_kl", "pairwise_kl"]
 FINAL_COLUMNS = {"eval_return": "final_return", "eval_return_stochastic": "final_return_stochastic",
-                 "eval_success_rate": "final_success_rate", "eval_metric": "final_metric"}
+                 "eval_success_rate": "final_success_rate", "eval_metric": "final_metric",
+                 # a DnC trial's local ensemble on the same episodes, and the policies' diagnostics (trial.evaluate)
+                 "eval_ensemble_return": "final_ensemble_return",
+                 "eval_ensemble_return_stochastic": "final_ensemble_return_stochastic",
+                 "eval_ensemble_success_rate": "final_ensemble_success_rate",
+                 "central_std": "final_central_std", "local_std": "final_local_std",
+                 "ensemble_to_central_kl": "final_ensemble_to_central_kl", "pairwise_kl": "final_pairwise_kl"}
 UNTRAINED = "untrained_return"  # the trial's evaluation at 0 samples: the policy before any update
 UNTRAINED_COLUMNS = {"eval_return": UNTRAINED, "eval_return_stochastic": f"{UNTRAINED}_stochastic"}
 FINISHED = "TERMINATED"
@@ -256,7 +264,8 @@ def markdown(trials: pd.DataFrame, summary: pd.DataFrame, title: str | None = No
         prow = partition_rows(summary)
         parts.append(f"## Partitions (Appendix C)\n\nFinal average return\n\n{table(summary, prow, tasks, header='DnC')}"
                      f"\n\nBest penalty\n\n{table(summary, prow, tasks, 'penalty', header='DnC')}")
-    for comparison in (against_untrained(summary, rows, tasks), dnc_vs_baseline(summary, tasks)):
+    for comparison in (against_untrained(summary, rows, tasks), dnc_vs_baseline(summary, tasks),
+                       central_vs_ensemble(summary, rows, tasks)):
         if comparison:
             parts.append(comparison)
     oracle = oracle_tables(summary, tasks)
@@ -340,6 +349,48 @@ def dnc_vs_baseline(summary: pd.DataFrame, tasks: list[str]) -> str:
         return ""
     return (f"## DnC against its baseline at equal samples\n\nFinal average return ({_actions(final)}), best penalty; "
             "yes needs at least 3 seeds.\n\n" + "\n".join(lines))
+
+
+#: the diagnostics table's columns: (header, summary column)
+DIAGNOSTICS = (("central, mean", "final_return"), ("ensemble, mean", "final_ensemble_return"),
+               ("central, sampled", "final_return_stochastic"), ("ensemble, sampled", "final_ensemble_return_stochastic"),
+               ("central std", "final_central_std"), ("local std", "final_local_std"),
+               ("KL(local ‖ central)", "final_ensemble_to_central_kl"), ("pairwise KL", "final_pairwise_kl"))
+
+
+def central_vs_ensemble(summary: pd.DataFrame, rows: list[tuple[str, str]], tasks: list[str]) -> str:
+    """
+    Per task and DnC method (best penalty), the central policy against its local ensemble on the same episodes,
+    and the policies' action std and divergences (:func:`sb3_dnc.dnc.diagnostics.policy_divergences`).
+
+    A central policy below its ensemble points at the distillation; an ensemble below the baseline at the local
+    policies; a central std above the locals' at the distillation's fit of the noise.
+
+    :param summary: from :func:`summarize`
+    :param rows: (row name shown, label in the summary)
+    :param tasks: the tasks
+    :return: a Markdown table, or "" when no trial reported an ensemble
+    """
+    best = summary[summary["best"]] if len(summary) else summary
+    if "final_ensemble_return_mean" not in best:
+        return ""
+    lines = ["| Task | Method | " + " | ".join(header for header, _ in DIAGNOSTICS) + " |",
+             "|---|---|" + "---:|" * len(DIAGNOSTICS)]
+    for task in tasks:
+        for shown, label in rows:
+            match = best[(best["task"] == task) & (best["label"] == label)]
+            if not len(match) or not np.isfinite(match.iloc[0]["final_ensemble_return_mean"]):
+                continue
+            row = match.iloc[0]
+            cells = [f"{fmt(row[f'{column}_mean'])} ± {fmt(row[f'{column}_sd'])}" for _, column in DIAGNOSTICS]
+            lines.append(f"| {task} | {shown} | " + " | ".join(cells) + " |")
+    if len(lines) == 2:
+        return ""
+    return ("## The central policy against its local ensemble\n\nFinal evaluation, best penalty, mean ± sd over "
+            "seeds: returns with mean and with sampled actions on the same episodes; the mean action std of the "
+            "central policy and of each episode's local policy, E KL(local ‖ central) (what the distillation "
+            "minimises) and the mean pairwise KL between the local policies (what the penalty keeps small), on "
+            "the states of the ensemble's evaluation episodes.\n\n" + "\n".join(lines))
 
 
 def plot_task(curves: pd.DataFrame, summary: pd.DataFrame, task: str, path: str) -> str:

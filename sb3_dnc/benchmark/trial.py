@@ -31,8 +31,9 @@ from sb3_dnc.benchmark.budgets import (
 from sb3_dnc.benchmark.peers import import_task_package
 from sb3_dnc.configurations import Configuration, get_configuration
 from sb3_dnc.dnc.contexts import select_features
+from sb3_dnc.dnc.diagnostics import policy_divergences
 from sb3_dnc.dnc.dnc import PAPER_NET_ARCH, central_rollout_steps
-from sb3_dnc.dnc.observations import stack_observations
+from sb3_dnc.dnc.observations import index_observations, stack_observations
 from sb3_dnc.dnc.policies import MlpPolicy, MultiInputPolicy
 from sb3_dnc.methods import METHODS, is_dnc, learner_of
 
@@ -376,7 +377,9 @@ def evaluate(model: BaseAlgorithm, eval_env: VecEnv, settings: TrialSettings) ->
     (``eval_return``) and with sampled actions (``eval_return_stochastic``) on the same initial states.
 
     The central policy is the one of the model's last iteration: :func:`build_model`'s schedule distils the
-    current local policies into it every iteration.
+    current local policies into it every iteration. Where a DnC model's central policy is evaluated, its local
+    ensemble plays the same episodes too (``eval_ensemble_*``), and :func:`~sb3_dnc.dnc.diagnostics.policy_divergences`
+    on the ensemble's states adds ``central_std``, ``local_std``, ``ensemble_to_central_kl`` and ``pairwise_kl``.
 
     :param model: the trained model
     :param eval_env: the evaluation env from :func:`make_eval_env`
@@ -387,13 +390,44 @@ def evaluate(model: BaseAlgorithm, eval_env: VecEnv, settings: TrialSettings) ->
     if isinstance(eval_env, VecNormalize):
         # Sync the training statistics: the policies act on normalized observations.
         eval_env.obs_rms = copy.deepcopy(model.get_vec_normalize_env().obs_rms)
-    agent = model.local_ensemble() if settings.evaluate == "local_ensemble" else model
+    ensemble = settings.evaluate == "local_ensemble"
+    metrics = play(model.local_ensemble() if ensemble else model, eval_env, settings)
+    if is_dnc(settings.method) and not ensemble:
+        states: list[tuple[Any, np.ndarray]] = []
+        played = play(model.local_ensemble(), eval_env, settings, states)
+        metrics.update({f"eval_ensemble_{key[len('eval_'):]}": value for key, value in played.items()
+                        if key in ENSEMBLE_METRICS})
+        observations = stack_observations([obs for obs, _ in states])
+        metrics.update(policy_divergences(model.policy, list(model.local_policies), observations,
+                                          np.array([context for _, context in states])))
+    return metrics
+
+
+#: the ensemble's figures a DnC trial reports beside its central policy's
+ENSEMBLE_METRICS = ("eval_return", "eval_return_stochastic", "eval_success_rate")
+
+
+def play(agent: Any, eval_env: VecEnv, settings: TrialSettings,
+         states: list[tuple[Any, np.ndarray]] | None = None) -> dict[str, float]:
+    """
+    The evaluation episodes of one agent, with mean and with sampled actions.
+
+    :param agent: anything with SB3's ``predict`` (a model, or a local ensemble)
+    :param eval_env: the evaluation env
+    :param settings: the trial
+    :param states: if given, receives each (observation, context) the agent acted on with mean actions (the
+        agent's ``predict`` state is the context, as a local ensemble's is)
+    :return: the metrics of :func:`evaluate`
+    """
     # The same initial states at every evaluation and for every method with this seed: curves and the methods'
     # differences then reflect the policies, not which goals or balls an evaluation happened to draw.
     eval_env.seed(eval_seed(settings))
     finals: dict[str, list[float]] = {key: [] for key in INFO_KEYS}
 
     def record(local_vars: dict[str, Any], _globals: dict[str, Any]) -> None:
+        if states is not None:  # evaluate_policy calls back once per env and step of an episode it counts
+            i = local_vars["i"]
+            states.append((index_observations(local_vars["observations"], i), local_vars["states"][i]))
         if local_vars["done"]:
             for key in INFO_KEYS:
                 if key in local_vars["info"]:
