@@ -15,6 +15,7 @@ observation, reward, termination, info), from plain functions of state arrays (:
 from __future__ import annotations
 
 import inspect
+from collections.abc import Sequence
 from typing import Any
 
 import mujoco
@@ -24,7 +25,7 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 from gymnasium.spaces import Box
 
 from .simulation import Readout, Simulation
-from .task import EVERY, Columns, Records, Slots, Task, TaskEnv
+from .task import EVERY, Columns, Records, Slots, Task, TaskEnv, uniform, uniforms
 from .validation import check_horizon, check_interval, check_scalar, render_kwargs
 
 #: Gymnasium's ant model, edited in :meth:`AntPositionEnv._initialize_simulation`
@@ -203,15 +204,18 @@ class AntPositionTask(Task):
         """Goal position (x, y) of a slot's episode in metres (a copy)."""
         return self._goals[slot].copy()
 
-    def start_state(self, slot: int, rng: np.random.Generator, sim: Simulation) -> tuple[np.ndarray, np.ndarray]:
+    def start_states(
+        self, slots: np.ndarray, rngs: Sequence[np.random.Generator], sim: Simulation
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The authors' reset: fixed pose, goal on the circle written into the goal body, small velocity noise."""
-        angle = rng.uniform(0.0, 2.0 * np.pi)
-        self._goals[slot] = self._goal_radius * np.array([np.cos(angle), np.sin(angle)])
-        qpos = self._init_qpos.copy()
-        qpos[_GOAL_QPOS_XY] = self._goals[slot]
+        draws = uniforms(rngs, 1 + self.nv)  # the goal's angle, then the velocity noise
+        angle = uniform(draws[:, 0], 0.0, 2.0 * np.pi)
+        self._goals[slots] = self._goal_radius * np.column_stack((np.cos(angle), np.sin(angle)))
+        qpos = np.tile(self._init_qpos, (len(slots), 1))
+        qpos[:, _GOAL_QPOS_XY] = self._goals[slots]
         noise = self._reset_noise_scale
-        qvel = rng.uniform(-noise, noise, size=self.nv)
-        qvel[ZEROED_QVEL] = 0.0
+        qvel = uniform(draws[:, 1:], -noise, noise)
+        qvel[:, ZEROED_QVEL] = 0.0
         return qpos, qvel
 
     def observe(self, slots: Slots, sim: Simulation) -> np.ndarray:

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import mujoco
@@ -11,7 +12,7 @@ import numpy as np
 from .jaco import JacoEnv, JacoTask, distance, uniform_square
 from .jaco_model import add_free_body, add_jaco, add_motors, new_scene
 from .simulation import Readout, Simulation
-from .task import EVERY, Columns, Records, Slots
+from .task import EVERY, Columns, Records, Slots, uniforms
 from .validation import check_point, check_scalar
 
 #: the authors' ``catch.xml`` motors: joint 1, joints 2-6, finger tendon (Picking's, with twice the grip)
@@ -35,6 +36,8 @@ CATCH_MIN_HEIGHT = 0.05
 #: the authors' "PercentOK": an episode caught the ball if it scored on more than this many steps
 CAUGHT_STEPS = 5
 _BALL_YZ = slice(1, 3)
+_RESET_QPOS = np.array(CATCHING_INIT_QPOS)
+_RESET_QPOS[list(RESET_INCREMENTS)] += list(RESET_INCREMENTS.values())
 _BALL_LINEAR_QVEL = slice(0, 3)
 
 
@@ -73,14 +76,14 @@ class CatchingTask(JacoTask):
         """Steps on which a slot's ball scored this episode."""
         return int(self._steps_in_hand[slot])
 
-    def start_state(self, slot: int, rng: np.random.Generator, sim: Simulation) -> tuple[np.ndarray, np.ndarray]:
+    def start_states(
+        self, slots: np.ndarray, rngs: Sequence[np.random.Generator], sim: Simulation
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The authors' reset: ``init_qpos`` with their two increments, the ball launched from a random (y, z)."""
-        qpos = np.array(CATCHING_INIT_QPOS)
-        for index, increment in RESET_INCREMENTS.items():
-            qpos[index] += increment
-        qpos[_BALL_YZ] = uniform_square(rng, self._start_yz, self._start_noise)
-        qvel = np.zeros(self.nv)
-        qvel[_BALL_LINEAR_QVEL] = BALL_VELOCITY
+        qpos = np.tile(_RESET_QPOS, (len(slots), 1))
+        qpos[:, _BALL_YZ] = uniform_square(uniforms(rngs, 2), self._start_yz, self._start_noise)
+        qvel = np.zeros((len(slots), self.nv))
+        qvel[:, _BALL_LINEAR_QVEL] = BALL_VELOCITY
         return qpos, qvel
 
     def begin(self, slots: Slots, sim: Simulation) -> None:

@@ -7,7 +7,7 @@ paper's Appendix B and from the authors' code is listed in ``docs/environments_j
 Each task is defined once, over a batch of simulations, by a :class:`JacoTask` (reset sampling,
 observation, reward, termination, info), from plain functions of state arrays that broadcast over leading
 batch axes (:func:`finger_centre`, :func:`holding_reward`, and the tasks' own). What Picking and Lobbing
-share, the box, its start and the holding test, is here too (:func:`add_box`, :func:`box_start_state`,
+share, the box, its start and the holding test, is here too (:func:`add_box`, :func:`box_start_states`,
 :class:`HoldingTask`). The Gymnasium env
 (a :class:`JacoEnv`) is one slot of it on its own ``MjData``; ``dnc_envs.make_batched_vec_env`` runs many
 slots on MuJoCo's batch.
@@ -32,7 +32,7 @@ from gymnasium.utils import EzPickle
 
 from .jaco_model import FINGER_BODIES, TIMESTEP, add_free_body, kinova_mesh_dir
 from .simulation import Simulation
-from .task import Columns, Records, Slots, Task, TaskEnv
+from .task import Columns, Records, Slots, Task, TaskEnv, uniform
 from .validation import check_horizon, check_image_size, check_render_mode
 
 #: the authors' holding test: the object counts as held while its centre is at least this high (m) ...
@@ -98,9 +98,16 @@ def cached_model(key: type, build: Callable[[], mujoco.MjSpec]) -> mujoco.MjMode
     return copy.deepcopy(_MODEL_CACHE[key])
 
 
-def uniform_square(rng: np.random.Generator, centre: Sequence[float], half_width: float) -> np.ndarray:
-    """A point uniform in the square ``centre +- half_width`` (the authors' ``2 (rand - 0.5) noise``)."""
-    return np.asarray(centre, dtype=np.float64) + rng.uniform(-half_width, half_width, size=len(centre))
+def uniform_square(draws: np.ndarray, centre: Sequence[float], half_width: float) -> np.ndarray:
+    """
+    Points uniform in the square ``centre +- half_width`` (the authors' ``2 (rand - 0.5) noise``).
+
+    :param draws: U[0, 1) draws, (k, len(centre))
+    :param centre: the square's centre
+    :param half_width: its half-width
+    :return: (k, len(centre))
+    """
+    return np.asarray(centre, dtype=np.float64) + uniform(draws, -half_width, half_width)
 
 
 def add_box(spec: mujoco.MjSpec) -> mujoco.MjsBody:
@@ -112,23 +119,23 @@ def add_box(spec: mujoco.MjSpec) -> mujoco.MjsBody:
                          size=[BOX_HALF_SIZE] * 3, mass=BOX_MASS, rgba=[0.85, 0.25, 0.2, 1.0])
 
 
-def box_start_state(
-    init_qpos: np.ndarray, init_qvel: np.ndarray, box_position: np.ndarray, rng: np.random.Generator
+def box_start_states(
+    init_qpos: np.ndarray, init_qvel: np.ndarray, box_positions: np.ndarray, noise_draws: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The authors' start of Picking and Lobbing: the model's initial pose with the shoulder at -1 rad,
-    uniform noise of +-0.005 on every velocity, then the box put at ``box_position`` at rest.
+    """The authors' start of Picking and Lobbing, for k episodes: the model's initial pose with the shoulder at
+    -1 rad, uniform noise of +-0.005 on every velocity, then the box put at its position at rest.
 
     :param init_qpos: the model's initial positions (the box's free joint at indices 9-15)
     :param init_qvel: the model's initial velocities
-    :param box_position: the box's start centre (m)
-    :param rng: the episode's random generator (draws the velocity noise)
-    :return: the start qpos and qvel (new arrays)
+    :param box_positions: the boxes' start centres (k, 3) (m)
+    :param noise_draws: U[0, 1) draws of the velocity noise (k, nv)
+    :return: the start qpos (k, nq) and qvel (k, nv)
     """
-    qvel = init_qvel + rng.uniform(-VELOCITY_NOISE, VELOCITY_NOISE, size=init_qvel.shape)
-    qpos = init_qpos.copy()
-    qpos[_SHOULDER_QPOS] = SHOULDER_START
-    qpos[_BOX_QPOS] = box_position
-    qvel[_BOX_LINEAR_QVEL] = 0.0  # the authors zero the box's linear velocity only
+    qvel = init_qvel + uniform(noise_draws, -VELOCITY_NOISE, VELOCITY_NOISE)
+    qpos = np.tile(init_qpos, (len(box_positions), 1))
+    qpos[:, _SHOULDER_QPOS] = SHOULDER_START
+    qpos[:, _BOX_QPOS] = box_positions
+    qvel[:, _BOX_LINEAR_QVEL] = 0.0  # the authors zero the box's linear velocity only
     return qpos, qvel
 
 
@@ -178,7 +185,7 @@ class HoldingTask(JacoTask):
     """
     A Jaco task scored per physics step by the authors' holding reward (Picking, Lobbing): it records the
     positions after every physics step and counts the steps with the box held. Its episodes start from
-    the model's initial state (see :func:`box_start_state`).
+    the model's initial state (see :func:`box_start_states`).
 
     :param model: the task's compiled model
     :param n: number of slots

@@ -3,15 +3,16 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import mujoco
 import numpy as np
 
-from .jaco import BOX_START_HEIGHT, HoldingTask, JacoEnv, add_box, box_start_state, uniform_square
+from .jaco import BOX_START_HEIGHT, HoldingTask, JacoEnv, add_box, box_start_states, uniform_square
 from .jaco_model import TIMESTEP, add_geom, add_jaco, add_limited_joint, add_motors, new_scene
 from .simulation import Readout, Simulation
-from .task import EVERY, Columns, Records, Slots
+from .task import EVERY, Columns, Records, Slots, uniforms
 from .validation import check_point, check_scalar
 
 #: the authors' ``lob.xml`` motors (twice Picking's): joint 1, joints 2-6, finger tendon
@@ -93,11 +94,15 @@ class LobbingTask(HoldingTask):
         self._offset = np.tile(offset_centre, (n, 1))
         self._initial_distance = np.ones(n)
 
-    def start_state(self, slot: int, rng: np.random.Generator, sim: Simulation) -> tuple[np.ndarray, np.ndarray]:
+    def start_states(
+        self, slots: np.ndarray, rngs: Sequence[np.random.Generator], sim: Simulation
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The authors' reset: Picking's arm start, the box on the ground at (0.6, 0.2), a random goal offset."""
-        qpos, qvel = box_start_state(self._init_qpos, self._init_qvel, np.array(BOX_START), rng)
-        self._offset[slot] = uniform_square(rng, self._offset_centre, self._goal_noise)
-        qpos[_GOAL_QPOS] += self._offset[slot]
+        draws = uniforms(rngs, self.nv + 2)  # the velocity noise, then the goal offset
+        boxes = np.tile(BOX_START, (len(slots), 1))
+        qpos, qvel = box_start_states(self._init_qpos, self._init_qvel, boxes, draws[:, : self.nv])
+        self._offset[slots] = uniform_square(draws[:, self.nv :], self._offset_centre, self._goal_noise)
+        qpos[:, _GOAL_QPOS] += self._offset[slots]
         return qpos, qvel
 
     def begin(self, slots: Slots, sim: Simulation) -> None:

@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import mujoco
 import numpy as np
 
-from .jaco import BOX_START_HEIGHT, HoldingTask, JacoEnv, add_box, box_start_state, uniform_square
+from .jaco import BOX_START_HEIGHT, HoldingTask, JacoEnv, add_box, box_start_states, uniform_square
 from .jaco_model import TIMESTEP, add_jaco, add_motors, new_scene
 from .simulation import Readout, Simulation
-from .task import EVERY, Columns, Records, Slots
+from .task import EVERY, Columns, Records, Slots, uniforms
 from .validation import check_point, check_scalar
 
 #: the authors' ``picker.xml`` motors: joint 1, joints 2-6, finger tendon
@@ -46,10 +47,14 @@ class PickingTask(HoldingTask):
         super().__init__(model, n)
         self._box_centre, self._box_noise = box_centre, box_noise
 
-    def start_state(self, slot: int, rng: np.random.Generator, sim: Simulation) -> tuple[np.ndarray, np.ndarray]:
+    def start_states(
+        self, slots: np.ndarray, rngs: Sequence[np.random.Generator], sim: Simulation
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The authors' reset: initial pose with the shoulder at -1 rad, velocity noise, box at a random spot."""
-        box = np.array([*uniform_square(rng, self._box_centre, self._box_noise), BOX_START_HEIGHT])
-        return box_start_state(self._init_qpos, self._init_qvel, box, rng)
+        draws = uniforms(rngs, 2 + self.nv)  # the box's x, y, then the velocity noise
+        box = uniform_square(draws[:, :2], self._box_centre, self._box_noise)
+        box = np.column_stack((box, np.full(len(slots), BOX_START_HEIGHT)))
+        return box_start_states(self._init_qpos, self._init_qvel, box, draws[:, 2:])
 
     def observe(self, slots: Slots, sim: Simulation) -> np.ndarray:
         return np.concatenate([sim.qpos[slots], sim.qvel[slots], self._reading_fingers[slots]], axis=-1)

@@ -85,8 +85,15 @@ class Simulation(ABC):
         """Write positions and velocities of some slots, (k, nq) and (k, nv), then run ``mj_forward`` on them."""
 
     @abstractmethod
-    def set_model_field(self, slot: int, name: str, index: np.ndarray, values: np.ndarray) -> None:
-        """Write ``model.<name>[index] = values`` for one slot only (e.g. the stairs of its episode)."""
+    def set_model_field(self, slots: np.ndarray, name: str, index: np.ndarray, values: np.ndarray) -> None:
+        """
+        Write ``model.<name>[index]`` of some slots only, each its own values (e.g. the stairs of their episodes).
+
+        :param slots: the slots (k,)
+        :param name: the ``MjModel`` array field
+        :param index: the field's rows to write (m,)
+        :param values: one block of rows per slot, (k, m, ...)
+        """
 
     @abstractmethod
     def step(self, ctrl: np.ndarray) -> dict[str, np.ndarray]:
@@ -166,8 +173,8 @@ class DataSimulation(Simulation):
         self.data.qvel[:] = qvel[0]
         mujoco.mj_forward(self.model, self.data)
 
-    def set_model_field(self, slot: int, name: str, index: np.ndarray, values: np.ndarray) -> None:
-        getattr(self.model, name)[index] = values
+    def set_model_field(self, slots: np.ndarray, name: str, index: np.ndarray, values: np.ndarray) -> None:
+        getattr(self.model, name)[index] = values[0]  # the one slot
 
     def step(self, ctrl: np.ndarray) -> dict[str, np.ndarray]:
         m, d = self.model, self.data
@@ -244,8 +251,8 @@ class BatchSimulation(Simulation):
         self._qvel[slots] = qvel
         self._guarded(self.batch.forward, ids=slots)
 
-    def set_model_field(self, slot: int, name: str, index: np.ndarray, values: np.ndarray) -> None:
-        self.batch.expand(name)[slot][index] = values
+    def set_model_field(self, slots: np.ndarray, name: str, index: np.ndarray, values: np.ndarray) -> None:
+        self.batch.expand(name)[np.asarray(slots)[:, None], index] = values
 
     def step(self, ctrl: np.ndarray) -> dict[str, np.ndarray]:
         self._ctrl[:] = ctrl

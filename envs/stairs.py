@@ -16,6 +16,7 @@ layouts (:func:`terrain_height`, :func:`stairs_observation`, :func:`stairs_rewar
 from __future__ import annotations
 
 import inspect
+from collections.abc import Sequence
 from typing import Any
 
 import mujoco
@@ -25,7 +26,7 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 from gymnasium.spaces import Box
 
 from .simulation import Readout, Simulation
-from .task import EVERY, Columns, Records, Slots, Task, TaskEnv
+from .task import EVERY, Columns, Records, Slots, Task, TaskEnv, uniform, uniforms
 from .validation import check_horizon, check_interval, check_scalar, render_kwargs
 
 #: Gymnasium's walker model (RK4, 0.002 s), stepped 4 times per env step as in Walker2d-v5
@@ -263,58 +264,60 @@ class StairLayouts:
         self.edges = np.zeros((n, n_stairs + 1))
         self.edge_values = np.zeros((n, n_stairs + 2))
 
-    def install(self, slot: int, heights: np.ndarray, lengths: np.ndarray, sim: Simulation | None) -> None:
+    def install(self, slots: np.ndarray, heights: np.ndarray, lengths: np.ndarray, sim: Simulation | None) -> None:
         """
-        Make a staircase the slot's layout, and write it into the slot's model (the caller forwards after).
+        Make staircases the slots' layouts, and write them into the slots' models (the caller forwards after).
 
-        :param slot: the slot
-        :param heights: rise of each stair (metres)
-        :param lengths: tread length of each stair (metres)
-        :param sim: the simulation whose model gets the stairs; None to set the layout only (it must then
-            already be the model's, as the compiled mid-range stairs are)
+        :param slots: the slots (k,)
+        :param heights: rise of each stair (k, n_stairs) (metres)
+        :param lengths: tread length of each stair (k, n_stairs) (metres)
+        :param sim: the simulation whose models get the stairs; None to set the layouts only (they must then
+            already be the models', as the compiled mid-range stairs are)
         """
         k = self._n_stairs
-        starts = np.empty(k + 1)  # the stairs' front edges, then the landing's
-        starts[0] = 0.0
-        np.cumsum(lengths, out=starts[1:])
+        starts = np.empty((len(slots), k + 1))  # the stairs' front edges, then the landing's
+        starts[:, 0] = 0.0
+        np.cumsum(lengths, axis=1, out=starts[:, 1:])
         starts += FIRST_STAIR_X
-        tops = np.cumsum(heights)
-        self.heights[slot], self.lengths[slot], self.starts[slot] = heights, lengths, starts[:k]
-        self.edges[slot, :k], self.edges[slot, k] = starts[:k], starts[k] + LANDING_LENGTH
-        self.edge_values[slot, 1:-1] = tops  # the floor (0) before the first edge and past the landing
+        tops = np.cumsum(heights, axis=1)
+        self.heights[slots], self.lengths[slots], self.starts[slots] = heights, lengths, starts[:, :k]
+        self.edges[slots, :k], self.edges[slots, k] = starts[:, :k], starts[:, k] + LANDING_LENGTH
+        self.edge_values[slots, 1:-1] = tops  # the floor (0) before the first edge and past the landing
         if sim is None:
             return
         # one box per stair and one for the landing, from the floor up to their tops; zero-height boxes are
         # invalid, so a 0.1 mm sliver stands in for a flat stair
-        half = np.empty((k + 1, 3))
-        half[:k, 0], half[k, 0] = lengths / 2, LANDING_LENGTH / 2
-        half[:, 1] = STAIR_HALF_WIDTH
-        half[:k, 2] = np.maximum(tops / 2, 5e-5)
-        half[k, 2] = half[k - 1, 2]
-        center = np.zeros((k + 1, 3))
-        center[:, 0] = starts + half[:, 0]
-        center[:, 2] = half[:, 2]
-        aabb = np.zeros((k + 1, 6))
-        aabb[:, 3:] = half
+        half = np.empty((len(slots), k + 1, 3))
+        half[:, :k, 0], half[:, k, 0] = lengths / 2, LANDING_LENGTH / 2
+        half[:, :, 1] = STAIR_HALF_WIDTH
+        half[:, :k, 2] = np.maximum(tops / 2, 5e-5)
+        half[:, k, 2] = half[:, k - 1, 2]
+        center = np.zeros((len(slots), k + 1, 3))
+        center[:, :, 0] = starts + half[:, :, 0]
+        center[:, :, 2] = half[:, :, 2]
+        aabb = np.zeros((len(slots), k + 1, 6))
+        aabb[:, :, 3:] = half
         geoms = self._geoms
-        sim.set_model_field(slot, "geom_pos", geoms, center)
-        sim.set_model_field(slot, "geom_size", geoms, half)
-        sim.set_model_field(slot, "geom_rbound", geoms, np.sqrt(np.einsum("ij,ij->i", half, half)))
-        sim.set_model_field(slot, "geom_aabb", geoms, aabb)
-        sim.set_model_field(slot, "bvh_aabb", self._bvh_nodes, self._refit_bvh(center, half))
+        sim.set_model_field(slots, "geom_pos", geoms, center)
+        sim.set_model_field(slots, "geom_size", geoms, half)
+        sim.set_model_field(slots, "geom_rbound", geoms, np.sqrt(np.einsum("sij,sij->si", half, half)))
+        sim.set_model_field(slots, "geom_aabb", geoms, aabb)
+        sim.set_model_field(slots, "bvh_aabb", self._bvh_nodes, self._refit_bvh(center, half))
 
     def _refit_bvh(self, center: np.ndarray, half: np.ndarray) -> np.ndarray:
         """
-        The stair body's bounding-volume tree for moved/resized geoms (same tree topology).
+        The stair body's bounding-volume trees for moved/resized geoms (same tree topology), for k slots.
 
-        :param center: centres of the stair geoms
-        :param half: half-sizes of the stair geoms
-        :return: ``bvh_aabb`` rows (centre, half-size) of the body's nodes
+        :param center: centres of the stair geoms (k, n_stairs + 1, 3)
+        :param half: half-sizes of the stair geoms (k, n_stairs + 1, 3)
+        :return: ``bvh_aabb`` rows (centre, half-size) of the body's nodes (k, nodes, 6)
         """
-        order, pad = self._leaf_order, np.zeros((1, 3))  # reduceat needs a row at each run's end index
-        lo = np.minimum.reduceat(np.vstack((center[order] - half[order], pad)), self._runs, axis=0)[::2]
-        hi = np.maximum.reduceat(np.vstack((center[order] + half[order], pad)), self._runs, axis=0)[::2]
-        return np.column_stack(((lo + hi) / 2, (hi - lo) / 2))
+        order = self._leaf_order
+        pad = np.zeros((len(center), 1, 3))  # reduceat needs a row at each run's end index
+        lo = np.minimum.reduceat(np.concatenate((center[:, order] - half[:, order], pad), axis=1), self._runs, axis=1)
+        hi = np.maximum.reduceat(np.concatenate((center[:, order] + half[:, order], pad), axis=1), self._runs, axis=1)
+        lo, hi = lo[:, ::2], hi[:, ::2]
+        return np.concatenate(((lo + hi) / 2, (hi - lo) / 2), axis=-1)
 
     def terrain(self, slots: Slots, qpos: np.ndarray) -> np.ndarray:
         """:func:`terrain_lookup` of some slots, (k, 27), from their positions (k, nq)."""
@@ -375,9 +378,9 @@ class StairsTask(Task):
         self._foot_geoms = (model.geom("foot_geom").id, model.geom("foot_left_geom").id)
         self.layouts = StairLayouts(model, n, n_stairs)
         # before the first reset every slot has the compiled mid-range stairs
-        mid_heights, mid_lengths = np.full(n_stairs, np.mean(height_range)), np.full(n_stairs, np.mean(length_range))
-        for slot in range(n):
-            self.layouts.install(slot, mid_heights, mid_lengths, None)
+        shape = (n, n_stairs)
+        self.layouts.install(np.arange(n), np.full(shape, np.mean(height_range)), np.full(shape, np.mean(length_range)),
+                             None)
         self._x_start = np.zeros(n)
         self._x_before = np.zeros(n)  # the torso's x before the step being scored (see before_step)
 
@@ -393,17 +396,20 @@ class StairsTask(Task):
         """x of each stair's front edge in a slot's episode (metres, a copy)."""
         return self.layouts.starts[slot].copy()
 
-    def start_state(self, slot: int, rng: np.random.Generator, sim: Simulation) -> tuple[np.ndarray, np.ndarray]:
-        """Draw and install a new staircase, then apply Walker2d-v5's uniform reset noise to the robot."""
+    def start_states(
+        self, slots: np.ndarray, rngs: Sequence[np.random.Generator], sim: Simulation
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Draw and install new staircases, then apply Walker2d-v5's uniform reset noise to the robot."""
         # per trajectory: one rise and one tread, repeated over the staircase
-        draws = self._n_stairs if self._per_stair else 1
-        heights = np.broadcast_to(rng.uniform(*self._height_range, size=draws), self._n_stairs)
-        lengths = np.broadcast_to(rng.uniform(*self._length_range, size=draws), self._n_stairs)
-        self.layouts.install(slot, heights, lengths, sim)
+        per_layout = self._n_stairs if self._per_stair else 1
+        draws = uniforms(rngs, 2 * per_layout + self.nq + self.nv)  # rises, treads, qpos noise, qvel noise
+        rises, treads, noise_q, noise_v = np.split(draws, np.cumsum((per_layout, per_layout, self.nq)), axis=1)
+        shape = (len(slots), self._n_stairs)
+        heights = np.broadcast_to(uniform(rises, *self._height_range), shape)
+        lengths = np.broadcast_to(uniform(treads, *self._length_range), shape)
+        self.layouts.install(slots, heights, lengths, sim)
         noise = self._reset_noise_scale
-        qpos = self._init_qpos + rng.uniform(-noise, noise, size=self.nq)
-        qvel = self._init_qvel + rng.uniform(-noise, noise, size=self.nv)
-        return qpos, qvel
+        return self._init_qpos + uniform(noise_q, -noise, noise), self._init_qvel + uniform(noise_v, -noise, noise)
 
     def begin(self, slots: Slots, sim: Simulation) -> None:
         self._x_start[slots] = sim.qpos[slots, 0]

@@ -1,7 +1,7 @@
 """One definition of each task over a batch of simulations, and the two front doors that use it.
 
-A :class:`Task` holds what a task adds to the physics: its episode variables (one row per slot), how an
-episode starts (:meth:`Task.start_state`), and its observation, reward, termination and ``info``
+A :class:`Task` holds what a task adds to the physics: its episode variables (one row per slot), how episodes
+start (:meth:`Task.start_states`, for all resetting slots at once), and its observation, reward, termination and ``info``
 (:meth:`Task.begin`, :meth:`Task.score_step`), all over arrays with a leading slot axis read from a
 :class:`~dnc_envs.simulation.Simulation`. :class:`Episodes` adds what every task shares: resets, the
 reward as the sum of its terms, and the handling of a physics blow-up.
@@ -54,14 +54,20 @@ class Task(ABC):
         self.dt = model.opt.timestep * self.readout.frame_skip
 
     @abstractmethod
-    def start_state(self, slot: int, rng: np.random.Generator, sim: Simulation) -> tuple[np.ndarray, np.ndarray]:
+    def start_states(
+        self, slots: np.ndarray, rngs: Sequence[np.random.Generator], sim: Simulation
+    ) -> tuple[np.ndarray, np.ndarray]:
         """
-        Draw a slot's new episode: record its episode variables, edit its model if the task varies it.
+        Draw new episodes in some slots at once: record their episode variables, edit their models if the task
+        varies them.
 
-        :param slot: the slot
-        :param rng: the slot's random generator
+        Each slot draws its random numbers from its own generator (:func:`uniforms`), so that its episodes
+        depend on its seed only, whichever slots reset with it; the rest is array operations over the slots.
+
+        :param slots: the slots, sorted (k,)
+        :param rngs: the random generator of each of those slots
         :param sim: the simulation (for :meth:`~dnc_envs.simulation.Simulation.set_model_field`)
-        :return: the start qpos (nq,) and qvel (nv,)
+        :return: the start qpos (k, nq) and qvel (k, nv)
         """
 
     def begin(self, slots: Slots, sim: Simulation) -> None:
@@ -118,6 +124,34 @@ class Task(ABC):
         """
 
 
+def uniforms(rngs: Sequence[np.random.Generator], size: int) -> np.ndarray:
+    """
+    ``size`` draws of U[0, 1) per slot, row ``i`` from generator ``i`` (its ``random(size)``).
+
+    A task draws all the numbers of an episode's start in one call per slot and transforms them as arrays
+    (:func:`uniform`): one generator call per slot is all that stays per slot.
+
+    :param rngs: one generator per slot
+    :param size: numbers per slot
+    :return: (len(rngs), size)
+    """
+    draws = np.empty((len(rngs), size))
+    for row, rng in zip(draws, rngs):
+        rng.random(out=row)
+    return draws
+
+
+def uniform(draws: np.ndarray, low: np.ndarray | float, high: np.ndarray | float) -> np.ndarray:
+    """
+    U(low, high) from U[0, 1) draws, computed as ``Generator.uniform`` computes it (the same numbers, bit for bit).
+
+    :param draws: draws of :func:`uniforms` (any shape)
+    :param low: lower bound (broadcasts)
+    :param high: upper bound (broadcasts)
+    """
+    return low + (high - low) * draws
+
+
 def _info_dicts(columns: Columns, rows: int) -> list[dict[str, Any]]:
     """One info dict per row: scalar columns as Python numbers, vector columns as per-row arrays."""
     values = {name: (column.tolist() if column.ndim == 1 else column.copy()) for name, column in columns.items()}
@@ -162,8 +196,7 @@ class Episodes:
         sim = self.sim
         sim.reset(slots)
         self._elapsed[slots] = 0
-        starts = [self.task.start_state(int(slot), rng, sim) for slot, rng in zip(slots, rngs)]
-        sim.set_state(slots, np.array([q for q, _ in starts]), np.array([v for _, v in starts]))
+        sim.set_state(slots, *self.task.start_states(slots, rngs, sim))
         self.task.begin(slots, sim)
         obs = self.task.observe(slots, sim)
         columns = self.task.state_info(slots, sim)

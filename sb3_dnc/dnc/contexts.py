@@ -303,9 +303,10 @@ class ContextRestrictedVecEnv(VecEnv):
     """
     Ties each slot of a VecEnv to a context: a slot starts episodes only in its context.
 
-    After every reset of a slot, whether by :meth:`reset` or by the VecEnv's automatic reset at the end of an
-    episode, the slot's initial observation is classified; while it lies in another context the slot's
-    environment is reset again (rejection sampling), at most ``max_resets`` times.
+    After every reset of slots, whether by :meth:`reset` or by the VecEnv's automatic reset at the end of an
+    episode, their initial observations are classified; while some lie in another context those slots'
+    environments are reset again (rejection sampling), all of them in one ``env_method("reset")`` call per
+    round, each slot at most ``max_resets`` times.
 
     It also stops at the first non-finite observation or reward with an error naming the context, the slot
     and the step, before anything above it (``VecNormalize``'s statistics, the rollout buffers, the policies)
@@ -396,24 +397,43 @@ class ContextRestrictedVecEnv(VecEnv):
         )
 
     def _restrict(self, observations: VecEnvObs, started: np.ndarray) -> VecEnvObs:
-        """Redraw the initial observation of every slot in ``started`` until it lies in the slot's context."""
+        """
+        Redraw the initial observations of the slots in ``started`` until each lies in its slot's context.
+
+        Every slot still in a wrong context is reset in one ``env_method`` call per round and all are assigned
+        in one partition call, so a round costs one batched reset (in the project's batched VecEnv) whatever the
+        number of slots. A slot leaves the rounds once right, so all slots left after ``r`` rounds have been
+        redrawn ``r`` times: the bound ``max_resets`` holds per slot.
+        """
         slots = np.flatnonzero(started)
         if slots.size == 0 or not self.active:
             return observations
-        wrong = slots[self.partition(index_observations(observations, slots)) != self.slot_contexts[slots]]
-        for slot in wrong:
-            _put(observations, slot, self._draw_in_context(int(slot)))
+        wrong = slots[self._wrong(index_observations(observations, slots), slots)]
+        redraws = 0
+        while wrong.size:
+            if redraws == self.max_resets:
+                raise self._unreachable(int(wrong[0]))
+            redrawn = self._redraw(wrong)
+            redraws += 1
+            _put(observations, wrong, redrawn)
+            wrong = wrong[self._wrong(redrawn, wrong)]
         return observations
 
-    def _draw_in_context(self, slot: int) -> Any:
+    def _wrong(self, observations: VecEnvObs, slots: np.ndarray) -> np.ndarray:
+        """Which of ``slots`` (whose observations these are) lie outside their context, (k,) bool."""
+        return self.partition(observations) != self.slot_contexts[slots]
+
+    def _redraw(self, slots: np.ndarray) -> VecEnvObs:
+        """Reset some slots' environments in one call: their new initial observations, checked finite."""
+        results = self.venv.env_method("reset", indices=slots.tolist())
+        batch = stack_observations([observation for observation, _ in results])
+        self._check_finite(batch, "a rejection-sampling reset", slots=slots)
+        return batch
+
+    def _unreachable(self, slot: int) -> RuntimeError:
+        """The error of a slot that found no initial state in its context in ``max_resets`` redraws."""
         context = self.slot_contexts[slot]
-        for _ in range(self.max_resets):
-            ((observation, _),) = self.venv.env_method("reset", indices=[slot])
-            batch = stack_observations([observation])
-            self._check_finite(batch, f"a rejection-sampling reset of slot {slot}", slots=[slot])
-            if self.partition(batch)[0] == context:
-                return observation
-        raise RuntimeError(
+        return RuntimeError(
             f"Could not draw an initial state in context {context} after {self.max_resets} resets of slot {slot} "
             f"(estimated rho={self.partition.weights[context]:.4g}); the cell is (nearly) unreachable: use fewer "
             "contexts or another partition (or raise max_context_resets)"
@@ -456,12 +476,13 @@ class ContextRestrictedVecEnv(VecEnv):
         return getattr(self.venv, name)
 
 
-def _put(observations: VecEnvObs, slot: int, observation: Any) -> None:
+def _put(observations: VecEnvObs, slots: np.ndarray, batch: VecEnvObs) -> None:
+    """Write a batch of observations into the rows ``slots`` of another, in place."""
     if isinstance(observations, dict):
         for key, value in observations.items():
-            value[slot] = observation[key]
+            value[slots] = batch[key]
     else:
-        observations[slot] = observation
+        observations[slots] = batch
 
 
 def restrict_to_contexts(
