@@ -25,12 +25,14 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
-from .simulation import BatchSimulation
+from .simulation import BatchSimulation, Simulation
 from .task import Episodes, TaskEnv
 from .validation import ActionChecker
 
 #: the Gymnasium env's methods that ``env_method`` runs on single slots
 SLOT_METHODS = ("reset", "set_state")
+#: physics backends: MuJoCo C's batch on the CPU (the default), or MuJoCo Warp on a GPU or Warp's CPU device
+BACKENDS = ("mujoco", "warp")
 
 
 def usable_cores() -> int:
@@ -55,6 +57,35 @@ def check_threads(n_threads: int | None, n_envs: int) -> int:
             f"than slots would idle), got {n_threads!r}; None uses min(n_envs, usable cores)."
         )
     return int(n_threads)
+
+
+def check_backend(backend: str, device: str | None, n_threads: int | None) -> str | None:
+    """
+    Check the physics backend and its options before anything is built or compiled.
+
+    :param backend: ``"mujoco"`` or ``"warp"``
+    :param device: for ``"warp"``: ``"cpu"`` or ``"cuda"`` (``"cuda:N"``), None for ``"cuda"``; for
+        ``"mujoco"``: None or ``"cpu"``
+    :param n_threads: the MuJoCo pool's threads; must be None with ``"warp"``
+    :return: the Warp device, or None for MuJoCo C
+    :raises ValueError: for an unknown backend or device, a CUDA device this machine lacks, or an option the
+        backend does not have
+    :raises ImportError: naming the ``gpu`` extra if ``"warp"`` is asked for without MuJoCo Warp
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(map(repr, BACKENDS))}, got {backend!r}")
+    if backend == "mujoco":
+        if device not in (None, "cpu"):
+            raise ValueError(f"device={device!r} is a choice of backend='warp'; backend='mujoco' runs on the CPU")
+        return None
+    if n_threads is not None:
+        raise ValueError(
+            f"n_threads={n_threads!r} sets MuJoCo C's thread pool (backend='mujoco'); backend='warp' runs on its "
+            "device: leave n_threads None"
+        )
+    from .warp_simulation import check_device  # imports Warp only when asked for
+
+    return check_device("cuda" if device is None else device)
 
 
 class BatchedVecEnv(VecEnv):
@@ -91,11 +122,21 @@ class BatchedVecEnv(VecEnv):
     :param time_feature: append the remaining-time feature to the observations; None (default) to do so
         exactly when the prototype env is wrapped in ``TimeFeatureWrapper`` (as rl-zoo3's ``env_wrapper``
         leaves it), whose feature the slots then carry
+    :param backend: the physics: ``"mujoco"`` (MuJoCo C's batch, default) or ``"warp"`` (MuJoCo Warp, the
+        ``gpu`` extra; see the docs' table of differences)
+    :param device: the Warp device, ``"cuda"`` (default with ``"warp"``) or ``"cpu"``; see :func:`check_backend`
     """
 
     def __init__(
-        self, env: gym.Env, n_envs: int, n_threads: int | None = None, time_feature: bool | None = None
+        self,
+        env: gym.Env,
+        n_envs: int,
+        n_threads: int | None = None,
+        time_feature: bool | None = None,
+        backend: str = "mujoco",
+        device: str | None = None,
     ) -> None:
+        warp_device = check_backend(backend, device, n_threads)
         task_env = env.unwrapped
         if not isinstance(task_env, TaskEnv):
             raise ValueError(
@@ -107,7 +148,7 @@ class BatchedVecEnv(VecEnv):
         self._wrapped = env
         self._env = task_env
         self._task = task_env.make_task(int(n_envs))
-        self.n_threads = check_threads(n_threads, int(n_envs))
+        self.n_threads = check_threads(n_threads, int(n_envs)) if warp_device is None else None
         self.num_envs = int(n_envs)  # VecEnv.__init__ reads render_mode through get_attr, which needs it
         self._max_steps = env.spec.max_episode_steps if env.spec is not None else None
         horizon = task_env.horizon
@@ -125,12 +166,20 @@ class BatchedVecEnv(VecEnv):
                 dtype=observation_space.dtype,
             )
         super().__init__(int(n_envs), observation_space, task_env.action_space)
-        self._sim = BatchSimulation(task_env.model, self.num_envs, self._task.readout, self.n_threads)
+        self._sim = self._make_simulation(warp_device)
         self._episodes = Episodes(self._task, self._sim, horizon)
         self._check_actions = ActionChecker(task_env.action_space, n_slots=self.num_envs)
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
         self._elapsed = np.zeros(self.num_envs, dtype=np.int64)
         self._ctrl = np.zeros((self.num_envs, *task_env.action_space.shape))
+
+    def _make_simulation(self, warp_device: str | None) -> Simulation:
+        """The slots' physics: MuJoCo C's batch, or MuJoCo Warp on ``warp_device``."""
+        if warp_device is None:
+            return BatchSimulation(self._env.model, self.num_envs, self._task.readout, self.n_threads)
+        from .warp_simulation import WarpSimulation
+
+        return WarpSimulation(self._env.model, self.num_envs, self._task.readout, device=warp_device)
 
     def _check_time_feature(self, env: gym.Env, time_feature: bool | None) -> bool:
         """Whether the slots carry the time feature, checked against the prototype's wrappers and time limit."""
@@ -320,6 +369,8 @@ def make_batched_vec_env(
     n_threads: int | None = None,
     env_kwargs: dict[str, Any] | None = None,
     time_feature: bool = False,
+    backend: str = "mujoco",
+    device: str | None = None,
 ) -> VecMonitor:
     """
     A task as a :class:`BatchedVecEnv` under SB3's ``VecMonitor``: ``make_vec_env`` for the project's tasks.
@@ -332,13 +383,16 @@ def make_batched_vec_env(
         ``render_mode`` defaults to ``"rgb_array"``, as in ``make_vec_env``
     :param time_feature: append the remaining time ``1 - t / max_episode_steps`` to every observation, as
         ``make_vec_env(..., wrapper_class=TimeFeatureWrapper)`` does (sb3-contrib)
+    :param backend: ``"mujoco"`` (MuJoCo C's batch) or ``"warp"`` (MuJoCo Warp: ``pip install "sb3-dnc[gpu]"``)
+    :param device: with ``"warp"``: ``"cuda"`` (default) or ``"cpu"`` (Warp's CPU device)
     :return: the VecEnv, whose episode returns, lengths and times ``VecMonitor`` puts in ``info["episode"]``
     """
     if not is_task(task_id):
         name = task_id.id if isinstance(task_id, EnvSpec) else task_id
         raise ValueError(f"Unknown task id {name!r}; expected one of {', '.join(_task_ids())}")
+    check_backend(backend, device, n_threads)  # before the env is built
     env = gym.make(task_id, **{"render_mode": "rgb_array", **(env_kwargs or {})})
-    venv = BatchedVecEnv(env, n_envs, n_threads, time_feature=time_feature)
+    venv = BatchedVecEnv(env, n_envs, n_threads, time_feature=time_feature, backend=backend, device=device)
     venv.seed(seed)
     if seed is not None:
         venv.action_space.seed(seed)
@@ -346,7 +400,11 @@ def make_batched_vec_env(
 
 
 def batched_vec_env_cls(
-    env_fns: Sequence[Callable[[], gym.Env]], n_threads: int | None = None, time_feature: bool | None = None
+    env_fns: Sequence[Callable[[], gym.Env]],
+    n_threads: int | None = None,
+    time_feature: bool | None = None,
+    backend: str = "mujoco",
+    device: str | None = None,
 ) -> VecMonitor:
     """
     A ``vec_env_cls`` for SB3's ``make_vec_env`` (and so for rl-zoo3): the batched VecEnv of the task the env
@@ -360,13 +418,15 @@ def batched_vec_env_cls(
     :param n_threads: threads of MuJoCo's pool (``vec_env_kwargs=dict(n_threads=...)``); None for one per core
     :param time_feature: the remaining-time feature (see :class:`BatchedVecEnv`); None (default): exactly when
         the functions' envs are wrapped in ``TimeFeatureWrapper`` (``wrapper_class``, rl-zoo3's ``env_wrapper``)
+    :param backend: the physics backend, ``"mujoco"`` or ``"warp"`` (see :class:`BatchedVecEnv`)
+    :param device: the Warp device (see :class:`BatchedVecEnv`)
     :return: the VecEnv
     """
     env = env_fns[0]()
     monitor = unwrap_wrapper(env, Monitor)
     filename = monitor.results_writer.file_handler.name if monitor is not None and monitor.results_writer else None
     keywords = monitor.info_keywords if monitor is not None else ()
-    venv = BatchedVecEnv(env, len(env_fns), n_threads, time_feature=time_feature)
+    venv = BatchedVecEnv(env, len(env_fns), n_threads, time_feature=time_feature, backend=backend, device=device)
     return VecMonitor(venv, filename=filename, info_keywords=keywords)
 
 
