@@ -30,10 +30,11 @@ IDS = list(TASKS)
 # Tolerance of one control step, Warp (float32) against MuJoCo C (float64), from the same state and actions:
 # float32 rounds a state entry by 6e-8 of its size; Warp's constraint solver stops at tolerance 1e-6 where C's
 # stops at 1e-8, and the contact forces of a stiff contact turn that into velocity differences. Measured over
-# the five tasks: at most about 1e-4 (a velocity in contact, entries up to 10). 1e-3 of an entry's size (at
-# least 1e-3) leaves a margin of 10 and still fails on any wiring fault: a slot's staircase or model edit not
-# uploaded (terrain samples off by centimetres), a missing forward after the step (positions one substep
-# old), a record of the wrong substep or slot.
+# the five tasks (three slots, three steps): at most 3e-5 (Stairs; a velocity in contact), 1e-5 relative.
+# 1e-3 of an entry's size (at least 1e-3) leaves a margin of 30 and still fails on each wiring fault tried:
+# the stairs' static geom poses not rewritten (terrain off by centimetres), no forward after the step
+# (AntPosition, Catching: positions one substep old), the substep records in the wrong order (Picking,
+# Lobbing: the finger reading).
 RTOL = ATOL = 1e-3
 
 
@@ -96,6 +97,39 @@ def test_one_step_matches_mujoco(env_id):
     assert_close(rew_c, rew_w, "reward")
     np.testing.assert_array_equal(done_c, done_w)
     assert_close_infos(info_c, info_w, "info")
+
+
+def first_episodes(venv, seed: int = 0) -> dict[str, np.ndarray]:
+    """Return and length of every slot's first episode of uniform random actions (all slots from one generator)."""
+    rng = np.random.default_rng(seed)
+    venv.reset()
+    returns, lengths = np.zeros(venv.num_envs), np.zeros(venv.num_envs)
+    running = np.ones(venv.num_envs, dtype=bool)
+    while running.any():
+        actions = rng.uniform(-1, 1, (venv.num_envs, *venv.action_space.shape))
+        _, reward, dones, _ = venv.step(actions)
+        returns += np.where(running, reward, 0.0)
+        lengths += running
+        running &= ~dones
+    return {"return": returns, "length": lengths}
+
+
+def test_random_episodes_agree():
+    """
+    AntPosition's random-action episodes on both backends: the same statistics within their sampling error.
+
+    Single steps of a foot on the floor can differ (the contact-frame row of the docs' table), so whole
+    episodes are compared as samples: 16 episodes of up to 200 steps, |mean difference| below 4 standard
+    errors of the difference (two independent samples; these paired episodes vary less). A backend that
+    let the ant fall, fly off or stand still would move the mean return or length by many standard errors.
+    ``benchmarks/probe_warp.py`` runs the 200-episode comparison of every task.
+    """
+    c, w = pair("AntPosition-v0", n=16, seed=0)
+    expected, got = first_episodes(c), first_episodes(w)
+    for name, a in expected.items():
+        b = got[name]
+        se = np.hypot(a.std(ddof=1), b.std(ddof=1)) / np.sqrt(len(a))
+        assert abs(b.mean() - a.mean()) < 4 * se + 1e-9, (name, a.mean(), b.mean(), se)
 
 
 def test_vec_env_contract():
