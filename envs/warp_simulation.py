@@ -122,9 +122,10 @@ class WarpSimulation(Simulation):
     readout asks for it); the substep records are copied on the device and read back once. The host
     arrays follow the sync points of the module's docstring.
 
-    Blow-ups: MuJoCo Warp raises no bad-state warnings and does not reset a diverging world; its state
-    turns non-finite, which :meth:`~dnc_envs.simulation.Simulation.unstable` detects. A contact or
-    constraint overflow (Warp drops what does not fit) counts as a warning, once per episode.
+    Blow-ups: MuJoCo Warp raises no bad-state warnings and does not reset a diverging world, so the
+    simulation applies MuJoCo C's test after every control step: an entry of ``qpos``, ``qvel`` or ``qacc``
+    that is not finite or exceeds ``mujoco.mjMAXVAL`` (1e10) counts as a bad-state warning, as does a
+    contact or constraint overflow (Warp drops what does not fit); each once per episode.
 
     :param model: the task's compiled model (it is not modified)
     :param n: number of slots (worlds)
@@ -162,6 +163,7 @@ class WarpSimulation(Simulation):
         self._slot_fields: dict[str, np.ndarray] = {}  # per-slot model fields, C shapes (n, ...), float64
         self._dirty: set[str] = set()
         self._overflow = np.zeros(n, dtype=bool)
+        self._bad_state = np.zeros(n, dtype=bool)  # MuJoCo C's bad-state test failed since the slot's reset
         self.reset(np.arange(n))
 
     @contextmanager
@@ -199,6 +201,7 @@ class WarpSimulation(Simulation):
         with self._on_device():
             self._mjw.reset_data(self._m, self._d, reset=self._wp.array(mask, dtype=bool))
         self._pull(("qpos", "qvel"), slots)
+        self._bad_state[slots] = False
         self._forget_warnings(slots)
 
     def set_state(self, slots: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
@@ -277,14 +280,23 @@ class WarpSimulation(Simulation):
             if self.readout.forward:
                 self._mjw.forward(self._m, self._d)
         self._pull(tuple(self._host), slice(None))
+        self._bad_state |= self._beyond_bounds()
         for name, record in self._records.items():
             # (frame_skip, n, ...) on the device, (n, frame_skip, ...) for the task
             record[:] = np.swapaxes(self._device_records[name].numpy(), 0, 1).reshape(record.shape)
         return self._records
 
+    def _beyond_bounds(self) -> np.ndarray:
+        """MuJoCo C's ``mj_checkPos``/``mj_checkVel``/``mj_checkAcc``: an entry not finite or beyond ``mjMAXVAL``."""
+        qacc = self._device_array("qacc")
+        bad = np.zeros(self.n, dtype=bool)
+        for values in (self.qpos, self.qvel, qacc):
+            bad |= ~(np.abs(values) <= mujoco.mjMAXVAL).all(axis=1)  # NaN fails the comparison too
+        return bad
+
     def _warning_counts(self) -> np.ndarray:
-        # Warp keeps an overflow flag per world until its reset: one warning
-        return self._overflow.astype(np.int64)
+        # both flags stay set until the slot's reset: one warning each
+        return self._overflow.astype(np.int64) + self._bad_state
 
     # ------------------------------------------------------------------------------------------ rendering
     def slot_model_and_data(self, slot: int, model: mujoco.MjModel, data: mujoco.MjData) -> None:

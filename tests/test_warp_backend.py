@@ -163,6 +163,23 @@ def test_vec_env_contract():
     np.testing.assert_array_equal(partition(obs_w), [0, 3])
 
 
+def test_blowup_in_one_slot():
+    """A huge velocity in one slot ends its episode as on MuJoCo C (MuJoCo C's bad-state test); the others go on."""
+    c, w = pair("Catching-v0", n=3)
+    c.reset(), w.reset()
+    qpos, nv = c.get_attr("init_qpos")[0], c.get_attr("model")[0].nv
+    for venv in (c, w):
+        venv.env_method("set_state", qpos, np.full(nv, 1e12), indices=[1])  # finite in float32, beyond mjMAXVAL
+    actions = np.random.default_rng(2).uniform(-1, 1, (2, c.num_envs, *c.action_space.shape))
+    for k, action in enumerate(actions):
+        (obs_c, rew_c, done_c, info_c), (obs_w, rew_w, done_w, info_w) = step_both(c, w, action)
+        np.testing.assert_array_equal(done_w, [False, k == 0, False])
+        np.testing.assert_array_equal(done_c, done_w)
+        assert_close(obs_c, obs_w, f"observation {k}")
+        assert_close_infos(info_c, info_w, f"info {k}")
+    assert info_w[1]["physics_unstable"] is False  # a fresh episode after the blow-up
+
+
 def test_render_slot_zero():
     """render() draws slot 0 from its Warp state (copied into the prototype's MjData)."""
     _, w = pair("Catching-v0")
