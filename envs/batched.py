@@ -221,19 +221,26 @@ class BatchedVecEnv(VecEnv):
             with the slot's generator
         :return: their observations and reset infos, in the order of ``slots``
         """
-        order = np.argsort(slots, kind="stable")
-        ordered = np.asarray(slots, dtype=np.int64)[order]
-        if np.any(np.diff(ordered) == 0):
-            raise ValueError(f"Expected distinct slot indices, got {list(slots)}")
-        for slot, seed in zip(slots, seeds):
-            if seed is not None or self._rngs[slot] is None:
-                self._rngs[slot], _ = seeding.np_random(seed)
-        obs, infos = self._episodes.reset(ordered, [self._rngs[slot] for slot in ordered])
+        slots = np.asarray(slots, dtype=np.int64)
+        # the slots usually come sorted (finished slots, the context restriction's redraws): no reordering then
+        order = None if (slots[1:] > slots[:-1]).all() else np.argsort(slots, kind="stable")
+        ordered = slots if order is None else slots[order]
+        if order is not None and (ordered[1:] == ordered[:-1]).any():
+            raise ValueError(f"Expected distinct slot indices, got {slots.tolist()}")
+        listed = ordered.tolist()
+        rngs = self._rngs
+        for slot, seed in zip(slots.tolist(), seeds):
+            if seed is not None or rngs[slot] is None:
+                rngs[slot], _ = seeding.np_random(seed)
+        obs, infos = self._episodes.reset(ordered, [rngs[slot] for slot in listed])
         self._elapsed[ordered] = 0
-        for slot, info in zip(ordered, infos):
+        for slot, info in zip(listed, infos):
             self.reset_infos[slot] = info
+        obs = self._with_time(obs, ordered)
+        if order is None:
+            return obs, infos
         back = np.argsort(order)  # the caller's order
-        return self._with_time(obs, ordered)[back], [infos[i] for i in back]
+        return obs[back], [infos[i] for i in back]
 
     def reset(self) -> VecEnvObs:
         obs, _ = self._start(range(self.num_envs), self._seeds)

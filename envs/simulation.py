@@ -131,6 +131,10 @@ class Simulation(ABC):
         finite = np.einsum("ij,ij->i", qpos, qpos) + np.einsum("ij,ij->i", qvel, qvel) < np.inf
         return warned | ~finite
 
+    def warned(self, slots: np.ndarray) -> np.ndarray:
+        """Which of some slots raised a bad-state warning since their reset or the last :meth:`unstable`, (k,)."""
+        return self._warning_counts()[slots] != self._last_warnings[slots]
+
     def _forget_warnings(self, slots: np.ndarray) -> None:
         self._last_warnings[slots] = self._warning_counts()[slots]
 

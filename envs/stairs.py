@@ -238,25 +238,21 @@ class StairLayouts:
         assert np.allclose(model.body_ipos[body], 0) and np.allclose(model.body_iquat[body], [1, 0, 0, 0])
         adr, num = model.body_bvhadr[body], model.body_bvhnum[body]
         self._bvh_nodes = np.arange(adr, adr + num)
-        # A node's box is the union of the boxes of the stair geoms below it. Listed in depth-first order,
-        # the leaves below any node are a contiguous run [start, end): record each node's run.
+        # A node's box is the union of its two children's (a leaf's: its stair geom's box). Group the inner
+        # nodes by depth, so that a refit computes a whole level, every slot at once, from the level below.
         child = model.bvh_child[adr : adr + num]  # indices relative to the body's first node; -1 at leaves
         position = {int(geom): k for k, geom in enumerate(self._geoms)}
-        leaf_order: list[int] = []
-        runs = np.zeros((num, 2), dtype=np.int64)
-
-        def visit(node: int) -> None:
-            runs[node, 0] = len(leaf_order)
-            if child[node, 0] < 0:
-                leaf_order.append(position[int(model.bvh_nodeid[adr + node])])
-            else:
-                for below in child[node]:
-                    visit(int(below))
-            runs[node, 1] = len(leaf_order)
-
-        visit(0)
-        self._leaf_order = np.array(leaf_order)
-        self._runs = runs.ravel()  # start, end, start, end, ...: np.minimum.reduceat reduces each run
+        leaves = np.flatnonzero(child[:, 0] < 0)
+        self._leaf_nodes = leaves
+        self._leaf_geoms = np.array([position[int(model.bvh_nodeid[adr + node])] for node in leaves])
+        inner = np.flatnonzero(child[:, 0] >= 0)
+        assert (child[inner] > inner[:, None]).all()  # MuJoCo lists a node before its children
+        depth = np.zeros(num, dtype=np.int64)
+        for node in inner:
+            depth[child[node]] = depth[node] + 1
+        #: (nodes, their two children) per depth, deepest first
+        self._levels = [(inner[depth[inner] == d], child[inner[depth[inner] == d]].T)
+                        for d in sorted(set(depth[inner].tolist()), reverse=True)]
         self.heights = np.zeros((n, n_stairs))
         self.lengths = np.zeros((n, n_stairs))
         self.starts = np.zeros((n, n_stairs))
@@ -312,12 +308,15 @@ class StairLayouts:
         :param half: half-sizes of the stair geoms (k, n_stairs + 1, 3)
         :return: ``bvh_aabb`` rows (centre, half-size) of the body's nodes (k, nodes, 6)
         """
-        order = self._leaf_order
-        pad = np.zeros((len(center), 1, 3))  # reduceat needs a row at each run's end index
-        lo = np.minimum.reduceat(np.concatenate((center[:, order] - half[:, order], pad), axis=1), self._runs, axis=1)
-        hi = np.maximum.reduceat(np.concatenate((center[:, order] + half[:, order], pad), axis=1), self._runs, axis=1)
-        lo, hi = lo[:, ::2], hi[:, ::2]
-        return np.concatenate(((lo + hi) / 2, (hi - lo) / 2), axis=-1)
+        # node-major (nodes, k, 3), so that a level's children are whole blocks of rows
+        lo = np.empty((len(self._bvh_nodes), len(center), 3))
+        hi = np.empty_like(lo)
+        lo[self._leaf_nodes] = (center - half)[:, self._leaf_geoms].transpose(1, 0, 2)
+        hi[self._leaf_nodes] = (center + half)[:, self._leaf_geoms].transpose(1, 0, 2)
+        for nodes, (first, second) in self._levels:
+            lo[nodes] = np.minimum(lo[first], lo[second])
+            hi[nodes] = np.maximum(hi[first], hi[second])
+        return np.concatenate(((lo + hi) / 2, (hi - lo) / 2), axis=-1).transpose(1, 0, 2)
 
     def terrain(self, slots: Slots, qpos: np.ndarray) -> np.ndarray:
         """:func:`terrain_lookup` of some slots, (k, 27), from their positions (k, nq)."""

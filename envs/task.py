@@ -180,6 +180,8 @@ class Episodes:
         self.sim = sim
         self.horizon = horizon
         self._elapsed = np.zeros(sim.n, dtype=np.int64)
+        #: slots reset and not stepped since
+        self._fresh = np.zeros(sim.n, dtype=bool)
         self._last_obs = np.zeros((sim.n, task.obs_size))
         self._last_info: list[dict[str, Any]] = [{} for _ in range(sim.n)]
         # the task's before_step where it has one, else nothing to call
@@ -194,7 +196,13 @@ class Episodes:
         :return: their observations (k, obs_size) and info dicts
         """
         sim = self.sim
-        sim.reset(slots)
+        # A slot that has not stepped since its reset (a draw the context restriction rejected) holds the
+        # model's defaults but for positions and velocities, which the new start overwrites: mj_forward changes
+        # nothing a reset restores, save warnings. So only stepped or warned slots are reset again.
+        stale = ~self._fresh[slots] | sim.warned(slots)
+        if stale.any():
+            sim.reset(slots[stale])
+        self._fresh[slots] = True
         self._elapsed[slots] = 0
         sim.set_state(slots, *self.task.start_states(slots, rngs, sim))
         self.task.begin(slots, sim)
@@ -203,7 +211,7 @@ class Episodes:
         columns["physics_unstable"] = np.zeros(len(slots), dtype=bool)
         infos = _info_dicts(columns, len(slots))
         self._last_obs[slots] = obs
-        for slot, info in zip(slots, infos):
+        for slot, info in zip(slots.tolist(), infos):
             self._last_info[slot] = dict(info)
         return obs, infos
 
@@ -218,6 +226,7 @@ class Episodes:
         if self._before_step is not None:
             self._before_step(sim)
         records = sim.step(ctrl)
+        self._fresh[:] = False
         unstable = sim.unstable()
         # a blown-up slot's figures are replaced below: silence numpy's warnings about them
         quiet = np.errstate(invalid="ignore", over="ignore") if unstable.any() else contextlib.nullcontext()

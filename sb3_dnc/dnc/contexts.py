@@ -384,10 +384,10 @@ class ContextRestrictedVecEnv(VecEnv):
     ) -> None:
         """Raise at the first non-finite observation or reward; ``slots`` is the slot of each row (default: all)."""
         bad_observations = ~all_finite(observations)
-        bad_rewards = ~np.isfinite(rewards) if rewards is not None else np.zeros_like(bad_observations)
-        if not (bad_observations | bad_rewards).any():
+        bad = bad_observations if rewards is None else bad_observations | ~np.isfinite(rewards)
+        if not bad.any():
             return
-        row = int(np.flatnonzero(bad_observations | bad_rewards)[0])
+        row = int(np.flatnonzero(bad)[0])
         slot = int(np.arange(self.num_envs)[row] if slots is None else slots[row])
         what = "observation" if bad_observations[row] else "reward"
         raise ValueError(
