@@ -8,7 +8,8 @@ from a :class:`Simulation` and writes start states into it. Two simulations impl
 * :class:`BatchSimulation`: ``n`` slots of one model in ``mujoco.batch.Batch``, which steps them on
   MuJoCo's own C++ thread pool with the GIL released, bit-identical to one ``MjData`` per slot.
 
-:class:`~dnc_envs.warp_simulation.WarpSimulation` (``envs/warp_simulation.py``) is a third, on MuJoCo Warp: the tasks only see the arrays below.
+:class:`~dnc_envs.warp_simulation.WarpSimulation` (``envs/warp_simulation.py``) is a third, on MuJoCo Warp:
+the tasks only see the arrays below.
 """
 
 from __future__ import annotations
