@@ -97,6 +97,11 @@ def test_one_step_matches_mujoco(env_id):
     assert_close(rew_c, rew_w, "reward")
     np.testing.assert_array_equal(done_c, done_w)
     assert_close_infos(info_c, info_w, "info")
+    # every field the task reads, also those that reach it only through a rule (Lobbing's and the Ant's contact
+    # sensors: counts, so equal)
+    sim_c, sim_w = c.unwrapped._sim, w.unwrapped._sim
+    for name in sim_c.readout.fields:
+        assert_close(sim_c.field(name), sim_w.field(name), name)
 
 
 def first_episodes(venv, seed: int = 0) -> dict[str, np.ndarray]:
@@ -149,7 +154,7 @@ def test_vec_env_contract():
     (obs_c, info_c), = c.env_method("reset", seed=7, indices=[1])
     (obs_w, info_w), = w.env_method("reset", seed=7, indices=[1])
     assert_close(obs_c, obs_w, "env_method reset")
-    qpos, qvel = c.get_attr("init_qpos")[0] + 0.01, np.full(c.observation_space.shape[0] - 16, 0.1)
+    qpos, qvel = c.get_attr("init_qpos")[0] + 0.01, np.full(c.get_attr("model")[0].nv, 0.1)
     c.env_method("set_state", qpos, qvel, indices=[0])
     w.env_method("set_state", qpos, qvel, indices=[0])
     (obs_c, *_), (obs_w, *_) = step_both(c, w, actions[0])
