@@ -99,7 +99,9 @@ Stairs-v0:
   gae_lambda: 0.97
   policy_kwargs: "dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]), log_std_init=0.0)"
 
-# Any other Gymnasium env (Box or Dict observations: AutoPolicy picks MlpPolicy or MultiInputPolicy); 2048 steps per iteration, minibatches of 64 (SB3's PPO default), distillation every 10 iterations
+# Any other Gymnasium env (Box or Dict observations: AutoPolicy picks MlpPolicy or MultiInputPolicy): the settings
+# measured on the peer tasks (Pusher-v5, the Fetch tasks; sb3_dnc.benchmark.budgets, docs/when_to_use.rst):
+# 1,600 samples per context and iteration (n_steps 800 x 2 slots per context), a distillation every 8 iterations
 default:
   policy: sb3_dnc.zoo.AutoPolicy
   n_envs: 8
@@ -108,9 +110,9 @@ default:
   n_contexts: 4
   distillation_schedule: authors
   penalty: 0.1
-  distillation_period: 10
+  distillation_period: 8
   n_partition_samples: 2000
-  n_steps: 256
+  n_steps: 800
   learning_rate: 7.0e-4
   gamma: 0.99
   gae_lambda: 0.95

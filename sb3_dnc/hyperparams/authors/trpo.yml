@@ -92,6 +92,5 @@ Stairs-v0:
   line_search_max_iter: 15
   env_kwargs: {horizon: 1000}
 
-default: {policy: sb3_dnc.zoo.AutoPolicy, n_envs: 8, n_timesteps: 1000000, normalize: false, n_steps: 256, target_kl: 0.01,
-  batch_size: 256, n_critic_updates: 10, gamma: 0.99, gae_lambda: 1.0, policy_kwargs: 'dict(net_arch=dict(pi=[150, 100, 50],
-    vf=[150, 100, 50]), log_std_init=0.0, min_std=0.01)', cg_max_steps: 10, line_search_max_iter: 15}
+default: {policy: sb3_dnc.zoo.AutoPolicy, n_envs: 8, n_timesteps: 1000000, normalize: false, n_steps: 800, target_kl: 0.02, n_critic_updates: 10, gamma: 0.99,
+  gae_lambda: 1.0, policy_kwargs: 'dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]), log_std_init=0.0, min_std=0.01)', cg_max_steps: 10, line_search_max_iter: 15}
