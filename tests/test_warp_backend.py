@@ -17,9 +17,11 @@ import mujoco
 import numpy as np
 import pytest
 from dnc_envs import TASKS, make_batched_vec_env
+from dnc_envs.warp_simulation import WarpSimulation
 from stable_baselines3.common.vec_env import VecNormalize
 
-from sb3_dnc.dnc.contexts import build_partition, restrict_to_contexts
+from sb3_dnc import DnC
+from sb3_dnc.dnc.contexts import build_partition, restrict_to_contexts, unrestricted
 
 if not os.environ.get("SB3_DNC_REQUIRE_WARP"):
     pytest.importorskip("mujoco_warp", reason='MuJoCo Warp is not installed: pip install "sb3-dnc[gpu]"')
@@ -166,6 +168,16 @@ def test_vec_env_contract():
     obs_w = w_r.reset()
     assert_close(c_r.reset(), obs_w, "restricted reset")
     np.testing.assert_array_equal(partition(obs_w), [0, 3])
+
+
+def test_dnc_trains_on_the_warp_backend():
+    """DnC on a Warp VecEnv: the partition's samples, the context restriction, rollouts and VecMonitor."""
+    venv = make_batched_vec_env("Stairs-v0", 4, seed=0, backend="warp", device="cpu")
+    model = DnC("MlpPolicy", venv, n_steps=16, n_partition_samples=40, n_critic_updates=1, distillation_period=1,
+                distillation_epochs=1, seed=0)
+    assert isinstance(unrestricted(model.env)._sim, WarpSimulation)
+    model.learn(64 * 2)
+    assert len(model.ep_info_buffer) > 0  # Stairs' random walker falls within about 20 steps
 
 
 def test_blowup_in_one_slot():
