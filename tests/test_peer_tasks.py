@@ -98,6 +98,21 @@ def test_pusher_contexts_are_the_objects_position():
     np.testing.assert_allclose(np.array(goals), np.array(goals[:1]).repeat(len(goals), axis=0))
 
 
+def test_reacher_contexts_are_the_targets_position():
+    trial = settings("dnc", "Reacher-v5")
+    assert trial.features == (4, 5)
+    space = gym.make("Reacher-v5").observation_space
+    targets = []
+    for observation, env in initial_states("Reacher-v5", range(40)):
+        selected = select_features(observation[None], space, list(trial.features))[0]
+        np.testing.assert_allclose(selected, env.get_body_com("target")[:2])
+        targets.append(selected)
+    # Reacher-v5 draws the target in the disc of radius 0.2 around the arm's base, all round it
+    radii, angles = np.linalg.norm(targets, axis=1), np.arctan2(*np.array(targets).T[::-1])
+    assert radii.max() < 0.2 and radii.max() > 0.15
+    assert np.histogram(angles, bins=4, range=(-np.pi, np.pi))[0].min() > 0  # targets in every quadrant
+
+
 def test_pusher_builds_dnc_and_trpo_at_the_smoke_budget_and_one_iteration_learns():
     dnc_trial, trpo_trial = settings("dnc", "Pusher-v5"), settings("trpo", "Pusher-v5")
     dnc = build_model(dnc_trial, None)

@@ -116,7 +116,7 @@ def run_parser() -> argparse.ArgumentParser:
     parser.add_argument("--context-features", nargs="+", default=[], metavar="FEATURE",
                         help="what DnC's k-means clusters the initial states on: observation indices (Box "
                              "observations) or Dict keys (Dict observations), for every task (17 18) or per task "
-                             "(Pusher-v5=17,18 FetchPushDense-v4=achieved_goal,desired_goal); default: each peer "
+                             "(Reacher-v5=4,5 FetchPushDense-v4=achieved_goal,desired_goal); default: each peer "
                              "task's own (docs/benchmarks/peer_tasks.rst), else the env's declared context_features, "
                              "else the whole observation")
     parser.add_argument("--methods", nargs="+", choices=list(METHODS), default=list(TABLE1_METHODS),

@@ -22,7 +22,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from sb3_dnc.benchmark.peers import FETCH_OBJECT_AND_GOAL, PUSHER_OBJECT_XY, ROBOTICS_MODULE
+from sb3_dnc.benchmark.peers import FETCH_OBJECT_AND_GOAL, PUSHER_OBJECT_XY, REACHER_TARGET_XY, ROBOTICS_MODULE
 
 REFERENCE_CONTEXTS = 4  # the paper's partition (Section 5); budgets are per local policy of this partition
 
@@ -108,6 +108,8 @@ NAMED_TASKS: dict[str, TaskSpec] = {
 PEER_TASKS: dict[str, TaskSpec] = {
     # the object's x and y; the goal of Pusher-v5 is the same in every episode
     "Pusher-v5": TaskSpec("Pusher-v5", context_features=PUSHER_OBJECT_XY),
+    # the target's x and y, anywhere in a disc around the arm: the direction to reach in is the context's
+    "Reacher-v5": TaskSpec("Reacher-v5", context_features=REACHER_TARGET_XY),
     # the block's start (achieved_goal at reset) and the goal
     "FetchPushDense-v4": TaskSpec("FetchPushDense-v4", context_features=FETCH_OBJECT_AND_GOAL,
                                   package=ROBOTICS_MODULE),
@@ -121,8 +123,10 @@ TASK_METRICS: dict[str, str] = {
     "AntPosition-v0": "distance_to_goal",
     "Stairs-v0": "forward_progress",
     # Pusher-v5 has no success flag: its last step's reward_dist, minus the object's distance to the goal in metres
-    # (reward_dist_weight 1); the Fetch tasks report info["is_success"] (the success rate) and no metric
+    # (reward_dist_weight 1); Reacher-v5's, minus the fingertip's distance to the target; the Fetch tasks report
+    # info["is_success"] (the success rate) and no metric
     "Pusher-v5": "reward_dist",
+    "Reacher-v5": "reward_dist",
 }
 
 PAPER: dict[str, Budget] = {
@@ -155,6 +159,8 @@ CPU: dict[str, Budget] = {
     # iterations (13 with iteration 0); Fetch's success is one flag per episode, so 40 episodes (sd of a success rate
     # <= 0.5 / sqrt(40) = 0.08), Pusher's return 20. Measured rates, grid durations: docs/benchmarks/peer_tasks.rst.
     "Pusher-v5": Budget(1600, 48, 8, 0.02, eval_every=4, n_eval_episodes=20, n_partition_samples=2000),
+    # 32 Reacher episodes of 50 steps per context; targets all round the disc, so 40 evaluation episodes
+    "Reacher-v5": Budget(1600, 48, 8, 0.02, eval_every=4, n_eval_episodes=40, n_partition_samples=2000),
     "FetchPushDense-v4": Budget(1600, 48, 8, 0.02, eval_every=4, n_eval_episodes=40, n_partition_samples=2000),
     "FetchPickAndPlaceDense-v4": Budget(1600, 48, 8, 0.02, eval_every=4, n_eval_episodes=40, n_partition_samples=2000),
 }

@@ -3,6 +3,8 @@
 * Gymnasium's ``Pusher-v5``: a 7-DoF arm pushes a cylinder to a goal; the cylinder's start is drawn per episode
   (x offset in U(-0.3, 0), y offset in U(-0.2, 0.2), redrawn until it is more than 0.17 m from the goal), the goal
   is the same in every episode. Box observation of 23 entries.
+* Gymnasium's ``Reacher-v5``: a 2-link arm brings its fingertip to a target drawn per episode uniformly in the
+  disc of radius 0.2 m around its base (the arm's start near rest). Box observation of 10 entries.
 * gymnasium-robotics' ``FetchPushDense-v4`` and ``FetchPickAndPlaceDense-v4``: the Fetch arm moves a block to a
   goal; the block's start (within 0.15 m of the gripper in x and y, at least 0.1 m from it) and the goal (within
   0.15 m in each axis; for pick-and-place in the air for half the episodes) are drawn per episode. Dict
@@ -25,6 +27,9 @@ import numpy as np
 #: 20-22 hold the goal's position, which Pusher-v5 never moves, and 0-16 the arm (joint angles at 0 and velocities
 #: within 0.005 of 0 at the start, and the fingertip's position that follows from them).
 PUSHER_OBJECT_XY = (17, 18)
+#: Reacher-v5's observation entries of the target's x and y (4, 5): the only thing drawn wide per episode (the arm
+#: starts within 0.1 rad of straight and near rest)
+REACHER_TARGET_XY = (4, 5)
 #: Fetch's Dict keys: at reset ``achieved_goal`` is the block's position (the same three numbers as
 #: ``observation[3:6]``) and ``desired_goal`` the goal
 FETCH_OBJECT_AND_GOAL = ("achieved_goal", "desired_goal")

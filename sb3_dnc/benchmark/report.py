@@ -258,7 +258,7 @@ def markdown(trials: pd.DataFrame, summary: pd.DataFrame, title: str | None = No
                if final != "final_return" else []),
              f"Success rate (`info['is_success']` at episode end)\n\n{table(summary, rows, tasks, 'final_success_rate')}",
              "Task metric (Lobbing: distance_to_target, AntPosition: distance_to_goal, Stairs: forward_progress, "
-             "Pusher: reward_dist)\n\n"
+             "Pusher and Reacher: reward_dist)\n\n"
              f"{table(summary, rows, tasks, 'final_metric')}"]
     if partition_rows(summary):
         prow = partition_rows(summary)
