@@ -140,7 +140,7 @@ class WarpSimulation(Simulation):
         model: mujoco.MjModel,
         n: int,
         readout: Readout,
-        device: str = "cpu",
+        device: str = "cuda",
         nconmax: int = NCONMAX,
         njmax: int = NJMAX,
     ) -> None:
