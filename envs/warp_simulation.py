@@ -7,9 +7,10 @@ host copy (float64) of everything a task reads, and copies from the device at fi
 
 * after :meth:`~WarpSimulation.step`: ``qpos``, ``qvel``, the readout's fields and the substep records,
   for every slot;
-* after :meth:`~WarpSimulation.reset` and :meth:`~WarpSimulation.set_state`: the same for the slots
-  named (Warp runs ``forward`` on every world, which recomputes the other worlds' derived fields at their
-  unchanged state; their host copies keep what the last step left, as MuJoCo C's batch does).
+* after :meth:`~WarpSimulation.set_state`: ``qpos``, ``qvel`` and the readout's fields of the slots named
+  (Warp runs ``forward`` on every world, which recomputes the other worlds' derived fields at their
+  unchanged state; their host copies keep what the last step left, as MuJoCo C's batch does);
+* after :meth:`~WarpSimulation.reset`: ``qpos`` and ``qvel`` of the slots named (a ``set_state`` follows).
 
 Between those points the host arrays do not change; writing into them changes nothing on the device
 (use :meth:`~WarpSimulation.set_state`). Per-slot model edits (the stairs of an episode) are kept on the
@@ -37,7 +38,7 @@ DEVICE_PATTERN = re.compile(r"cpu|cuda(:\d+)?")
 #: model fields MuJoCo C precomputes for its midphase, which MuJoCo Warp does not have (its broadphase
 #: tests every allowed geom pair against ``geom_aabb`` and ``geom_rbound``): edits to them are not needed
 C_ONLY_MODEL_FIELDS = frozenset({"bvh_aabb"})
-#: contacts and constraint rows allocated per world; MuJoCo C needs at most 10 contacts and 40 rows in
+#: contacts and constraint rows allocated per world; MuJoCo C needs about 10 contacts and 45 rows at most in
 #: the five tasks' random-action episodes (Warp flags an overflow, reported as a blow-up)
 NCONMAX = 64
 NJMAX = 128
@@ -185,7 +186,7 @@ class WarpSimulation(Simulation):
         return self._host[name]
 
     def _pull(self, names: tuple[str, ...], slots: np.ndarray | slice) -> None:
-        """Copy device arrays into their host copies for some slots (the one place the device is read)."""
+        """Copy device arrays (and the overflow flags) into their host copies, for some slots."""
         for name in names:
             host = self._host[name]
             host[slots] = self._device_array(name).reshape(host.shape)[slots]
