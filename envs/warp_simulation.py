@@ -218,16 +218,14 @@ class WarpSimulation(Simulation):
 
     # ------------------------------------------------------------------------------------- model fields
     def set_model_field(self, slots: np.ndarray, name: str, index: np.ndarray, values: np.ndarray) -> None:
-        if name in C_ONLY_MODEL_FIELDS:
-            return  # MuJoCo Warp has no midphase tree to refit
         self._slot_field(name)[np.asarray(slots)[:, None], index] = values
-        self._dirty.add(name)
+        if name not in C_ONLY_MODEL_FIELDS:  # those stay on the host, for rendering: Warp has no midphase tree
+            self._dirty.add(name)
 
     def _slot_field(self, name: str) -> np.ndarray:
         """The host copy of a per-slot model field, made from the model's value on first use."""
         if name not in self._slot_fields:
-            shape = getattr(getattr(self._m, name, None), "shape", ())
-            if not shape:
+            if name not in C_ONLY_MODEL_FIELDS and not getattr(getattr(self._m, name, None), "shape", ()):
                 raise ValueError(f"MuJoCo Warp's model has no per-world field {name!r} to set per slot")
             self._slot_fields[name] = np.tile(getattr(self.model, name), (self.n,) + (1,) * getattr(self.model, name).ndim)
         return self._slot_fields[name]
@@ -302,8 +300,9 @@ class WarpSimulation(Simulation):
     # ------------------------------------------------------------------------------------------ rendering
     def slot_model_and_data(self, slot: int, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """
-        Put one slot into ``model`` and ``data`` for rendering: its per-slot model fields, its positions and
-        velocities (as last synced), then ``mj_forward`` in MuJoCo C.
+        Put one slot into ``model`` and ``data`` for rendering: its per-slot model fields (``bvh_aabb`` too, so
+        that the model collides as the slot's), its positions and velocities (as last synced), then
+        ``mj_forward`` in MuJoCo C.
         """
         for name, values in self._slot_fields.items():
             getattr(model, name)[:] = values[slot]

@@ -198,14 +198,15 @@ def test_blowup_in_one_slot():
 
 
 def test_render_slot_zero():
-    """render() draws slot 0 from its Warp state (copied into the prototype's MjData)."""
-    _, w = pair("Catching-v0")
-    w.reset()
-    frame = w.render()
-    assert frame.ndim == 3 and frame.std() > 0
-    model = w.get_attr("model")[0]
-    np.testing.assert_allclose(w.get_attr("data")[0].qpos, w.unwrapped._sim.qpos[0])
-    assert model.nq == w.unwrapped._sim.qpos.shape[1]
+    """render() draws slot 0 as MuJoCo C's backend does: its staircase (all its per-slot fields) and its state."""
+    c, w = pair("Stairs-v0")
+    c.reset(), w.reset()
+    frame_c, frame_w = c.render(), w.render()
+    model_c, model_w = c.get_attr("model")[0], w.get_attr("model")[0]
+    for name in ("geom_pos", "geom_size", "geom_rbound", "geom_aabb", "bvh_aabb"):
+        np.testing.assert_array_equal(getattr(model_w, name), getattr(model_c, name), err_msg=name)
+    assert frame_w.shape == frame_c.shape and frame_w.std() > 0
+    assert np.abs(frame_w.astype(int) - frame_c.astype(int)).mean() < 0.5  # float32 positions: a few pixels
 
 
 @pytest.mark.parametrize(
