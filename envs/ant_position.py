@@ -25,7 +25,7 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 from gymnasium.spaces import Box
 
 from .simulation import Readout, Simulation
-from .task import EVERY, Columns, Records, Slots, Task, TaskEnv, uniform, uniforms
+from .task import EVERY, Columns, Records, Slots, Task, TaskEnv, repeat_rows, uniform, uniforms
 from .validation import check_horizon, check_interval, check_scalar, render_kwargs
 
 #: Gymnasium's ant model, edited in :meth:`AntPositionEnv._initialize_simulation`
@@ -210,9 +210,10 @@ class AntPositionTask(Task):
         """The authors' reset: fixed pose, goal on the circle written into the goal body, small velocity noise."""
         draws = uniforms(rngs, 1 + self.nv)  # the goal's angle, then the velocity noise
         angle = uniform(draws[:, 0], 0.0, 2.0 * np.pi)
-        self._goals[slots] = self._goal_radius * np.column_stack((np.cos(angle), np.sin(angle)))
-        qpos = np.tile(self._init_qpos, (len(slots), 1))
-        qpos[:, _GOAL_QPOS_XY] = self._goals[slots]
+        goals = self._goal_radius * np.column_stack((np.cos(angle), np.sin(angle)))
+        self._goals[slots] = goals
+        qpos = repeat_rows(self._init_qpos, len(slots))
+        qpos[:, _GOAL_QPOS_XY] = goals
         noise = self._reset_noise_scale
         qvel = uniform(draws[:, 1:], -noise, noise)
         qvel[:, ZEROED_QVEL] = 0.0

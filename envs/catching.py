@@ -12,7 +12,7 @@ import numpy as np
 from .jaco import JacoEnv, JacoTask, distance, uniform_square
 from .jaco_model import add_free_body, add_jaco, add_motors, new_scene
 from .simulation import Readout, Simulation
-from .task import EVERY, Columns, Records, Slots, uniforms
+from .task import EVERY, Columns, Records, Slots, repeat_rows, uniforms
 from .validation import check_point, check_scalar
 
 #: the authors' ``catch.xml`` motors: joint 1, joints 2-6, finger tendon (Picking's, with twice the grip)
@@ -80,7 +80,7 @@ class CatchingTask(JacoTask):
         self, slots: np.ndarray, rngs: Sequence[np.random.Generator], sim: Simulation
     ) -> tuple[np.ndarray, np.ndarray]:
         """The authors' reset: ``init_qpos`` with their two increments, the ball launched from a random (y, z)."""
-        qpos = np.tile(_RESET_QPOS, (len(slots), 1))
+        qpos = repeat_rows(_RESET_QPOS, len(slots))
         qpos[:, _BALL_YZ] = uniform_square(uniforms(rngs, 2), self._start_yz, self._start_noise)
         qvel = np.zeros((len(slots), self.nv))
         qvel[:, _BALL_LINEAR_QVEL] = BALL_VELOCITY

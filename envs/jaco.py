@@ -32,7 +32,7 @@ from gymnasium.utils import EzPickle
 
 from .jaco_model import FINGER_BODIES, TIMESTEP, add_free_body, kinova_mesh_dir
 from .simulation import Simulation
-from .task import Columns, Records, Slots, Task, TaskEnv, uniform
+from .task import Columns, Records, Slots, Task, TaskEnv, repeat_rows, uniform
 from .validation import check_horizon, check_image_size, check_render_mode
 
 #: the authors' holding test: the object counts as held while its centre is at least this high (m) ...
@@ -127,12 +127,12 @@ def box_start_states(
 
     :param init_qpos: the model's initial positions (the box's free joint at indices 9-15)
     :param init_qvel: the model's initial velocities
-    :param box_positions: the boxes' start centres (k, 3) (m)
+    :param box_positions: the boxes' start centres (k, 3), or one centre for all (3,) (m)
     :param noise_draws: U[0, 1) draws of the velocity noise (k, nv)
     :return: the start qpos (k, nq) and qvel (k, nv)
     """
     qvel = init_qvel + uniform(noise_draws, -VELOCITY_NOISE, VELOCITY_NOISE)
-    qpos = np.tile(init_qpos, (len(box_positions), 1))
+    qpos = repeat_rows(init_qpos, len(noise_draws))
     qpos[:, _SHOULDER_QPOS] = SHOULDER_START
     qpos[:, _BOX_QPOS] = box_positions
     qvel[:, _BOX_LINEAR_QVEL] = 0.0  # the authors zero the box's linear velocity only

@@ -99,8 +99,7 @@ class LobbingTask(HoldingTask):
     ) -> tuple[np.ndarray, np.ndarray]:
         """The authors' reset: Picking's arm start, the box on the ground at (0.6, 0.2), a random goal offset."""
         draws = uniforms(rngs, self.nv + 2)  # the velocity noise, then the goal offset
-        boxes = np.tile(BOX_START, (len(slots), 1))
-        qpos, qvel = box_start_states(self._init_qpos, self._init_qvel, boxes, draws[:, : self.nv])
+        qpos, qvel = box_start_states(self._init_qpos, self._init_qvel, np.array(BOX_START), draws[:, : self.nv])
         self._offset[slots] = uniform_square(draws[:, self.nv :], self._offset_centre, self._goal_noise)
         qpos[:, _GOAL_QPOS] += self._offset[slots]
         return qpos, qvel

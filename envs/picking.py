@@ -52,8 +52,9 @@ class PickingTask(HoldingTask):
     ) -> tuple[np.ndarray, np.ndarray]:
         """The authors' reset: initial pose with the shoulder at -1 rad, velocity noise, box at a random spot."""
         draws = uniforms(rngs, 2 + self.nv)  # the box's x, y, then the velocity noise
-        box = uniform_square(draws[:, :2], self._box_centre, self._box_noise)
-        box = np.column_stack((box, np.full(len(slots), BOX_START_HEIGHT)))
+        box = np.empty((len(slots), 3))
+        box[:, :2] = uniform_square(draws[:, :2], self._box_centre, self._box_noise)
+        box[:, 2] = BOX_START_HEIGHT
         return box_start_states(self._init_qpos, self._init_qvel, box, draws[:, 2:])
 
     def observe(self, slots: Slots, sim: Simulation) -> np.ndarray:

@@ -152,6 +152,13 @@ def uniform(draws: np.ndarray, low: np.ndarray | float, high: np.ndarray | float
     return low + (high - low) * draws
 
 
+def repeat_rows(row: np.ndarray, k: int) -> np.ndarray:
+    """``k`` copies of a row as a new (k, len(row)) array (a fraction of ``np.tile``'s cost for few rows)."""
+    rows = np.empty((k, len(row)))
+    rows[:] = row
+    return rows
+
+
 def _info_dicts(columns: Columns, rows: int) -> list[dict[str, Any]]:
     """One info dict per row: scalar columns as Python numbers, vector columns as per-row arrays."""
     values = {name: (column.tolist() if column.ndim == 1 else column.copy()) for name, column in columns.items()}
@@ -199,9 +206,11 @@ class Episodes:
         # A slot that has not stepped since its reset (a draw the context restriction rejected) holds the
         # model's defaults but for positions and velocities, which the new start overwrites: mj_forward changes
         # nothing a reset restores, save warnings. So only stepped or warned slots are reset again.
-        stale = ~self._fresh[slots] | sim.warned(slots)
-        if stale.any():
-            sim.reset(slots[stale])
+        fresh = self._fresh[slots]
+        if fresh.any():
+            fresh &= ~sim.warned(slots)
+        if not fresh.all():
+            sim.reset(slots[~fresh])
         self._fresh[slots] = True
         self._elapsed[slots] = 0
         sim.set_state(slots, *self.task.start_states(slots, rngs, sim))

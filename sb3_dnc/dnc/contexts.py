@@ -39,8 +39,8 @@ def flatten_observations(observations: Observations, observation_space: spaces.S
         parts = [np.asarray(observations[key]) for key in observation_space.spaces]
         n = len(parts[0])
         return np.concatenate([part.reshape(n, -1) for part in parts], axis=1).astype(np.float64)
-    observations = np.asarray(observations)
-    return observations.reshape(len(observations), -1).astype(np.float64)
+    observations = np.asarray(observations, dtype=np.float64)  # no copy of float64 observations
+    return observations.reshape(len(observations), -1)
 
 
 def select_features(observations: Observations, observation_space: spaces.Space, features: FeatureSpec) -> np.ndarray:
