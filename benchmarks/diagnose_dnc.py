@@ -6,13 +6,14 @@ returns with sampled actions pay), the pairwise KL (the penalty's hold). The tri
 model, budget, evaluation episodes), so its figures match a grid's trial of the same cell and seed.
 
     python benchmarks/diagnose_dnc.py --task Pusher-v5 --method dnc --seed 0
-    python benchmarks/diagnose_dnc.py --task Pusher-v5 --method dnc --seed 0 --dnc distillation_schedule=paper
+    python benchmarks/diagnose_dnc.py --task Reacher-v5 --method dnc --seed 0 --dnc distiller.loss=mean
 """
 
 from __future__ import annotations
 
 import argparse
 import ast
+import functools
 import time
 
 import torch as th
@@ -68,9 +69,11 @@ def main() -> None:
     settings = TrialSettings.from_config({"cell": cell, "task": args.task, "seed": args.seed, "budget": args.budget})
     model = build_model(settings, None)
     for name, value in args.dnc:
-        if not hasattr(model, name):
+        *path, last = name.split(".")
+        owner = functools.reduce(getattr, path, model)  # a dotted name reaches into a part, e.g. distiller.loss
+        if not hasattr(owner, last):
             raise SystemExit(f"{type(model).__name__} has no attribute {name!r}")
-        setattr(model, name, value)
+        setattr(owner, last, value)
     eval_env = make_eval_env(settings)
     print(f"{args.method} on {args.task}, {args.contexts} contexts, penalty {args.penalty:g}, seed {args.seed}, "
           f"budget {args.budget}, set {dict(args.dnc)}")

@@ -51,3 +51,35 @@ def test_one_context_has_no_pairwise_kl():
     policies = [constant_gaussian([0.0, 0.0], [0.0, 0.0]) for _ in range(2)]
     out = policy_divergences(policies[0], policies, np.zeros((4, 3), dtype=np.float32), np.zeros(4, dtype=int))
     assert np.isnan(out["pairwise_kl"]) and out["ensemble_to_central_kl"] == pytest.approx(0.0, abs=1e-7)
+
+
+def test_the_mean_distillation_fits_the_means_and_pools_the_locals_variance():
+    from sb3_dnc.dnc.distillation import Distiller
+
+    # two contexts, weights 3:1, locals with constant means and stds; the central policy is linear in the state
+    params = [([0.4, -0.2], [-1.0, 0.0]), ([-0.6, 0.2], [0.0, -0.5])]
+    policies = [constant_gaussian(*p) for p in params]
+    central = MlpPolicy(OBS, ACT, lambda _: 1e-3, net_arch=dict(pi=[], vf=[]))
+    rng = np.random.default_rng(0)
+    distiller = Distiller(central, learning_rate=0.05, batch_size=100, n_epochs=150, loss="mean")
+    for i in range(2):
+        # the context is told by the sign of the first entry, which the linear central policy can fit
+        states = rng.uniform(0.5, 1.0, (200, 3)) * np.array([1 if i == 0 else -1, 1, 1])
+        distiller.add(i, th.as_tensor(states, dtype=th.float32), th.zeros(200, 2))
+    weights = np.array([0.75, 0.25])
+    distiller.distill(policies, weights)
+    variances = np.exp(2 * np.array([p[1] for p in params]))
+    # the pooled variance: rho-weighted over contexts (each context's states weigh rho_i in all)
+    np.testing.assert_allclose(np.exp(2 * central.log_std.detach().numpy()), weights @ variances, rtol=1e-5)
+    with th.no_grad():
+        for i, (mean, _) in enumerate(params):
+            states = th.tensor([[0.75 if i == 0 else -0.75, 0.75, 0.75]])
+            np.testing.assert_allclose(central.get_distribution(states).distribution.mean[0], mean, atol=0.05)
+
+
+def test_the_mean_distillation_needs_a_state_independent_std():
+    from sb3_dnc.dnc.distillation import Distiller
+
+    discrete = MlpPolicy(OBS, spaces.Discrete(3), lambda _: 1e-3)
+    with pytest.raises(ValueError, match="log_std"):
+        Distiller(discrete, loss="mean")

@@ -18,7 +18,7 @@ from sb3_dnc.dnc.observations import concat_observations, index_observations
 from sb3_dnc.dnc.penalty import action_distribution, concat_distributions, distribution_rows, kl_per_state
 from sb3_dnc.dnc.policies import actor_parameters, named_actor_parameters
 
-DISTILLATION_LOSSES = ("kl", "nll")
+DISTILLATION_LOSSES = ("kl", "nll", "mean")
 
 
 def reset_actor(local: ActorCriticPolicy, central: ActorCriticPolicy, log_std: bool = True) -> None:
@@ -82,6 +82,11 @@ class Distiller:
 
         L_center(pi_c) = sum_i rho_i E_{s ~ D_i} KL(pi_i(.|s) || pi_c(.|s))     (loss="kl": analytic, mean and std)
         L_center(pi_c) = sum_i rho_i E_{(s, a) ~ D_i} [-log pi_c(a|s)]          (loss="nll": paper, Eq. 6)
+        L_center(pi_c) = sum_i rho_i E_{s ~ D_i} |mu_i(s) - mu_c(s)|^2           (loss="mean": the authors' code)
+
+    With ``"mean"`` only the means are fitted and the central std is then set to the locals' pooled one,
+    std_c^2 = sum_i rho_i E_{D_i} std_i^2: the KL fit's std if the means matched. The KL fit (and the likelihood's)
+    also widens std_c by the means' misfit, which costs a central policy acting with sampled actions.
 
     D_i holds the states (and sampled actions) of the ``history`` most recent batches of context i, recorded
     with :meth:`add`. The targets pi_i are the local policies at distillation time.
@@ -91,7 +96,7 @@ class Distiller:
     :param batch_size: minibatch size
     :param n_epochs: passes over the recorded states per distillation
     :param history: how many recent iterations of states are kept per context
-    :param loss: "kl" or "nll"
+    :param loss: "kl", "nll" or "mean" ("mean": diagonal Gaussian policies with a state-independent ``log_std``)
     """
 
     def __init__(
@@ -110,6 +115,9 @@ class Distiller:
                 raise ValueError(f"distillation {name} must be > 0, got {value}")
         if history < 1:
             raise ValueError(f"distillation history must be >= 1 iteration, got {history}")
+        if loss == "mean" and not isinstance(getattr(central, "log_std", None), th.nn.Parameter):
+            raise ValueError("distillation loss 'mean' sets the central policy's state-independent log_std, which this "
+                             f"policy ({type(central).__name__} on {central.action_space}) does not have; use 'kl' or 'nll'")
         self.central = central
         self.batch_size = batch_size
         self.n_epochs = n_epochs
@@ -151,6 +159,8 @@ class Distiller:
             for rows in th.randperm(len(actions)).split(self.batch_size):
                 self._step(data, rows)
         self.central.set_training_mode(False)
+        if self.loss == "mean":
+            self._pool_std(targets, sample_weight)
         with th.no_grad():  # one forward of the central policy for both statistics
             central = self.central.get_distribution(observations).distribution
             stats["loss_after"] = self._weighted_loss(data, everything, central).item()
@@ -181,11 +191,19 @@ class Distiller:
             central = self.central.get_distribution(index_observations(observations, rows)).distribution
         if self.loss == "kl":
             losses = kl_per_state(distribution_rows(targets, rows), central)
+        elif self.loss == "mean":
+            losses = (central.mean - targets.mean[rows]).pow(2).sum(-1)
         else:
             log_prob = central.log_prob(actions[rows])
             losses = -(log_prob.sum(-1) if log_prob.dim() > 1 else log_prob)
         weight = sample_weight[rows]
         return (losses * weight).sum() / weight.sum()
+
+    def _pool_std(self, targets: TorchDistribution, sample_weight: th.Tensor) -> None:
+        """Set the central log-std to the locals' pooled variance, sum_i rho_i E_{D_i} std_i^2, per action dimension."""
+        variance = (targets.variance * sample_weight[:, None]).sum(0) / sample_weight.sum()
+        with th.no_grad():
+            self.central.log_std.copy_(0.5 * th.log(variance))
 
     def _mean_loss(self, data, rows: th.Tensor | slice) -> float:
         with th.no_grad():

@@ -138,7 +138,8 @@ class DnC(OnPolicyAlgorithm):
     :param distillation_epochs: epochs over the recorded states per (full) distillation
     :param distillation_history: how many recent iterations of states per context the full distillation uses
         (1: the states of the last iteration, the paper's T_i and what the authors' code distils on)
-    :param distillation_loss: "kl" (analytic KL(pi_i || pi_c)) or "nll" (negative log-likelihood of actions)
+    :param distillation_loss: "kl" (analytic KL(pi_i || pi_c)), "nll" (negative log-likelihood of actions) or "mean"
+        (squared error of the means, as the authors' code; the central std set to the locals' pooled one)
     :param stats_window_size: episodes averaged in the rollout statistics
     :param tensorboard_log: TensorBoard log folder (None: no TensorBoard)
     :param policy_kwargs: policy arguments; the default net_arch is (150, 100, 50) for actor and critic;
