@@ -21,7 +21,7 @@ def _action_std(policy: ActorCriticPolicy, states: ObservationBatch) -> th.Tenso
     """The policy's action std per state, averaged over the action dimensions, (n,); NaN for discrete actions."""
     distribution = policy.get_distribution(states).distribution
     if not hasattr(distribution, "scale"):
-        return th.full((n_observations(states),), float("nan"))
+        return th.full((n_observations(states),), float("nan"), device=policy.device)
     scale = distribution.scale
     return scale.mean(dim=-1) if scale.dim() > 1 else scale
 
@@ -48,7 +48,7 @@ def policy_divergences(
     present = [i for i in range(len(local_policies)) if np.any(contexts == i)]
     with th.no_grad():
         states = central.obs_to_tensor(observations)[0]
-        per_context = [index_observations(states, th.as_tensor(contexts == i)) for i in present]
+        per_context = [index_observations(states, th.as_tensor(contexts == i, device=central.device)) for i in present]
         central_std = _action_std(central, states).mean().item()
         local_std = th.cat([_action_std(local_policies[i], s) for i, s in zip(present, per_context)]).mean().item()
         to_central = th.cat([kl_per_state(local_policies[i].get_distribution(s), central.get_distribution(s))

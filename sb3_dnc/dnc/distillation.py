@@ -156,7 +156,7 @@ class Distiller:
         stats = {"loss_before": self._mean_loss(data, everything)}
         self.central.set_training_mode(True)
         for _ in range(self.n_epochs if n_epochs is None else n_epochs):
-            for rows in th.randperm(len(actions)).split(self.batch_size):
+            for rows in th.randperm(len(actions), device=actions.device).split(self.batch_size):
                 self._step(data, rows)
         self.central.set_training_mode(False)
         if self.loss == "mean":
@@ -177,9 +177,11 @@ class Distiller:
         per_context = [list(self.samples[i])[-(n_recent or self.history):] for i in range(n_contexts)]
         observations = concat_observations([obs for batches in per_context for obs, _ in batches])
         actions = th.cat([acts for batches in per_context for _, acts in batches])
-        sizes = th.tensor([sum(len(acts) for _, acts in batches) for batches in per_context])
-        context = th.repeat_interleave(th.arange(n_contexts), sizes)
-        sample_weight = (th.as_tensor(weights, dtype=th.float32) / sizes)[context]
+        # the ids and weights live with the states, so that indexing and weighting stay on the model's device
+        device = actions.device
+        sizes = th.tensor([sum(len(acts) for _, acts in batches) for batches in per_context], device=device)
+        context = th.repeat_interleave(th.arange(n_contexts, device=device), sizes, output_size=len(actions))
+        sample_weight = (th.as_tensor(weights, dtype=th.float32, device=device) / sizes)[context]
         if isinstance(self.central.action_space, spaces.Discrete):
             actions = actions.long().flatten()
         return observations, actions, context, sample_weight

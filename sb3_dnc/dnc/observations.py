@@ -31,6 +31,11 @@ def n_observations(observations: ObservationBatch) -> int:
     return len(next(iter(observations.values())) if isinstance(observations, dict) else observations)
 
 
+def observations_device(observations: ObservationBatch) -> th.device:
+    """The device of a batch of tensors (of its first entry, for a dict of tensors)."""
+    return (next(iter(observations.values())) if isinstance(observations, dict) else observations).device
+
+
 def concat_observations(parts: Sequence[ObservationBatch]) -> ObservationBatch:
     """Concatenate batches of tensors (or dicts of tensors) along the batch axis."""
     if isinstance(parts[0], dict):

@@ -22,7 +22,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs
 from torch.distributions import Categorical, Normal
 from torch.distributions import Distribution as TorchDistribution
 
-from sb3_dnc.dnc.observations import concat_observations, index_observations, n_observations
+from sb3_dnc.dnc.observations import concat_observations, index_observations, n_observations, observations_device
 
 
 def action_distribution(policy: ActorCriticPolicy, observations: PyTorchObs) -> Distribution:
@@ -96,18 +96,19 @@ def means_by_part(values: th.Tensor, sizes: Sequence[int]) -> th.Tensor:
     return th.stack([part.mean() for part in values.split(list(sizes))])
 
 
-def sample_rows(sizes: Sequence[int], fraction: float) -> list[th.Tensor]:
+def sample_rows(sizes: Sequence[int], fraction: float, device: th.device | str = "cpu") -> list[th.Tensor]:
     """
     A uniform random subset of the rows of each consecutive part of a batch, without replacement.
 
     :param sizes: the sizes of the parts
     :param fraction: the share of each part's rows to keep, in (0, 1]; at least one row per part
+    :param device: where the indices are made (that of the batch they index)
     :return: per part, the kept rows as indices into the whole batch (sorted)
     """
     if not 0 < fraction <= 1:
         raise ValueError(f"The subsampled fraction of a penalty's states must be in (0, 1], got {fraction!r}")
     offsets = np.cumsum([0, *sizes[:-1]]).tolist()
-    return [offset + th.randperm(size)[: max(1, round(fraction * size))].sort().values
+    return [offset + th.randperm(size, device=device)[: max(1, round(fraction * size))].sort().values
             for offset, size in zip(offsets, sizes)]
 
 
@@ -140,7 +141,8 @@ class PairwiseKLPenalty:
         self.their_sizes = [n_observations(observations[j]) for j in others]
         # D_i then every D_j: pi_i is evaluated on all of them at once
         self.observations = concat_observations([observations[context], *(observations[j] for j in others)])
-        self.their_weights = th.as_tensor([float(weights[j]) for j in others])
+        self.their_weights = th.as_tensor([float(weights[j]) for j in others],
+                                          device=observations_device(self.observations))
         self.scale = alpha * float(weights[context])
         with th.no_grad():
             # pi_j on D_i (own context) and pi_j on D_j (theirs), fixed during the update of pi_i
@@ -172,7 +174,7 @@ class PairwiseKLPenalty:
         :param fraction: the share of each context's states to keep, in (0, 1]
         :return: a penalty of its own (this one is unchanged)
         """
-        own, *theirs = sample_rows([self.n_own, *self.their_sizes], fraction)
+        own, *theirs = sample_rows([self.n_own, *self.their_sizes], fraction, observations_device(self.observations))
         their_rows = th.cat(theirs) - self.n_own  # rows of targets_on_theirs, which has no D_i part
         sampled = copy.copy(self)
         sampled.observations = index_observations(self.observations, th.cat([own, *theirs]))
@@ -227,7 +229,7 @@ class KLOnOthersPenalty:
         :param fraction: the share of each context's states to keep, in (0, 1]
         :return: a penalty of its own (this one is unchanged)
         """
-        rows = sample_rows(self.their_sizes, fraction)
+        rows = sample_rows(self.their_sizes, fraction, observations_device(self.observations))
         sampled = copy.copy(self)
         sampled.observations = index_observations(self.observations, th.cat(rows))
         sampled.their_sizes = [len(part) for part in rows]
@@ -273,7 +275,7 @@ class CentralKLPenalty:
         :param fraction: the share of the states to keep, in (0, 1]
         :return: a penalty of its own (this one is unchanged)
         """
-        (rows,) = sample_rows([n_observations(self.observations)], fraction)
+        (rows,) = sample_rows([n_observations(self.observations)], fraction, observations_device(self.observations))
         sampled = copy.copy(self)
         sampled.observations = index_observations(self.observations, rows)
         sampled.target = distribution_rows(self.target, rows)
