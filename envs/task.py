@@ -1,8 +1,8 @@
 """One definition of each task over a batch of simulations, and the two front doors that use it.
 
 A :class:`Task` holds what a task adds to the physics: its episode variables (one row per slot), how episodes
-start (:meth:`Task.start_states`, for all resetting slots at once), and its observation, reward, termination and ``info``
-(:meth:`Task.begin`, :meth:`Task.score_step`), all over arrays with a leading slot axis read from a
+start (:meth:`Task.start_states`, for all resetting slots at once), and its observation, reward, termination
+and ``info`` (:meth:`Task.begin`, :meth:`Task.score_step`), all over arrays with a leading slot axis read from a
 :class:`~dnc_envs.simulation.Simulation`. :class:`Episodes` adds what every task shares: resets, the
 reward as the sum of its terms, and the handling of a physics blow-up.
 
