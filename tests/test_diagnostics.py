@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 import torch as th
@@ -77,9 +79,19 @@ def test_the_mean_distillation_fits_the_means_and_pools_the_locals_variance():
             np.testing.assert_allclose(central.get_distribution(states).distribution.mean[0], mean, atol=0.05)
 
 
-def test_the_mean_distillation_needs_a_state_independent_std():
+def test_the_mean_distillation_needs_a_state_independent_std_and_fits_a_categorical_by_kl():
     from sb3_dnc.dnc.distillation import Distiller
 
-    discrete = MlpPolicy(OBS, spaces.Discrete(3), lambda _: 1e-3)
     with pytest.raises(ValueError, match="log_std"):
-        Distiller(discrete, loss="mean")
+        Distiller(MlpPolicy(OBS, ACT, lambda _: 1e-3, use_sde=True), loss="mean")
+    # a categorical policy has no spread apart from its probabilities: "mean" fits it by the KL
+    discrete = [MlpPolicy(OBS, spaces.Discrete(3), lambda _: 1e-3) for _ in range(3)]
+    states = th.rand(64, 3)
+    by_mean, by_kl = (Distiller(copy.deepcopy(discrete[0]), loss=loss) for loss in ("mean", "kl"))
+    for distiller in (by_mean, by_kl):
+        distiller.add(0, states, th.zeros(64))
+        th.manual_seed(0)
+        stats = distiller.distill([discrete[1]], np.array([1.0]), n_epochs=3)
+        assert stats["loss_after"] < stats["loss_before"]
+    for a, b in zip(by_mean.central.parameters(), by_kl.central.parameters()):
+        assert th.equal(a, b)

@@ -76,6 +76,11 @@ def get_schedule(name: str) -> DistillationSchedule:
     return SCHEDULES[name]
 
 
+def _state_independent_std(policy: ActorCriticPolicy) -> bool:
+    """Whether a Gaussian policy's std is one ``log_std`` parameter for all states (not gSDE's)."""
+    return not getattr(policy, "use_sde", False) and isinstance(getattr(policy, "log_std", None), th.nn.Parameter)
+
+
 class Distiller:
     """
     Fits the central policy to the local ones by supervised learning with Adam::
@@ -84,7 +89,8 @@ class Distiller:
         L_center(pi_c) = sum_i rho_i E_{(s, a) ~ D_i} [-log pi_c(a|s)]          (loss="nll": paper, Eq. 6)
         L_center(pi_c) = sum_i rho_i E_{s ~ D_i} |mu_i(s) - mu_c(s)|^2           (loss="mean": the authors' code)
 
-    With ``"mean"`` only the means are fitted and the central std is then set to the locals' pooled one,
+    With ``"mean"`` only the means are fitted (a categorical policy, which has no spread apart from its
+    probabilities, is fitted by the KL) and the central std is then set to the locals' pooled one,
     std_c^2 = sum_i rho_i E_{D_i} std_i^2: the KL fit's std if the means matched. The KL fit (and the likelihood's)
     also widens std_c by the means' misfit, which costs a central policy acting with sampled actions.
 
@@ -96,7 +102,7 @@ class Distiller:
     :param batch_size: minibatch size
     :param n_epochs: passes over the recorded states per distillation
     :param history: how many recent iterations of states are kept per context
-    :param loss: "kl", "nll" or "mean" ("mean": diagonal Gaussian policies with a state-independent ``log_std``)
+    :param loss: "kl", "nll" or "mean" (Gaussian policies need a state-independent ``log_std`` for it)
     """
 
     def __init__(
@@ -115,9 +121,9 @@ class Distiller:
                 raise ValueError(f"distillation {name} must be > 0, got {value}")
         if history < 1:
             raise ValueError(f"distillation history must be >= 1 iteration, got {history}")
-        if loss == "mean" and not isinstance(getattr(central, "log_std", None), th.nn.Parameter):
+        if loss == "mean" and self._gaussian(central) and not _state_independent_std(central):
             raise ValueError("distillation loss 'mean' sets the central policy's state-independent log_std, which this "
-                             f"policy ({type(central).__name__} on {central.action_space}) does not have; use 'kl' or 'nll'")
+                             f"policy ({type(central).__name__}, gSDE or no log_std) does not have; use 'kl' or 'nll'")
         self.central = central
         self.batch_size = batch_size
         self.n_epochs = n_epochs
@@ -159,7 +165,7 @@ class Distiller:
             for rows in th.randperm(len(actions), device=actions.device).split(self.batch_size):
                 self._step(data, rows)
         self.central.set_training_mode(False)
-        if self.loss == "mean":
+        if self._fits_means:
             self._pool_std(targets, sample_weight)
         with th.no_grad():  # one forward of the central policy for both statistics
             central = self.central.get_distribution(observations).distribution
@@ -191,15 +197,24 @@ class Distiller:
         observations, actions, targets, sample_weight = data
         if central is None:
             central = self.central.get_distribution(index_observations(observations, rows)).distribution
-        if self.loss == "kl":
+        if self.loss == "kl" or (self.loss == "mean" and not self._fits_means):
             losses = kl_per_state(distribution_rows(targets, rows), central)
-        elif self.loss == "mean":
+        elif self._fits_means:
             losses = (central.mean - targets.mean[rows]).pow(2).sum(-1)
         else:
             log_prob = central.log_prob(actions[rows])
             losses = -(log_prob.sum(-1) if log_prob.dim() > 1 else log_prob)
         weight = sample_weight[rows]
         return (losses * weight).sum() / weight.sum()
+
+    @staticmethod
+    def _gaussian(policy: ActorCriticPolicy) -> bool:
+        return isinstance(policy.action_space, spaces.Box)
+
+    @property
+    def _fits_means(self) -> bool:
+        """Whether the loss fits means only ("mean" on a Gaussian policy; a categorical one has no spread apart)."""
+        return self.loss == "mean" and self._gaussian(self.central)
 
     def _pool_std(self, targets: TorchDistribution, sample_weight: th.Tensor) -> None:
         """Set the central log-std to the locals' pooled variance, sum_i rho_i E_{D_i} std_i^2, per action dimension."""

@@ -200,7 +200,7 @@ class DnC(OnPolicyAlgorithm):
         distillation_batch_size: int = 1000,
         distillation_epochs: int = 30,
         distillation_history: int = 1,
-        distillation_loss: str = "kl",
+        distillation_loss: str = "mean",
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
