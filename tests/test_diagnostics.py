@@ -73,6 +73,13 @@ def test_the_mean_distillation_fits_the_means_and_pools_the_locals_variance():
     variances = np.exp(2 * np.array([p[1] for p in params]))
     # the pooled variance: rho-weighted over contexts (each context's states weigh rho_i in all)
     np.testing.assert_allclose(np.exp(2 * central.log_std.detach().numpy()), weights @ variances, rtol=1e-5)
+    kept = Distiller(copy.deepcopy(central), loss="mean", pool_std=False)  # the std left to the central's own RL
+    with th.no_grad():
+        kept.central.log_std.fill_(0.3)
+    for i in range(2):
+        kept.add(i, *distiller.samples[i][-1])
+    kept.distill(policies, weights, n_epochs=2)
+    assert th.all(kept.central.log_std == 0.3)
     with th.no_grad():
         for i, (mean, _) in enumerate(params):
             states = th.tensor([[0.75 if i == 0 else -0.75, 0.75, 0.75]])
@@ -85,7 +92,9 @@ def test_the_mean_distillation_needs_a_state_independent_std_and_fits_a_categori
     with pytest.raises(ValueError, match="log_std"):
         Distiller(MlpPolicy(OBS, ACT, lambda _: 1e-3, use_sde=True), loss="mean")
     # a categorical policy has no spread apart from its probabilities: "mean" fits it by the KL
-    discrete = [MlpPolicy(OBS, spaces.Discrete(3), lambda _: 1e-3) for _ in range(3)]
+    discrete = [MlpPolicy(OBS, spaces.Discrete(3), lambda _: 1e-3) for _ in range(2)]
+    with th.no_grad():
+        discrete[1].action_net.bias.copy_(th.tensor([2.0, -1.0, 0.0]))  # a target far from the near-uniform start
     states = th.rand(64, 3)
     by_mean, by_kl = (Distiller(copy.deepcopy(discrete[0]), loss=loss) for loss in ("mean", "kl"))
     for distiller in (by_mean, by_kl):

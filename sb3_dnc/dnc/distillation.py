@@ -103,6 +103,8 @@ class Distiller:
     :param n_epochs: passes over the recorded states per distillation
     :param history: how many recent iterations of states are kept per context
     :param loss: "kl", "nll" or "mean" (Gaussian policies need a state-independent ``log_std`` for it)
+    :param pool_std: with ``"mean"``, set the central std to the locals' pooled one (False: leave it to whatever
+        else trains it, as the central policy's own RL step in the authors' code)
     """
 
     def __init__(
@@ -113,6 +115,7 @@ class Distiller:
         n_epochs: int = 30,
         history: int = 1,
         loss: str = "kl",
+        pool_std: bool = True,
     ) -> None:
         if loss not in DISTILLATION_LOSSES:
             raise ValueError(f"Unknown distillation loss {loss!r}; expected one of {DISTILLATION_LOSSES}")
@@ -129,6 +132,7 @@ class Distiller:
         self.n_epochs = n_epochs
         self.history = history
         self.loss = loss
+        self.pool_std = pool_std
         self.optimizer = th.optim.Adam(actor_parameters(central), lr=learning_rate)
         self.samples: dict[int, deque[tuple[PyTorchObs, th.Tensor]]] = {}
 
@@ -165,7 +169,7 @@ class Distiller:
             for rows in th.randperm(len(actions), device=actions.device).split(self.batch_size):
                 self._step(data, rows)
         self.central.set_training_mode(False)
-        if self._fits_means:
+        if self._fits_means and self.pool_std:
             self._pool_std(targets, sample_weight)
         with th.no_grad():  # one forward of the central policy for both statistics
             central = self.central.get_distribution(observations).distribution

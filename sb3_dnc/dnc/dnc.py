@@ -332,6 +332,7 @@ class DnC(OnPolicyAlgorithm):
             n_epochs=self.distillation_epochs,
             history=self.distillation_history,
             loss=self.distillation_loss,
+            pool_std=not self.central_rl,  # with its own RL step the central policy learns its std itself
         )
         self.rollout_buffer = None  # type: ignore[assignment]  # each learner holds its context's buffer
 
