@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
+from functools import lru_cache
 from typing import Any
 
 import gymnasium as gym
@@ -67,10 +68,17 @@ def select_features(observations: Observations, observation_space: spaces.Space,
         sub_space = spaces.Dict({key: observation_space.spaces[key] for key in features})
         return flatten_observations({key: observations[key] for key in features}, sub_space)
     flat = flatten_observations(observations, observation_space)
+    return flat[:, _feature_indices(tuple(features), flat.shape[1])]
+
+
+@lru_cache(maxsize=64)
+def _feature_indices(features: tuple[int, ...], width: int) -> np.ndarray:
+    """Feature indices as an array, checked against the observation width once (the redraws select every round)."""
     indices = np.asarray(features, dtype=int)
-    if indices.size == 0 or indices.min() < -flat.shape[1] or indices.max() >= flat.shape[1]:
-        raise ValueError(f"Feature indices {features} are out of range for observations of size {flat.shape[1]}")
-    return flat[:, indices]
+    if indices.size == 0 or indices.min() < -width or indices.max() >= width:
+        raise ValueError(f"Feature indices {list(features)} are out of range for observations of size {width}")
+    indices.flags.writeable = False  # shared by every call
+    return indices
 
 
 class ContextPartition:
@@ -383,6 +391,10 @@ class ContextRestrictedVecEnv(VecEnv):
         self, observations: VecEnvObs, when: str, rewards: np.ndarray | None = None, slots: Sequence[int] | None = None
     ) -> None:
         """Raise at the first non-finite observation or reward; ``slots`` is the slot of each row (default: all)."""
+        if not isinstance(observations, dict) and np.isfinite(observations).all() and (
+            rewards is None or np.isfinite(rewards).all()
+        ):
+            return  # the common case in one pass; the rows are found below only for the error
         bad_observations = ~all_finite(observations)
         bad = bad_observations if rewards is None else bad_observations | ~np.isfinite(rewards)
         if not bad.any():
