@@ -138,6 +138,16 @@ def run_parser() -> argparse.ArgumentParser:
                         help="the TRPO baseline's step-size sweep, D_KL (Section 6: .0025 .005 .01 .02 .04); "
                              "default: the budget's")
     parser.add_argument("--iterations", type=int, default=None, help="override the budget's iterations")
+    parser.add_argument("--backend", choices=["mujoco", "warp"], default="mujoco",
+                        help="physics of the training envs: MuJoCo C's batch, or MuJoCo Warp (the project's tasks only; "
+                             'pip install "sb3-dnc[gpu]"); evaluations run on MuJoCo C')
+    parser.add_argument("--device", default="cpu",
+                        help="torch device of the models, also Warp's with --backend warp: cpu, cuda or cuda:N "
+                             "(cuda: Ray Tune gives every trial one GPU)")
+    parser.add_argument("--worlds", type=int, default=None,
+                        help="slots of every trial's training env (default: one per context, 4 for TRPO); with "
+                             "--backend warp thousands, e.g. 4000 for the paper budget (30 or 50 steps per slot "
+                             "per iteration)")
     parser.add_argument("--no-normalize", action="store_true", help="train without VecNormalize")
     parser.add_argument("--out", required=True, help="experiment folder (Tune's storage_path); rerun to resume")
     parser.add_argument("--address", default=None, help="attach to this Ray cluster instead of starting a local Ray")
@@ -224,7 +234,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         normalize=not args.no_normalize,
                         overrides={} if args.iterations is None else {"iterations": args.iterations},
                         configuration=args.configuration, step_sizes=args.step_sizes,
-                        context_features=parse_context_features(args.context_features, args.tasks))
+                        context_features=parse_context_features(args.context_features, args.tasks),
+                        backend=args.backend, device=args.device, worlds=args.worlds)
         spec.validate()
     except ValueError as error:  # e.g. context features the tasks' observations do not have
         parser.error(str(error))

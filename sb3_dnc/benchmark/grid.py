@@ -9,7 +9,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from sb3_dnc.benchmark.budgets import BUDGETS, PAPER_TASKS, feature_spec
-from sb3_dnc.benchmark.trial import TrialSettings, check_context_features, run_trial
+from sb3_dnc.benchmark.trial import TrialSettings, check_context_features, check_placement, check_worlds, run_trial
 from sb3_dnc.configurations import get_configuration
 from sb3_dnc.dnc.variants import VARIANTS
 from sb3_dnc.methods import (
@@ -54,6 +54,12 @@ class GridSpec:
         budget's D_KL only); the DnC variants keep the budget's
     :param context_features: per task, what DnC's k-means clusters on (observation indices for Box observations,
         Dict keys for Dict observations) instead of the task's own (``TaskSpec.context_features``, else "auto")
+    :param backend: the training envs' physics: "mujoco" (MuJoCo C) or "warp" (MuJoCo Warp; the project's tasks
+        only); evaluations run on MuJoCo C
+    :param device: the models' torch device, and Warp's with ``backend="warp"``: "cpu" or "cuda" (one GPU per
+        trial)
+    :param worlds: slots of every trial's training env (None: one per context, 4 for TRPO); the iteration's
+        samples must split evenly over them (and they over each DnC partition's contexts)
     """
 
     tasks: list[str]
@@ -68,16 +74,25 @@ class GridSpec:
     configuration: str = "paper"
     step_sizes: list[float] = field(default_factory=list)
     context_features: dict[str, list[int | str]] = field(default_factory=dict)
+    backend: str = "mujoco"
+    device: str = "cpu"
+    worlds: int | None = None
+
+    @property
+    def resources(self) -> dict[str, int]:
+        """What Ray Tune reserves for a trial: one core, and one GPU where the models run on CUDA."""
+        return {"cpu": 1, "gpu": 1} if self.device.startswith("cuda") else {"cpu": 1}
 
     def validate(self) -> None:
         """
-        Raise a ValueError on unknown methods, partitions, ablations, budgets or configurations, or on context
-        features for a task the grid does not run or that its observations do not have (makes one env of each
-        such task).
+        Raise a ValueError on unknown methods, partitions, ablations, budgets, configurations, backends or devices
+        (:func:`~sb3_dnc.benchmark.trial.check_placement`), or on context features for a task the grid does not run
+        or that its observations do not have (makes one env of each such task).
         """
         for method in self.methods:
             is_dnc(method)
         get_configuration(self.configuration)
+        check_placement(self.tasks, self.backend, self.device)
         if any(not 0 < size < float("inf") for size in self.step_sizes):
             raise ValueError(f"step sizes must be positive and finite, got {self.step_sizes}")
         unknown = [p for p in self.partitions if p not in PARTITIONS] + [a for a in self.ablations if a not in ABLATIONS]
@@ -93,6 +108,13 @@ class GridSpec:
                              f"{self.tasks}")
         for task, features in self.context_features.items():
             check_context_features(task, feature_spec(features))
+        for config in self._configs():
+            check_worlds(TrialSettings.from_config(config))
+
+    def _configs(self) -> list[dict[str, Any]]:
+        """One Tune config per cell and task (seed 0): what a trial of each would be built from."""
+        constants = param_space_constants(self)
+        return [{**constants, "cell": entry, "task": task, "seed": 0} for entry in cells(self) for task in self.tasks]
 
 
 def cell(method: str, penalty: float, partition: str, evaluate: str = "central",
@@ -150,11 +172,21 @@ def param_space(spec: GridSpec) -> dict[str, Any]:
         "cell": tune.grid_search(cells(spec)),
         "task": tune.grid_search(list(spec.tasks)),
         "seed": tune.grid_search(list(spec.seeds)),
+        **param_space_constants(spec),
+    }
+
+
+def param_space_constants(spec: GridSpec) -> dict[str, Any]:
+    """The entries of every trial's config that do not vary over the grid."""
+    return {
         "budget": spec.budget,
         "normalize": spec.normalize,
         "overrides": dict(spec.overrides),
         "configuration": spec.configuration,
         "context_features": {task: list(features) for task, features in spec.context_features.items()},
+        "backend": spec.backend,
+        "device": spec.device,
+        "worlds": spec.worlds,
     }
 
 
@@ -208,7 +240,7 @@ def run_grid(spec: GridSpec, out: str, restart_errored: bool = False, verbose: b
 
     spec.validate()
     path = experiment_dir(out)
-    trainable = tune.with_resources(run_trial, {"cpu": 1})
+    trainable = tune.with_resources(run_trial, spec.resources)
     print(f"TensorBoard: tensorboard --logdir {path}  (trial T logs to {path}/T/tensorboard)", flush=True)
     if tune.Tuner.can_restore(path):
         _check_same_grid(spec, out)
@@ -246,6 +278,8 @@ def trial_name(trial) -> str:
         parts.append(f"kl{cell['step_size']:g}")
     if config.get("configuration", "paper") != "paper":
         parts.append(config["configuration"])
+    if config.get("backend", "mujoco") != "mujoco":
+        parts.append(config["backend"])
     parts += [f"s{config['seed']}", trial.trial_id]
     return "_".join(str(part) for part in parts)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import json
 import os
+import re
 import tempfile
 import time
 from dataclasses import dataclass
@@ -48,6 +49,8 @@ CHECKPOINT_VECNORMALIZE = "vecnormalize.pkl"
 CHECKPOINT_CLOCK = "clock.json"
 # the central policy as the authors trained it: also one distillation epoch every iteration (never R iterations stale)
 DISTILLATION_SCHEDULE = "authors"
+BACKENDS = ("mujoco", "warp")  # the physics of a trial's training env: MuJoCo C's batch, or MuJoCo Warp
+DEVICE_PATTERN = re.compile(r"cpu|cuda(:\d+)?")
 
 
 @dataclass(frozen=True)
@@ -69,6 +72,12 @@ class TrialSettings:
     :param step_size: the TRPO step size D_KL of this cell (None: the budget's)
     :param context_features: what DnC's k-means clusters on for this grid (observation indices or Dict keys);
         None: the task's (:attr:`TaskSpec.context_features`)
+    :param backend: the training env's physics, "mujoco" (MuJoCo C) or "warp" (MuJoCo Warp, the project's tasks
+        only); the evaluation env is MuJoCo C's in either case
+    :param device: the torch device of the model, also Warp's device with ``backend="warp"``: "cpu" or "cuda"
+    :param worlds: slots of the training env (None: one per context for DnC variants, ``REFERENCE_CONTEXTS``
+        for the others); each slot steps ``samples_per_iteration / worlds`` times per iteration, so a batched
+        backend takes the same batch in fewer, wider steps
     """
 
     task: str
@@ -84,6 +93,9 @@ class TrialSettings:
     configuration: str = "paper"
     step_size: float | None = None
     context_features: tuple[int, ...] | tuple[str, ...] | None = None
+    backend: str = "mujoco"
+    device: str = "cpu"
+    worlds: int | None = None
 
     @classmethod
     def from_config(cls, config: dict[str, Any]) -> TrialSettings:
@@ -104,6 +116,9 @@ class TrialSettings:
             configuration=config.get("configuration", "paper"),
             step_size=cell.get("step_size"),
             context_features=None if features is None else feature_spec(features),
+            backend=config.get("backend", "mujoco"),
+            device=config.get("device", "cpu"),
+            worlds=config.get("worlds"),
         )
 
     @property
@@ -150,26 +165,40 @@ def samples_per_iteration(settings: TrialSettings) -> int:
         return budget
     if not settings.options.method_options(METHODS[settings.method], settings.spec.budget_key).get("central_rl"):
         return budget
-    n_steps = budget // settings.n_contexts
-    return budget + settings.n_contexts * central_rollout_steps(n_steps, settings.n_contexts)
+    slots = n_train_envs(settings)
+    return budget + slots * central_rollout_steps(budget // slots, settings.n_contexts)
 
 
-def make_env(spec: TaskSpec, n_envs: int, seed: int, schedule: Budget, configuration: Configuration) -> VecEnv:
+def make_env(spec: TaskSpec, n_envs: int, seed: int, schedule: Budget, configuration: Configuration,
+             backend: str = "mujoco", device: str = "cpu") -> VecEnv:
     """
     ``n_envs`` monitored copies of the task: the project's tasks as one VecEnv stepped by MuJoCo's threads
-    (``dnc_envs.make_batched_vec_env``), other ids as a DummyVecEnv.
+    (``dnc_envs.make_batched_vec_env``), or by MuJoCo Warp on ``device``; other ids as a DummyVecEnv.
 
     :param spec: the task
     :param n_envs: number of copies
     :param seed: seed of the first copy (the others get seed + i)
     :param schedule: the budget (its ``max_episode_steps`` caps the episode length)
     :param configuration: the configuration, whose task options the project's tasks get
+    :param backend: "mujoco" (MuJoCo C's batch, one thread) or "warp" (the project's tasks only)
+    :param device: Warp's device with ``backend="warp"`` ("cpu", "cuda" or "cuda:N")
     :return: the VecEnv
     """
-    import gymnasium as gym
-    from dnc_envs import make_any_vec_env  # also registers the paper's tasks in this worker process
+    from dnc_envs import make_any_vec_env, make_batched_vec_env  # also registers the paper's tasks in this worker
 
     import_task_package(spec.package)  # a peer task's ids, registered in this worker process
+    kwargs = task_env_kwargs(spec, schedule, configuration)
+    if backend == "warp":
+        return make_batched_vec_env(spec.env_id, n_envs=n_envs, seed=seed, env_kwargs=kwargs, backend="warp",
+                                    device=device)
+    # one thread: Tune gives every trial one core
+    return make_any_vec_env(spec.env_id, n_envs=n_envs, seed=seed, env_kwargs=kwargs, n_threads=1)
+
+
+def task_env_kwargs(spec: TaskSpec, schedule: Budget, configuration: Configuration) -> dict[str, Any]:
+    """The keyword arguments a trial makes its task with: the task's, its episode cap, the configuration's options."""
+    import gymnasium as gym
+
     kwargs = dict(spec.env_kwargs)
     caps = [steps for steps in (spec.max_episode_steps, schedule.max_episode_steps) if steps is not None]
     if caps:
@@ -179,19 +208,69 @@ def make_env(spec: TaskSpec, n_envs: int, seed: int, schedule: Budget, configura
         kwargs.update(configuration.env_kwargs)
         if configuration.horizon_termination:  # the episode's last step ends it, with no value after it
             kwargs["horizon"] = kwargs.get("max_episode_steps", gym.spec(spec.env_id).max_episode_steps)
-    # one thread: Tune gives every trial one core
-    return make_any_vec_env(spec.env_id, n_envs=n_envs, seed=seed, env_kwargs=kwargs, n_threads=1)
+    return kwargs
+
+
+def check_placement(tasks: list[str], backend: str, device: str) -> None:
+    """
+    Refuse a backend or device a grid cannot run, before any trial starts: an unknown name, ``"warp"`` for a
+    task that is not one of the project's (peer tasks are Gymnasium envs of their own packages), MuJoCo Warp
+    missing, or a CUDA device this machine lacks.
+
+    :param tasks: the grid's task names (see :func:`resolve_task`)
+    :param backend: "mujoco" or "warp"
+    :param device: "cpu", "cuda" or "cuda:N"
+    """
+    from dnc_envs.batched import check_backend, is_task
+
+    if backend not in BACKENDS:
+        raise ValueError(f"Unknown backend {backend!r}; expected one of {', '.join(BACKENDS)}")
+    if not isinstance(device, str) or DEVICE_PATTERN.fullmatch(device) is None:
+        raise ValueError(f"Unknown device {device!r}; expected 'cpu', 'cuda' or 'cuda:N'")
+    if backend == "warp":
+        others = [task for task in tasks if not is_task(resolve_task(task).env_id)]
+        if others:
+            raise ValueError(f"--backend warp runs the project's tasks ({', '.join(PAPER_TASKS)} and their reduced "
+                             f"forms) only, not {', '.join(others)} (Gymnasium envs of other packages): run those "
+                             "with --backend mujoco")
+        check_backend("warp", device, None)  # MuJoCo Warp installed, the CUDA device present
+    if device.startswith("cuda") and not th.cuda.is_available():
+        raise ValueError(f"--device {device}: torch finds no CUDA GPU on this machine; use --device cpu")
 
 
 def n_train_envs(settings: TrialSettings) -> int:
-    """Env copies of a trial: one per context for DnC variants, ``REFERENCE_CONTEXTS`` for TRPO."""
+    """Env copies of a trial: its ``worlds``, else one per context for DnC variants, ``REFERENCE_CONTEXTS`` for TRPO."""
+    if settings.worlds is not None:
+        return settings.worlds
     return settings.n_contexts if is_dnc(settings.method) else REFERENCE_CONTEXTS
+
+
+def steps_per_slot(settings: TrialSettings) -> int:
+    """Steps of every training slot per iteration (``n_steps``): the iteration's samples over the slots."""
+    return settings.schedule.samples_per_iteration // n_train_envs(settings)
+
+
+def check_worlds(settings: TrialSettings) -> None:
+    """
+    Refuse training slots that do not split the iteration's samples evenly (or, for DnC, over the contexts).
+
+    :param settings: the trial
+    """
+    worlds, total = settings.worlds, settings.schedule.samples_per_iteration
+    if worlds is None:
+        return
+    step = settings.n_contexts if is_dnc(settings.method) else 1
+    if worlds < 1 or total % worlds or worlds % step:
+        fits = [n for n in range(step, max(worlds, step) + 1, step) if total % n == 0]
+        raise ValueError(f"--worlds {worlds}: {settings.task}'s {total:,} samples per iteration must split evenly over "
+                         f"the slots, and the slots over {step} context(s) ({settings.method}); the nearest below is "
+                         f"{fits[-1] if fits else step}")
 
 
 def make_train_env(settings: TrialSettings) -> VecEnv:
     """The training VecEnv of a trial (DnC restricts its slots to contexts itself), under VecNormalize if asked."""
     return _maybe_normalize(make_env(settings.spec, n_train_envs(settings), settings.seed, settings.schedule,
-                                     settings.options), settings.normalized)
+                                     settings.options, settings.backend, settings.device), settings.normalized)
 
 
 def policy_for(observation_space: spaces.Space) -> type:
@@ -254,7 +333,7 @@ def build_model(settings: TrialSettings, tensorboard_log: str | None) -> BaseAlg
     schedule = settings.schedule
     total = schedule.samples_per_iteration
     steps = learner_of(settings.method).grid_settings(schedule.target_kl)
-    common = dict(seed=settings.seed, tensorboard_log=tensorboard_log, device="cpu", **steps)
+    common = dict(seed=settings.seed, tensorboard_log=tensorboard_log, device=settings.device, **steps)
     options = settings.options
     env = make_train_env(settings)
     policy = policy_for(env.observation_space)
@@ -268,13 +347,13 @@ def build_model(settings: TrialSettings, tensorboard_log: str | None) -> BaseAlg
         return method(
             policy, env, n_contexts=settings.n_contexts, penalty=settings.penalty, partition=settings.partition,
             context_features=features if isinstance(features, str) else list(features),
-            distillation_period=schedule.distillation_period, n_steps=total // settings.n_contexts,
+            distillation_period=schedule.distillation_period, n_steps=steps_per_slot(settings),
             n_partition_samples=schedule.n_partition_samples, policy_kwargs=dict(options.policy_kwargs),
             concurrent_critics=False, **dnc_options, **common,  # one core per trial
         )
     # Appendix A's net, as DnC's default
     policy_kwargs = dict(net_arch=dict(pi=list(PAPER_NET_ARCH), vf=list(PAPER_NET_ARCH)), **options.policy_kwargs)
-    return METHODS[settings.method](policy, env, n_steps=total // REFERENCE_CONTEXTS, policy_kwargs=policy_kwargs,
+    return METHODS[settings.method](policy, env, n_steps=steps_per_slot(settings), policy_kwargs=policy_kwargs,
                                     **options.method_options(METHODS[settings.method], settings.spec.budget_key),
                                     **common)
 
@@ -330,11 +409,12 @@ def load_checkpoint(settings: TrialSettings, folder: str, tensorboard_log: str |
     :param tensorboard_log: TensorBoard folder of the continued run
     :return: the model, ready to continue learning
     """
-    env = make_env(settings.spec, n_train_envs(settings), settings.seed + 1, settings.schedule, settings.options)
+    env = make_env(settings.spec, n_train_envs(settings), settings.seed + 1, settings.schedule, settings.options,
+                   settings.backend, settings.device)
     stats = os.path.join(folder, CHECKPOINT_VECNORMALIZE)
     if os.path.exists(stats):
         env = VecNormalize.load(stats, env)
-    model = METHODS[settings.method].load(os.path.join(folder, CHECKPOINT_MODEL), env=env, device="cpu")
+    model = METHODS[settings.method].load(os.path.join(folder, CHECKPOINT_MODEL), env=env, device=settings.device)
     model.tensorboard_log = tensorboard_log
     return model
 
@@ -364,7 +444,11 @@ def eval_seed(settings: TrialSettings) -> int:
 
 
 def make_eval_env(settings: TrialSettings) -> VecEnv:
-    """The unrestricted evaluation env (the full task distribution), normalized like training but frozen."""
+    """
+    The unrestricted evaluation env (the full task distribution), normalized like training but frozen; on MuJoCo
+    C whatever the training backend (a few envs: a GPU batch would gain nothing, and every backend's policies are
+    scored on the same physics).
+    """
     env = make_env(settings.spec, N_EVAL_ENVS, eval_seed(settings), settings.schedule, settings.options)
     if settings.normalized:
         env = VecNormalize(env, training=False, norm_obs=True, norm_reward=False)
