@@ -49,7 +49,8 @@ REQUIRED_SPEEDUP = 5.0
 # --------------------------------------------------------------------------------------------- the worker
 class RedrawCounter:
     """
-    Counts the slot resets and the ``env_method("reset")`` calls made on a VecEnv (the rejection sampling's).
+    Counts the slot resets and the ``env_method("reset")`` calls made on a VecEnv (the rejection sampling's), and
+    times each call while :attr:`clock` is set.
 
     :param venv: the VecEnv below the restriction; its ``env_method`` is wrapped on the instance
     """
@@ -57,16 +58,32 @@ class RedrawCounter:
     def __init__(self, venv: Any) -> None:
         self.slots = 0
         self.calls = 0
+        self.clock: Any = None
+        #: (slots, seconds) of each timed call
+        self.timed: list[tuple[int, float]] = []
         method = venv.env_method
 
         def counted(name: str, *args: Any, indices: Any = None, **kwargs: Any) -> list[Any]:
+            start = self.clock() if self.clock is not None else 0.0
             results = method(name, *args, indices=indices, **kwargs)
             if name == "reset":
+                if self.clock is not None:
+                    self.timed.append((len(results), self.clock() - start))
                 self.slots += len(results)
                 self.calls += 1
             return results
 
         venv.env_method = counted
+
+    def call_cost(self) -> tuple[float, float]:
+        """A call's cost in microseconds as fixed + per slot (least squares; fixed only if every call had one size)."""
+        import numpy as np
+
+        sizes, seconds = np.array(self.timed, dtype=float).T
+        if np.ptp(sizes) == 0:
+            return float(seconds.mean() * 1e6), float("nan")
+        per_slot, fixed = np.polyfit(sizes, seconds * 1e6, 1)
+        return float(fixed), float(per_slot)
 
 
 CLOCKS = {"cpu": time.process_time, "wall": time.perf_counter}
@@ -113,12 +130,18 @@ def measure_task(task: str, args: argparse.Namespace) -> dict[str, Any]:
     counter.slots = counter.calls = 0
     restricted = time_blocks(venv, args)
     n_resets = args.resets * args.blocks
+    redraws, calls = counter.slots / (n_resets * args.slots), counter.calls / n_resets
+    counter.clock = CLOCKS[args.clock]  # the calls' costs, in resets apart from the timed blocks
+    time_blocks(venv, argparse.Namespace(**{**vars(args), "blocks": 1}))
+    fixed, per_slot = counter.call_cost()
     venv.close()
     return {
         "plain_ms": plain,
         "restricted_ms": restricted,
-        "redraws_per_reset": counter.slots / (n_resets * args.slots),
-        "calls_per_reset": counter.calls / n_resets,
+        "redraws_per_reset": redraws,
+        "calls_per_reset": calls,
+        "call_fixed_us": fixed,
+        "call_per_slot_us": per_slot,
         "starts_digest": hashlib.sha256(np.ascontiguousarray(first).tobytes()).hexdigest()[:16],
     }
 
@@ -171,7 +194,8 @@ def merge(results: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
             into = merged.setdefault(task, {"plain_ms": [], "restricted_ms": []})
             into["plain_ms"] += figures["plain_ms"]
             into["restricted_ms"] += figures["restricted_ms"]
-            into.update({key: figures[key] for key in ("redraws_per_reset", "calls_per_reset", "starts_digest")})
+            into.update({key: figures[key] for key in ("redraws_per_reset", "calls_per_reset", "call_fixed_us",
+                                                       "call_per_slot_us", "starts_digest")})
     return merged
 
 
@@ -194,6 +218,12 @@ def report(before: dict[str, dict[str, Any]], after: dict[str, dict[str, Any]], 
               f"{cell(pb, b['plain_ms']):>17}{cell(pa, a['plain_ms']):>16}{pb / pa:>7.1f}x"
               f"{a['redraws_per_reset']:>9.2f}{b['calls_per_reset']:>6.0f}/{a['calls_per_reset']:<4.0f}"
               f"  {'yes' if a['starts_digest'] == b['starts_digest'] else 'NO'}")
+    print(f"\ncost of one redraw call (us), as fixed + per slot of the call (least squares over the calls of "
+          f"{args.resets} more resets):")
+    for task in args.tasks:
+        b, a = before[task], after[task]
+        print(f"  {task:<16} before {b['call_fixed_us']:.0f} (one slot a call)   after {a['call_fixed_us']:.0f} + "
+              f"{a['call_per_slot_us']:.1f} per slot")
     print("\nredraws: slot resets after the first, per slot reset; calls b/a: env_method('reset') calls per "
           "VecEnv reset before/after")
     print(f"requirement (restricted reset >= {REQUIRED_SPEEDUP:g}x faster for every task): "
