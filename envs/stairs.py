@@ -308,14 +308,14 @@ class StairLayouts:
         :param half: half-sizes of the stair geoms (k, n_stairs + 1, 3)
         :return: ``bvh_aabb`` rows (centre, half-size) of the body's nodes (k, nodes, 6)
         """
-        # node-major (nodes, k, 3), so that a level's children are whole blocks of rows
-        lo = np.empty((len(self._bvh_nodes), len(center), 3))
-        hi = np.empty_like(lo)
-        lo[self._leaf_nodes] = (center - half)[:, self._leaf_geoms].transpose(1, 0, 2)
-        hi[self._leaf_nodes] = (center + half)[:, self._leaf_geoms].transpose(1, 0, 2)
+        # node-major (nodes, k, 6), so that a level's children are whole blocks of rows; each box as (lo, -hi),
+        # so that one minimum unites both corners (negation is exact)
+        bounds = np.empty((len(self._bvh_nodes), len(center), 6))
+        leaves = (center - half)[:, self._leaf_geoms], -(center + half)[:, self._leaf_geoms]
+        bounds[self._leaf_nodes] = np.concatenate(leaves, axis=-1).transpose(1, 0, 2)
         for nodes, (first, second) in self._levels:
-            lo[nodes] = np.minimum(lo[first], lo[second])
-            hi[nodes] = np.maximum(hi[first], hi[second])
+            bounds[nodes] = np.minimum(bounds[first], bounds[second])
+        lo, hi = bounds[..., :3], -bounds[..., 3:]
         return np.concatenate(((lo + hi) / 2, (hi - lo) / 2), axis=-1).transpose(1, 0, 2)
 
     def terrain(self, slots: Slots, qpos: np.ndarray) -> np.ndarray:
