@@ -428,7 +428,8 @@ class DnC(OnPolicyAlgorithm):
         for _ in range(n_rollout_steps):
             with th.no_grad():
                 actions, values, log_probs = act(obs_as_tensor(self._last_obs, self.device))
-            actions = actions.cpu().numpy()
+            # one device-to-host copy each per step, not one per context in the buffers' add
+            actions, values, log_probs = actions.cpu().numpy(), values.cpu(), log_probs.cpu()
             new_obs, rewards, dones, infos = env.step(self._env_actions(actions))
             self.num_timesteps += env.num_envs
             callback.update_locals(locals())
