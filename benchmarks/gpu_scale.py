@@ -207,7 +207,7 @@ def instrument(model: Any, profiler: Profiler) -> None:
                            for name, array in sim._device_records.items()}
     profiler.wrap(batched._episodes, "reset", "resets", absorb=True)
     restriction = find_restriction(env)
-    if restriction is not None:
+    if restriction is not None and hasattr(restriction, "_restrict"):  # the rejection sampling of started slots
         profiler.wrap(restriction, "_restrict", "resets", absorb=True)
     profiler.wrap(env, "step", "env host code")
     rollout_policy = model._rollout_policy

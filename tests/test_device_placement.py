@@ -144,11 +144,12 @@ def test_the_audit_records_what_would_fail_on_a_gpu(audit):
 
 
 CASES = {
-    "trpo_pairwise_central_rl": dict(distillation_period=1, central_rl=True, n_critic_updates=1),
-    "ppo_pairwise_subsampled_nll": dict(local_algorithm="ppo", distillation_loss="nll",
+    "trpo_pairwise_central_rl": dict(distillation_period=1, central_rl=True, n_critic_updates=1, batch_size=32),
+    "ppo_pairwise_subsampled_nll": dict(local_algorithm="ppo", distillation_loss="nll", batch_size=32,
                                         local_kwargs=dict(penalty_fraction=0.5, n_epochs=1)),
-    "ppo_authors_form_mean_loss": dict(local_algorithm="ppo", penalty_form="authors", distillation_loss="mean",
+    "ppo_authors_form_mean_loss": dict(local_algorithm="ppo", penalty_form="authors", distillation_loss="mean", batch_size=32,
                                        distillation_schedule="authors", local_kwargs=dict(penalty_fraction=0.5, n_epochs=1)),
+    "a2c_centralized": dict(local_algorithm="a2c", variant="centralized", distillation_period=1),
     "trpo_distral_discrete": dict(variant="distral", distillation_period=1, n_critic_updates=1,
                                   env_kwargs=dict(discrete=True)),
 }
@@ -160,7 +161,7 @@ def test_dnc_iterations_keep_every_tensor_on_the_models_device(case, audit):
     """Rollouts, penalties, local updates, critic fits, distillations, predictions and diagnostics under the audit."""
     settings = dict(CASES[case])
     env = make_vec_env(PointGoalEnv, n_envs=4, seed=0, env_kwargs=settings.pop("env_kwargs", {"horizon": 8}))
-    model = DnC("MlpPolicy", env, n_steps=16, batch_size=32, n_partition_samples=200,
+    model = DnC("MlpPolicy", env, n_steps=16, n_partition_samples=200,
                 distillation_epochs=1, distillation_batch_size=32, concurrent_critics=False, seed=0, device="cpu",
                 policy_kwargs=dict(net_arch=[16]), **settings)
     observations = env.reset()
