@@ -18,7 +18,7 @@ from sb3_dnc.benchmark.trial import TrialSettings, build_model, make_eval_env, m
 
 TASK = "AntPosition-v0"  # no meshes: the quickest of the paper's tasks for Warp to compile
 WARP_ARGS = ["--tasks", TASK, "--methods", "dnc", "--penalties", "0.1", "--seeds", "0", "--budget", "smoke",
-             "--num-cpus", "1", "--backend", "warp", "--device", "cpu", "--worlds", "8", "--no-report"]
+             "--iterations", "2", "--num-cpus", "1", "--backend", "warp", "--device", "cpu", "--worlds", "8", "--no-report"]
 
 
 @pytest.mark.parametrize("spec, message", [
@@ -73,9 +73,10 @@ def test_a_smoke_grid_on_warp_runs_its_trial_and_a_resume_keeps_the_backend(tmp_
     with open(os.path.join(out, SPEC_FILE)) as handle:
         stored = json.load(handle)
     assert (stored["backend"], stored["device"], stored["worlds"]) == ("warp", "cpu", 8)
-    # the same grid on another backend is another grid: refused, not resumed with different physics
+    # the same grid on the default backend is another grid: refused, not resumed with different physics
     with pytest.raises(ValueError, match="another grid"):
-        run_grid(GridSpec(tasks=[TASK], methods=["dnc"], penalties=[0.1], seeds=[0], budget="smoke"), out)
+        run_grid(GridSpec(tasks=[TASK], methods=["dnc"], penalties=[0.1], seeds=[0], budget="smoke",
+                          overrides={"iterations": 2}, worlds=8), out)
     # what the trial trained and evaluated on
     cell = {"method": "dnc", "penalty": 0.1, "n_contexts": 4, "partition": None, "evaluate": "central"}
     settings = TrialSettings.from_config({"cell": cell, "task": TASK, "seed": 0, "budget": "smoke",
