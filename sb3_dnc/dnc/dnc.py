@@ -34,7 +34,7 @@ from sb3_dnc.dnc.distillation import Distiller, first_reset, get_schedule, reset
 from sb3_dnc.dnc.ensemble import LocalEnsemble
 from sb3_dnc.dnc.learners import LEARNER_ARGUMENTS, LocalAlgorithm, get_local_algorithm
 from sb3_dnc.dnc.local_learner import LocalLearner
-from sb3_dnc.dnc.observations import index_observations
+from sb3_dnc.dnc.observations import index_observations, stack_observations
 from sb3_dnc.dnc.penalty import Iteration, pairwise_kl_matrix
 from sb3_dnc.dnc.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 from sb3_dnc.dnc.stacked import RolloutOutputs, StackedCritics, StackedPolicies, forward_each, stackable
@@ -472,14 +472,20 @@ class DnC(OnPolicyAlgorithm):
         return np.clip(actions, self.action_space.low, self.action_space.high)
 
     def _bootstrap_truncated(self, learner: LocalLearner, rewards: np.ndarray, dones: np.ndarray, infos) -> np.ndarray:
-        """Add gamma * V(terminal state) to the reward of episodes cut by a time limit (as SB3 does)."""
+        """
+        Add gamma * V(terminal state) to the reward of episodes cut by a time limit (as SB3 does), all cut slots in
+        one forward: with thousands of slots whose time limits fall on the same step, one forward per slot would
+        cost more than the step.
+        """
         rewards = rewards.copy()
-        for idx in np.flatnonzero(dones):
-            terminal = infos[idx].get("terminal_observation")
-            if terminal is not None and infos[idx].get("TimeLimit.truncated", False):
-                with th.no_grad():
-                    value = learner.policy.predict_values(learner.policy.obs_to_tensor(terminal)[0])[0]
-                rewards[idx] += self.gamma * value.item()
+        cut = [idx for idx in np.flatnonzero(dones).tolist()
+               if infos[idx].get("terminal_observation") is not None and infos[idx].get("TimeLimit.truncated", False)]
+        if cut:
+            terminals = stack_observations([infos[idx]["terminal_observation"] for idx in cut])
+            with th.no_grad():
+                values = learner.policy.predict_values(learner.policy.obs_to_tensor(terminals)[0]).flatten()
+            # the value rounded to the rewards' dtype before the sum, as a Python scalar added to one entry is
+            rewards[cut] += (self.gamma * values.cpu().numpy().astype(np.float64)).astype(rewards.dtype)
         return rewards
 
     # ------------------------------------------------------------------ update
