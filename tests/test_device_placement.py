@@ -60,7 +60,7 @@ class DeviceAudit(TorchFunctionMode):
     """
     Records the ops that would mix devices (or read a device tensor into numpy) if the model were on a GPU.
 
-    :param violations: receives one line per recorded op
+    :ivar violations: one line per recorded op: its name and the line of the project or of SB3 that called it
     """
 
     def __init__(self) -> None:
@@ -82,7 +82,7 @@ class DeviceAudit(TorchFunctionMode):
             self.violations.append(f"{_name(func)} mixes a host-made tensor with a device one")
 
     def _place(self, func, args, kwargs, inputs: list[th.Tensor], result):
-        if kwargs.get("device") is not None or func in (th.Tensor.cuda, th.Tensor.to) and _moves(args, kwargs):
+        if kwargs.get("device") is not None or func is th.Tensor.cuda or func is th.Tensor.to and _moves(args, kwargs):
             host = False
         elif func is th.Tensor.cpu or not inputs:
             host = True
@@ -103,7 +103,7 @@ class DeviceAudit(TorchFunctionMode):
 
 
 def _moves(args, kwargs) -> bool:
-    """Whether a ``.to``/``.cuda`` call names a device (or a tensor to take it from), not only a dtype."""
+    """Whether a ``.to`` call names a device (or a tensor to take it from), not only a dtype."""
     if "device" in kwargs or "other" in kwargs:
         return True
     return any(isinstance(arg, str | th.device | th.Tensor) for arg in args[1:])
