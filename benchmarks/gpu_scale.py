@@ -92,13 +92,7 @@ class Profiler:
 
     def wrap(self, owner: Any, attribute: str, name: str, absorb: bool = False) -> None:
         """Time every call of ``owner.attribute`` (set on the instance, so only this object is affected)."""
-        function = getattr(owner, attribute)
-
-        def timed(*args, **kwargs):
-            with self.region(name, absorb):
-                return function(*args, **kwargs)
-
-        setattr(owner, attribute, timed)
+        setattr(owner, attribute, _timed(getattr(owner, attribute), self, name, absorb))
 
 
 class TimedModule:
@@ -127,9 +121,11 @@ class TimedArray:
         return getattr(self._array, name)
 
 
-def _timed(function: Callable, profiler: Profiler, region: str) -> Callable:
+def _timed(function: Callable, profiler: Profiler, region: str, absorb: bool = False) -> Callable:
+    """``function`` run as a region of ``profiler``."""
+
     def timed(*args, **kwargs):
-        with profiler.region(region):
+        with profiler.region(region, absorb):
             return function(*args, **kwargs)
 
     return timed
