@@ -61,12 +61,12 @@ def test_the_mean_distillation_fits_the_means_and_pools_the_locals_variance():
     # two contexts, weights 3:1, locals with constant means and stds; the central policy is linear in the state
     params = [([0.4, -0.2], [-1.0, 0.0]), ([-0.6, 0.2], [0.0, -0.5])]
     policies = [constant_gaussian(*p) for p in params]
+    th.manual_seed(0)
     central = MlpPolicy(OBS, ACT, lambda _: 1e-3, net_arch=dict(pi=[], vf=[]))
-    rng = np.random.default_rng(0)
     distiller = Distiller(central, learning_rate=0.05, batch_size=100, n_epochs=150, loss="mean")
     for i in range(2):
-        # the context is told by the sign of the first entry, which the linear central policy can fit
-        states = rng.uniform(0.5, 1.0, (200, 3)) * np.array([1 if i == 0 else -1, 1, 1])
+        # one state per context, told apart by the sign of its first entry: a linear mean can match both exactly
+        states = np.tile([0.75 if i == 0 else -0.75, 0.75, 0.75], (200, 1))
         distiller.add(i, th.as_tensor(states, dtype=th.float32), th.zeros(200, 2))
     weights = np.array([0.75, 0.25])
     distiller.distill(policies, weights)
@@ -83,7 +83,7 @@ def test_the_mean_distillation_fits_the_means_and_pools_the_locals_variance():
     with th.no_grad():
         for i, (mean, _) in enumerate(params):
             states = th.tensor([[0.75 if i == 0 else -0.75, 0.75, 0.75]])
-            np.testing.assert_allclose(central.get_distribution(states).distribution.mean[0], mean, atol=0.05)
+            np.testing.assert_allclose(central.get_distribution(states).distribution.mean[0], mean, atol=0.01)
 
 
 def test_the_mean_distillation_needs_a_state_independent_std_and_fits_a_categorical_by_kl():
@@ -92,6 +92,7 @@ def test_the_mean_distillation_needs_a_state_independent_std_and_fits_a_categori
     with pytest.raises(ValueError, match="log_std"):
         Distiller(MlpPolicy(OBS, ACT, lambda _: 1e-3, use_sde=True), loss="mean")
     # a categorical policy has no spread apart from its probabilities: "mean" fits it by the KL
+    th.manual_seed(0)
     discrete = [MlpPolicy(OBS, spaces.Discrete(3), lambda _: 1e-3) for _ in range(2)]
     with th.no_grad():
         discrete[1].action_net.bias.copy_(th.tensor([2.0, -1.0, 0.0]))  # a target far from the near-uniform start
