@@ -8,15 +8,16 @@ rl-zoo3 looks algorithms up in the plain dict ``rl_zoo3.ALGOS`` and samplers in
 
 from __future__ import annotations
 
+import functools
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import dnc_envs  # noqa: F401  (registers Picking-v0, ... with Gymnasium)
 import rl_zoo3.train
-from dnc_envs.batched import batched_vec_env_cls, is_task
+from dnc_envs.batched import batched_vec_env_cls, check_backend, is_task
 from gymnasium import spaces
 from rl_zoo3 import ALGOS
 from rl_zoo3.exp_manager import ExperimentManager
@@ -87,20 +88,46 @@ def register() -> None:
             HYPERPARAMS_CONVERTER[method] = learner.converter
 
 
+#: what ``batched_env`` may set besides ``true``: the arguments of ``dnc_envs.batched.batched_vec_env_cls``
+BATCHED_ENV_OPTIONS = ("backend", "device", "n_threads")
+
+
+def batched_env_class(options: bool | dict[str, Any], env_id: str) -> Callable[..., Any]:
+    """
+    The ``vec_env_class`` of the hyperparameter ``batched_env``, checked before anything is built or compiled.
+
+    rl-zoo3 passes a VecEnv class no arguments of its own, so the backend travels in the hyperparameter:
+    ``batched_env: true`` (MuJoCo C's batch) or e.g. ``batched_env: {backend: warp, device: cuda}`` (MuJoCo Warp;
+    on the command line ``-params "batched_env:dict(backend='warp', device='cuda')"``).
+
+    :param options: True, or a dict of :data:`BATCHED_ENV_OPTIONS`
+    :param env_id: the ``--env`` (one of the project's tasks)
+    :return: ``batched_vec_env_cls``, with the options bound
+    :raises ValueError: for another env, another value or an unknown option, backend or device
+    """
+    if not is_task(env_id):
+        raise ValueError(f"batched_env needs one of the project's tasks ({', '.join(dnc_envs.TASKS)}), got --env {env_id}")
+    if options is True:
+        return batched_vec_env_cls
+    if not isinstance(options, dict) or set(options) - set(BATCHED_ENV_OPTIONS):
+        raise ValueError(f"batched_env: expected true or a dict of {', '.join(BATCHED_ENV_OPTIONS)}, got {options!r}")
+    check_backend(options.get("backend", "mujoco"), options.get("device"), options.get("n_threads"))
+    return functools.partial(batched_vec_env_cls, **options)
+
+
 class ProjectExperimentManager(ExperimentManager):
     """
     rl-zoo3's ``ExperimentManager`` with one more hyperparameter: ``batched_env: true`` makes the training and
     evaluation envs of one of the project's tasks one batched VecEnv stepped by MuJoCo's threads
-    (``dnc_envs.batched.batched_vec_env_cls``) instead of the ``--vec-env`` class. Its monitor file, VecNormalize
-    and wrappers are rl-zoo3's as usual.
+    (``dnc_envs.batched.batched_vec_env_cls``) instead of the ``--vec-env`` class, and ``batched_env: {backend:
+    warp, device: cuda}`` one on MuJoCo Warp (:func:`batched_env_class`). Its monitor file, VecNormalize and
+    wrappers are rl-zoo3's as usual.
     """
 
     def _preprocess_hyperparams(self, hyperparams: dict[str, Any]) -> tuple[Any, ...]:
-        if hyperparams.pop("batched_env", False):
-            if not is_task(self.env_name.gym_id):
-                raise ValueError(f"batched_env: true needs one of the project's tasks ({', '.join(dnc_envs.TASKS)}), "
-                                 f"got --env {self.env_name.gym_id}")
-            self.vec_env_class = batched_vec_env_cls
+        options = hyperparams.pop("batched_env", False)
+        if options:
+            self.vec_env_class = batched_env_class(options, self.env_name.gym_id)
         return super()._preprocess_hyperparams(hyperparams)
 
 

@@ -252,3 +252,16 @@ def test_model_feature_warp_lacks():
     with pytest.raises(ValueError, match="cannot simulate this task's model with these options: mjSOL_PGS") as error:
         put_warp_model(mujoco_warp, model)
     assert "backend='mujoco'" in str(error.value)
+
+
+def test_rl_zoo3s_vec_env_class_steps_the_task_on_warp():
+    """``batched_env: {backend: warp, ...}`` reaches the VecEnv that rl-zoo3's make_vec_env builds."""
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from sb3_dnc.zoo import batched_env_class
+
+    venv = make_vec_env("Catching-v0", n_envs=2, seed=0,
+                        vec_env_cls=batched_env_class({"backend": "warp", "device": "cpu"}, "Catching-v0"))
+    assert isinstance(venv.venv._sim, WarpSimulation) and venv.num_envs == 2
+    assert venv.reset().shape == (2, *venv.observation_space.shape)
+    venv.close()

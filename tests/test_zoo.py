@@ -300,3 +300,24 @@ def test_train_a_learner_added_to_the_registry(tmp_path: Path) -> None:
     used = dict(yaml.unsafe_load(config.read_text()))
     assert used["distillation_epochs"] == 1 and "distillation_period" not in used  # Distral's, derived
     assert used["learning_rate"] == 7e-4  # the A2C learner's file
+
+
+def test_batched_env_takes_true_or_the_vec_env_class_arguments() -> None:
+    import functools
+
+    from dnc_envs.batched import batched_vec_env_cls
+
+    from sb3_dnc.zoo import batched_env_class
+
+    assert batched_env_class(True, "Picking-v0") is batched_vec_env_cls
+    bound = batched_env_class({"backend": "mujoco", "n_threads": 1}, "Picking-v0")
+    assert isinstance(bound, functools.partial) and bound.func is batched_vec_env_cls
+    assert bound.keywords == {"backend": "mujoco", "n_threads": 1}
+    with pytest.raises(ValueError, match="one of the project's tasks"):
+        batched_env_class(True, "Pendulum-v1")
+    with pytest.raises(ValueError, match="expected true or a dict of backend, device, n_threads"):
+        batched_env_class({"backend": "warp", "worlds": 8}, "Picking-v0")
+    with pytest.raises(ValueError, match="backend must be one of"):
+        batched_env_class({"backend": "gpu"}, "Picking-v0")
+    with pytest.raises(ValueError, match="is a choice of backend='warp'"):
+        batched_env_class({"device": "cuda"}, "Picking-v0")
