@@ -249,7 +249,8 @@ def measure_dnc(settings: TrialSettings, iterations: int, warmup: int) -> dict[s
 
 def measure_task(task: str, args: argparse.Namespace) -> dict[str, Any]:
     """Every figure of one task."""
-    result: dict[str, Any] = {"task": task}
+    # the speed requirements are a GPU's: on Warp's CPU device the script shows its output, no verdict
+    result: dict[str, Any] = {"task": task, "judged": args.device.startswith("cuda")}
     result["env_steps_per_s"] = {str(n): env_steps_per_second(task, n, args.device, args.env_steps)
                                  for n in args.worlds}
     settings = dnc_settings(task, args.dnc_worlds, args.device, args.batch_per_context, args.partition_samples)
@@ -266,6 +267,13 @@ def measure_task(task: str, args: argparse.Namespace) -> dict[str, Any]:
     return result
 
 
+def verdict(met: bool, result: dict[str, Any]) -> str:
+    """A requirement's verdict: "met" or "NOT met" on a GPU, none on Warp's CPU device."""
+    if not result["judged"]:
+        return "not judged on the CPU device"
+    return "met" if met else "NOT met"
+
+
 def report_lines(result: dict[str, Any]) -> list[str]:
     """The printed lines of one task's figures."""
     task, dnc = result["task"], result["dnc"]
@@ -273,14 +281,14 @@ def report_lines(result: dict[str, Any]) -> list[str]:
     lines = [task, f"  env steps/s        {rates}"]
     if task == "AntPosition-v0" and "4096" in result["env_steps_per_s"]:
         met = result["env_steps_per_s"]["4096"] >= ANT_STEPS_REQUIRED
-        lines.append(f"  requirement: >= {ANT_STEPS_REQUIRED:,} env steps/s at 4,096 worlds: {'met' if met else 'NOT met'}")
+        lines.append(f"  requirement: >= {ANT_STEPS_REQUIRED:,} env steps/s at 4,096 worlds: {verdict(met, result)}")
     share = dnc["share_of_env"]
     lines.append(f"  DnC samples/s      {dnc['samples_per_s']:,.0f}  ({dnc['samples_per_iteration']:,} samples per "
                  f"iteration on {dnc['worlds']:,} worlds, {dnc['steps_per_slot']} steps per slot; {dnc['iterations']} "
                  f"iteration(s) in {dnc['wall_s']:.2f} s)")
     lines.append(f"  DnC / env steps/s  {100 * share:.1f}% of {result['env_steps_per_s'][str(dnc['worlds'])]:,.0f} at "
                  f"{dnc['worlds']:,} worlds (requirement >= {100 * DNC_SHARE_REQUIRED:.0f}%: "
-                 f"{'met' if share >= DNC_SHARE_REQUIRED else 'NOT met'})")
+                 f"{verdict(share >= DNC_SHARE_REQUIRED, result)})")
     shares = ", ".join(f"{name} {share:.1f}%" for name, share in dnc["shares_percent"].items())
     lines.append(f"  iteration parts    {shares}")
     lines.append(f"  paper-budget trial {result['paper_samples']:,} samples / {dnc['samples_per_s']:,.0f} samples/s = "

@@ -51,5 +51,6 @@ def test_the_tiny_cpu_run_prints_figures_that_add_up(tmp_path, capsys):
     assert task["paper_samples"] == 150_000_000
     assert task["projected_hours"] * 3600 == pytest.approx(150_000_000 / dnc["samples_per_s"])
     assert f"{TASK}\n" in printed and "paper-budget trial 150,000,000 samples" in printed
+    assert "not judged on the CPU device" in printed and "met)" not in printed  # the requirements are a GPU's
     shares = printed.split("iteration parts", 1)[1].split("\n", 1)[0]
     assert sum(float(share.rsplit(" ", 1)[1].rstrip("%")) for share in shares.split(",")) == pytest.approx(100, abs=2)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import copy
 import json
 import os
-import re
 import tempfile
 import time
 from dataclasses import dataclass
@@ -49,8 +48,6 @@ CHECKPOINT_VECNORMALIZE = "vecnormalize.pkl"
 CHECKPOINT_CLOCK = "clock.json"
 # the central policy as the authors trained it: also one distillation epoch every iteration (never R iterations stale)
 DISTILLATION_SCHEDULE = "authors"
-BACKENDS = ("mujoco", "warp")  # the physics of a trial's training env: MuJoCo C's batch, or MuJoCo Warp
-DEVICE_PATTERN = re.compile(r"cpu|cuda(:\d+)?")
 
 
 @dataclass(frozen=True)
@@ -221,7 +218,8 @@ def check_placement(tasks: list[str], backend: str, device: str) -> None:
     :param backend: "mujoco" or "warp"
     :param device: "cpu", "cuda" or "cuda:N"
     """
-    from dnc_envs.batched import check_backend, is_task
+    from dnc_envs.batched import BACKENDS, check_backend, is_task
+    from dnc_envs.warp_simulation import DEVICE_PATTERN  # the names Warp takes (imports no Warp)
 
     if backend not in BACKENDS:
         raise ValueError(f"Unknown backend {backend!r}; expected one of {', '.join(BACKENDS)}")

@@ -201,13 +201,13 @@ class Distiller:
         observations, actions, targets, sample_weight = data
         if central is None:
             central = self.central.get_distribution(index_observations(observations, rows)).distribution
-        if self.loss == "kl" or (self.loss == "mean" and not self._fits_means):
-            losses = kl_per_state(distribution_rows(targets, rows), central)
-        elif self._fits_means:
+        if self._fits_means:
             losses = (central.mean - targets.mean[rows]).pow(2).sum(-1)
-        else:
+        elif self.loss == "nll":
             log_prob = central.log_prob(actions[rows])
             losses = -(log_prob.sum(-1) if log_prob.dim() > 1 else log_prob)
+        else:  # "kl", and "mean" on a categorical policy
+            losses = kl_per_state(distribution_rows(targets, rows), central)
         weight = sample_weight[rows]
         return (losses * weight).sum() / weight.sum()
 
