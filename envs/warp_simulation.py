@@ -42,6 +42,8 @@ C_ONLY_MODEL_FIELDS = frozenset({"bvh_aabb"})
 #: the five tasks' random-action episodes (Warp flags an overflow, reported as a blow-up)
 NCONMAX = 64
 NJMAX = 128
+#: MjData's frame matrices that MuJoCo Warp (from 4.2) holds as quaternions: the field it holds instead
+QUATERNION_FRAMES = {"xmat": "xquat", "geom_xmat": "geom_xquat", "site_xmat": "site_xquat", "ximat": "xiquat"}
 
 
 def import_warp() -> tuple[ModuleType, ModuleType]:
@@ -99,6 +101,20 @@ def put_warp_model(mujoco_warp: ModuleType, model: mujoco.MjModel) -> Any:
         ) from err
 
 
+def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """
+    Products of quaternions (w, x, y, z), as ``mju_mulQuat``.
+
+    :param a: (..., 4)
+    :param b: (..., 4), broadcast against ``a``
+    :return: (..., 4)
+    """
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack((aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw), axis=-1)
+
+
 def quat_to_mat(quat: np.ndarray) -> np.ndarray:
     """
     Rotation matrices of unit quaternions (w, x, y, z), as ``mju_quat2Mat``.
@@ -153,7 +169,7 @@ class WarpSimulation(Simulation):
             self._d = self._mjw.make_data(model, nworld=n, nconmax=nconmax, njmax=njmax)
         template = mujoco.MjData(model)
         names = ("qpos", "qvel", *readout.fields)
-        # host copies in MuJoCo C's shapes (Warp's xmat is (nbody, 3, 3) where MjData's is (nbody, 9))
+        # host copies in MuJoCo C's shapes (a body's frame is a matrix in MjData, a quaternion in Warp's data)
         self._host = {name: np.zeros((n, *np.shape(getattr(template, name)))) for name in names}
         self._records = self._allocate_records(template)
         with self._on_device():
@@ -193,6 +209,8 @@ class WarpSimulation(Simulation):
         self._overflow[slots] = self._d.overflow.numpy()[slots] != 0
 
     def _device_array(self, name: str) -> np.ndarray:
+        if name in QUATERNION_FRAMES:  # MuJoCo Warp keeps the frames as quaternions: MjData's matrices from them
+            return quat_to_mat(getattr(self._d, QUATERNION_FRAMES[name]).numpy())
         return getattr(self._d, name).numpy()
 
     # ------------------------------------------------------------------------------------------ resets
@@ -261,11 +279,11 @@ class WarpSimulation(Simulation):
         body_xmat = data.xmat[body].reshape(-1, 3, 3)
         pos = self._slot_fields.get("geom_pos", m.geom_pos[None])[:, static]
         quat = self._slot_fields.get("geom_quat", m.geom_quat[None])[:, static]
-        geom_xpos, geom_xmat = self._d.geom_xpos.numpy().copy(), self._d.geom_xmat.numpy().copy()
+        geom_xpos, geom_xquat = self._d.geom_xpos.numpy().copy(), self._d.geom_xquat.numpy().copy()
         geom_xpos[:, static] = data.xpos[body] + np.einsum("gij,wgj->wgi", body_xmat, pos)
-        geom_xmat[:, static] = np.einsum("gij,wgjk->wgik", body_xmat, quat_to_mat(quat))
+        geom_xquat[:, static] = quat_mul(data.xquat[body], quat)
         self._d.geom_xpos.assign(geom_xpos)
-        self._d.geom_xmat.assign(geom_xmat)
+        self._d.geom_xquat.assign(geom_xquat)
 
     # ------------------------------------------------------------------------------------------ stepping
     def step(self, ctrl: np.ndarray) -> dict[str, np.ndarray]:
