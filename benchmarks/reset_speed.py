@@ -14,7 +14,8 @@ then builds the partition as DnC does (``build_partition(None, ...)``: k-means o
 features, ``--partition-samples`` sampled initial states, seed 0), restricts the slots to the contexts in
 consecutive blocks (``restrict_to_contexts``, slot ``i`` in context ``i // (slots / contexts)``) and times the
 restricted ``reset()``, whose rejection sampling redraws every slot that started outside its context. It counts
-the redraws (slot resets after the first) and the ``env_method`` calls they took.
+the redraws (candidate starts after the first: slot resets, and the candidates the VecEnv's screening rejected
+before simulating them, where it screens) and the ``env_method`` calls they took.
 
 A figure is milliseconds per slot reset: one timed block of ``--resets`` whole-VecEnv resets, divided by
 ``resets x slots``. The two revisions run in alternating processes, ``--rounds`` times each, so that load from
@@ -50,14 +51,17 @@ REQUIRED_SPEEDUP = 5.0
 class RedrawCounter:
     """
     Counts the slot resets and the ``env_method("reset")`` calls made on a VecEnv (the rejection sampling's), and
-    times each call while :attr:`clock` is set.
+    times each call while :attr:`clock` is set; where the VecEnv screens starts (``condition_starts``), also the
+    candidates the restriction's condition rejected there, before any was simulated.
 
-    :param venv: the VecEnv below the restriction; its ``env_method`` is wrapped on the instance
+    :param venv: the VecEnv below the restriction (before it is restricted); its ``env_method`` and
+        ``condition_starts`` are wrapped on the instance
     """
 
     def __init__(self, venv: Any) -> None:
         self.slots = 0
         self.calls = 0
+        self.screened = 0
         self.clock: Any = None
         #: (slots, seconds) of each timed call
         self.timed: list[tuple[int, float]] = []
@@ -74,11 +78,28 @@ class RedrawCounter:
             return results
 
         venv.env_method = counted
+        condition_starts = getattr(venv, "condition_starts", None)
+        if condition_starts is not None:
+
+            def counted_condition(condition: Any, max_draws: int = 1) -> None:
+                def judged(slots: Any, previews: Any) -> Any:
+                    accepted = condition(slots, previews)
+                    self.screened += int((~accepted).sum())
+                    return accepted
+
+                condition_starts(None if condition is None else judged, max_draws)
+
+            venv.condition_starts = counted_condition
 
     def call_cost(self) -> tuple[float, float]:
-        """A call's cost in microseconds as fixed + per slot (least squares; fixed only if every call had one size)."""
+        """
+        A call's cost in microseconds as fixed + per slot (least squares; fixed only if every call had one size;
+        NaN if there was no call).
+        """
         import numpy as np
 
+        if not self.timed:
+            return float("nan"), float("nan")
         sizes, seconds = np.array(self.timed, dtype=float).T
         if np.ptp(sizes) == 0:
             return float(seconds.mean() * 1e6), float("nan")
@@ -123,14 +144,15 @@ def measure_task(task: str, args: argparse.Namespace) -> dict[str, Any]:
     plain = time_blocks(venv, args)
     partition = build_partition(None, venv, args.contexts, n_samples=args.partition_samples, seed=0)
     contexts = np.arange(args.slots) // (args.slots // args.contexts)
-    venv = restrict_to_contexts(venv, partition, contexts)
     counter = RedrawCounter(unrestricted(venv))
+    venv = restrict_to_contexts(venv, partition, contexts)
     first = venv.reset()
     assert (partition(first) == contexts).all()
-    counter.slots = counter.calls = 0
+    counter.slots = counter.calls = counter.screened = 0
     restricted = time_blocks(venv, args)
     n_resets = args.resets * args.blocks
-    redraws, calls = counter.slots / (n_resets * args.slots), counter.calls / n_resets
+    redraws = (counter.slots + counter.screened) / (n_resets * args.slots)
+    screened, calls = counter.screened / (n_resets * args.slots), counter.calls / n_resets
     counter.clock = CLOCKS[args.clock]  # the calls' costs, in resets apart from the timed blocks
     time_blocks(venv, argparse.Namespace(**{**vars(args), "blocks": 1}))
     fixed, per_slot = counter.call_cost()
@@ -139,6 +161,7 @@ def measure_task(task: str, args: argparse.Namespace) -> dict[str, Any]:
         "plain_ms": plain,
         "restricted_ms": restricted,
         "redraws_per_reset": redraws,
+        "screened_per_reset": screened,
         "calls_per_reset": calls,
         "call_fixed_us": fixed,
         "call_per_slot_us": per_slot,
@@ -196,6 +219,7 @@ def merge(results: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
             into["restricted_ms"] += figures["restricted_ms"]
             into.update({key: figures[key] for key in ("redraws_per_reset", "calls_per_reset", "call_fixed_us",
                                                        "call_per_slot_us", "starts_digest")})
+            into["screened_per_reset"] = figures.get("screened_per_reset", 0.0)  # a baseline may not screen
     return merged
 
 
@@ -204,7 +228,8 @@ def report(before: dict[str, dict[str, Any]], after: dict[str, dict[str, Any]], 
     print(f"\nms per slot reset at {args.slots} slots, {args.contexts} contexts (k-means), best block "
           f"(median block); baseline {args.baseline} vs the current tree\n")
     header = (f"{'task':<16}{'restricted before':>20}{'restricted after':>20}{'ratio':>8}"
-              f"{'plain before':>17}{'plain after':>16}{'ratio':>8}{'redraws':>9}{'calls b/a':>11}  same starts")
+              f"{'plain before':>17}{'plain after':>16}{'ratio':>8}{'redraws':>9}{'screened':>10}{'calls b/a':>11}"
+              "  same starts")
     print(header)
     print("-" * len(header))
     ok = True
@@ -216,16 +241,19 @@ def report(before: dict[str, dict[str, Any]], after: dict[str, dict[str, Any]], 
         cell = lambda best, blocks: f"{best:.3f} ({statistics.median(blocks):.3f})"  # noqa: E731
         print(f"{task:<16}{cell(rb, b['restricted_ms']):>20}{cell(ra, a['restricted_ms']):>20}{rb / ra:>7.1f}x"
               f"{cell(pb, b['plain_ms']):>17}{cell(pa, a['plain_ms']):>16}{pb / pa:>7.1f}x"
-              f"{a['redraws_per_reset']:>9.2f}{b['calls_per_reset']:>6.0f}/{a['calls_per_reset']:<4.0f}"
+              f"{a['redraws_per_reset']:>9.2f}{a['screened_per_reset']:>10.2f}"
+              f"{b['calls_per_reset']:>6.0f}/{a['calls_per_reset']:<4.0f}"
               f"  {'yes' if a['starts_digest'] == b['starts_digest'] else 'NO'}")
     print(f"\ncost of one redraw call (us), as fixed + per slot of the call (least squares over the calls of "
           f"{args.resets} more resets):")
     for task in args.tasks:
         b, a = before[task], after[task]
-        print(f"  {task:<16} before {b['call_fixed_us']:.0f} (one slot a call)   after {a['call_fixed_us']:.0f} + "
-              f"{a['call_per_slot_us']:.1f} per slot")
-    print("\nredraws: slot resets after the first, per slot reset; calls b/a: env_method('reset') calls per "
-          "VecEnv reset before/after")
+        after_cost = ("no calls" if a["call_fixed_us"] != a["call_fixed_us"]  # NaN: no redraw call to time
+                      else f"{a['call_fixed_us']:.0f} + {a['call_per_slot_us']:.1f} per slot")
+        print(f"  {task:<16} before {b['call_fixed_us']:.0f} (one slot a call)   after {after_cost}")
+    print("\nredraws: candidate starts after the first, per slot reset; screened: those of them the screening "
+          "rejected\nbefore simulating them (condition_starts); calls b/a: env_method('reset') calls per VecEnv "
+          "reset before/after")
     print(f"requirement (restricted reset >= {REQUIRED_SPEEDUP:g}x faster for every task): "
           f"{'met' if ok else 'NOT met'}")
     return ok

@@ -15,7 +15,6 @@ observation, reward, termination, info), from plain functions of state arrays (:
 from __future__ import annotations
 
 import inspect
-from collections.abc import Sequence
 from typing import Any
 
 import mujoco
@@ -25,7 +24,7 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 from gymnasium.spaces import Box
 
 from .simulation import Readout, Simulation
-from .task import EVERY, Columns, Records, Slots, Task, TaskEnv, repeat_rows, uniform, uniforms
+from .task import EVERY, Columns, Records, Slots, Task, TaskEnv, repeat_rows, uniform, unknown_observations
 from .validation import check_horizon, check_interval, check_scalar, render_kwargs
 
 #: Gymnasium's ant model, edited in :meth:`AntPositionEnv._initialize_simulation`
@@ -199,18 +198,15 @@ class AntPositionTask(Task):
         self.torso_body = model.body("torso").id
         self._floor_contact = int(model.sensor(TORSO_FLOOR_SENSOR).adr[0])
         self._goals = np.tile([goal_radius, 0.0], (n, 1))
+        self.start_draws = 1 + self.nv  # the goal's angle, then the velocity noise
 
     def goal(self, slot: int) -> np.ndarray:
         """Goal position (x, y) of a slot's episode in metres (a copy)."""
         return self._goals[slot].copy()
 
-    def start_states(
-        self, slots: np.ndarray, rngs: Sequence[np.random.Generator], sim: Simulation
-    ) -> tuple[np.ndarray, np.ndarray]:
+    def start_states_from(self, slots: np.ndarray, draws: np.ndarray, sim: Simulation) -> tuple[np.ndarray, np.ndarray]:
         """The authors' reset: fixed pose, goal on the circle written into the goal body, small velocity noise."""
-        draws = uniforms(rngs, 1 + self.nv)  # the goal's angle, then the velocity noise
-        angle = uniform(draws[:, 0], 0.0, 2.0 * np.pi)
-        goals = self._goal_radius * np.column_stack((np.cos(angle), np.sin(angle)))
+        goals = self._goals_from(draws)
         self._goals[slots] = goals
         qpos = repeat_rows(self._init_qpos, len(slots))
         qpos[:, _GOAL_QPOS_XY] = goals
@@ -218,6 +214,16 @@ class AntPositionTask(Task):
         qvel = uniform(draws[:, 1:], -noise, noise)
         qvel[:, ZEROED_QVEL] = 0.0
         return qpos, qvel
+
+    def preview(self, draws: np.ndarray) -> np.ndarray:
+        preview = unknown_observations(len(draws), self.obs_size)
+        preview[:, _GOAL_START : _GOAL_START + 2] = self._goals_from(draws)
+        return preview
+
+    def _goals_from(self, draws: np.ndarray) -> np.ndarray:
+        """The goal on the circle of each row of random numbers (the angle is its first)."""
+        angle = uniform(draws[:, 0], 0.0, 2.0 * np.pi)
+        return self._goal_radius * np.column_stack((np.cos(angle), np.sin(angle)))
 
     def observe(self, slots: Slots, sim: Simulation) -> np.ndarray:
         return ant_observation(

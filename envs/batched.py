@@ -26,7 +26,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
 from .simulation import BatchSimulation, Simulation
-from .task import Episodes, TaskEnv
+from .task import Episodes, StartCondition, TaskEnv
 from .validation import ActionChecker
 
 #: the Gymnasium env's methods that ``env_method`` runs on single slots
@@ -113,6 +113,8 @@ class BatchedVecEnv(VecEnv):
       ``context_features``, ``context_grid``, ``render_mode``...). Its ``model`` and ``data`` are not the
       slots' physics.
     * ``render`` draws slot 0 (copied into the prototype env, which renders it).
+    * :meth:`condition_starts` screens every later start on the task's preview of it before it is simulated
+      (the context restriction's rejection sampling, as array operations).
 
     :param env: the task's Gymnasium env, as ``gymnasium.make`` returns it: the prototype that gives the
         task's arguments, spaces, spec and time limit, and renders slot 0
@@ -265,6 +267,25 @@ class BatchedVecEnv(VecEnv):
                 infos[slot]["terminal_observation"] = obs[slot].copy()
             obs[finished] = self._start(finished, [None] * finished.size)[0]
         return obs, reward.astype(np.float32), dones, infos
+
+    def condition_starts(self, condition: StartCondition | None, max_draws: int = 1) -> None:
+        """
+        Screen every later start of a slot (a reset, an automatic reset, an ``env_method("reset")``) on the task's
+        preview of it: while ``condition(slots, previews)`` rejects a slot's candidate, the slot draws another
+        from its own generator, at most ``max_draws`` in all, and only the last is simulated. A slot draws the
+        numbers that as many rejected resets would have drawn, so its episodes do not change.
+
+        :param condition: (slots (k,), previews (k, obs dim)) -> accepted (k,) bool; a preview holds NaN where
+            an entry needs the physics, and its time feature (if the slots carry one) is 1. None: no screening
+        :param max_draws: the most candidates a slot draws in one start (>= 1)
+        """
+        if condition is not None and self.time_feature:
+            screened = condition
+
+            def condition(slots: np.ndarray, preview: np.ndarray) -> np.ndarray:
+                return screened(slots, np.concatenate((preview, np.ones((len(preview), 1))), axis=1))
+
+        self._episodes.condition_starts(condition, max_draws)
 
     # ------------------------------------------------------------------------------- single environments
     def env_method(

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import mujoco
@@ -12,7 +11,7 @@ import numpy as np
 from .jaco import JacoEnv, JacoTask, distance, uniform_square
 from .jaco_model import add_free_body, add_jaco, add_motors, new_scene
 from .simulation import Readout, Simulation
-from .task import EVERY, Columns, Records, Slots, repeat_rows, uniforms
+from .task import EVERY, Columns, Records, Slots, repeat_rows
 from .validation import check_point, check_scalar
 
 #: the authors' ``catch.xml`` motors: joint 1, joints 2-6, finger tendon (Picking's, with twice the grip)
@@ -70,19 +69,24 @@ class CatchingTask(JacoTask):
     def __init__(self, model: mujoco.MjModel, n: int, start_yz: np.ndarray, start_noise: float) -> None:
         super().__init__(model, n)
         self._start_yz, self._start_noise = start_yz, start_noise
+        self.start_draws = 2  # the ball's start y, z
         self._steps_in_hand = np.zeros(n, dtype=np.int64)
 
     def steps_in_hand(self, slot: int) -> int:
         """Steps on which a slot's ball scored this episode."""
         return int(self._steps_in_hand[slot])
 
-    def start_states(
-        self, slots: np.ndarray, rngs: Sequence[np.random.Generator], sim: Simulation
-    ) -> tuple[np.ndarray, np.ndarray]:
+    def start_states_from(self, slots: np.ndarray, draws: np.ndarray, sim: Simulation) -> tuple[np.ndarray, np.ndarray]:
         """The authors' reset: ``init_qpos`` with their two increments, the ball launched from a random (y, z)."""
-        qpos = repeat_rows(_RESET_QPOS, len(slots))
-        qpos[:, _BALL_YZ] = uniform_square(uniforms(rngs, 2), self._start_yz, self._start_noise)
-        qvel = np.zeros((len(slots), self.nv))
+        return self._starts(draws)
+
+    def preview(self, draws: np.ndarray) -> np.ndarray:
+        return self._state_preview(*self._starts(draws))
+
+    def _starts(self, draws: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        qpos = repeat_rows(_RESET_QPOS, len(draws))
+        qpos[:, _BALL_YZ] = uniform_square(draws, self._start_yz, self._start_noise)
+        qvel = np.zeros((len(draws), self.nv))
         qvel[:, _BALL_LINEAR_QVEL] = BALL_VELOCITY
         return qpos, qvel
 

@@ -32,7 +32,7 @@ from gymnasium.utils import EzPickle
 
 from .jaco_model import FINGER_BODIES, TIMESTEP, add_free_body, kinova_mesh_dir
 from .simulation import Simulation
-from .task import Columns, Records, Slots, Task, TaskEnv, repeat_rows, uniform
+from .task import Columns, Records, Slots, Task, TaskEnv, repeat_rows, uniform, unknown_observations
 from .validation import check_horizon, check_image_size, check_render_mode
 
 #: the authors' holding test: the object counts as held while its centre is at least this high (m) ...
@@ -179,6 +179,12 @@ class JacoTask(Task):
         """Info entries every task reports; tasks extend it with their metrics."""
         objects = self._reading_object[slots]
         return {"distance_to_hand": distance(objects, self._reading_fingers[slots]), "object_position": objects.copy()}
+
+    def _state_preview(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+        """A preview whose known entries are the start's positions and velocities (every Jaco observation's head)."""
+        preview = unknown_observations(len(qpos), self.obs_size)
+        preview[:, : self.nq], preview[:, self.nq : self.nq + self.nv] = qpos, qvel
+        return preview
 
 
 class HoldingTask(JacoTask):

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import mujoco
@@ -12,7 +11,7 @@ import numpy as np
 from .jaco import BOX_START_HEIGHT, HoldingTask, JacoEnv, add_box, box_start_states, uniform_square
 from .jaco_model import TIMESTEP, add_geom, add_jaco, add_limited_joint, add_motors, new_scene
 from .simulation import Readout, Simulation
-from .task import EVERY, Columns, Records, Slots, uniforms
+from .task import EVERY, Columns, Records, Slots
 from .validation import check_point, check_scalar
 
 #: the authors' ``lob.xml`` motors (twice Picking's): joint 1, joints 2-6, finger tendon
@@ -93,16 +92,25 @@ class LobbingTask(HoldingTask):
         self._landing_sensors = np.array([model.sensor(f"box_on_{name}").adr[0] for name in LANDING_GEOMS])
         self._offset = np.tile(offset_centre, (n, 1))
         self._initial_distance = np.ones(n)
+        self.start_draws = self.nv + 2  # the velocity noise, then the goal offset
 
-    def start_states(
-        self, slots: np.ndarray, rngs: Sequence[np.random.Generator], sim: Simulation
-    ) -> tuple[np.ndarray, np.ndarray]:
+    def start_states_from(self, slots: np.ndarray, draws: np.ndarray, sim: Simulation) -> tuple[np.ndarray, np.ndarray]:
         """The authors' reset: Picking's arm start, the box on the ground at (0.6, 0.2), a random goal offset."""
-        draws = uniforms(rngs, self.nv + 2)  # the velocity noise, then the goal offset
-        qpos, qvel = box_start_states(self._init_qpos, self._init_qvel, np.array(BOX_START), draws[:, : self.nv])
-        self._offset[slots] = uniform_square(draws[:, self.nv :], self._offset_centre, self._goal_noise)
-        qpos[:, _GOAL_QPOS] += self._offset[slots]
+        qpos, qvel, self._offset[slots] = self._starts(draws)
         return qpos, qvel
+
+    def preview(self, draws: np.ndarray) -> np.ndarray:
+        qpos, qvel, offset = self._starts(draws)
+        preview = self._state_preview(qpos, qvel)
+        preview[:, -2:] = offset  # the observation's last entries
+        return preview
+
+    def _starts(self, draws: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The start qpos, qvel and goal offset of each row of random numbers (the velocity noise, the offset)."""
+        qpos, qvel = box_start_states(self._init_qpos, self._init_qvel, np.array(BOX_START), draws[:, : self.nv])
+        offset = uniform_square(draws[:, self.nv :], self._offset_centre, self._goal_noise)
+        qpos[:, _GOAL_QPOS] += offset
+        return qpos, qvel, offset
 
     def begin(self, slots: Slots, sim: Simulation) -> None:
         super().begin(slots, sim)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import mujoco
@@ -11,7 +10,7 @@ import numpy as np
 from .jaco import BOX_START_HEIGHT, HoldingTask, JacoEnv, add_box, box_start_states, uniform_square
 from .jaco_model import TIMESTEP, add_jaco, add_motors, new_scene
 from .simulation import Readout, Simulation
-from .task import EVERY, Columns, Records, Slots, uniforms
+from .task import EVERY, Columns, Records, Slots
 from .validation import check_point, check_scalar
 
 #: the authors' ``picker.xml`` motors: joint 1, joints 2-6, finger tendon
@@ -46,13 +45,17 @@ class PickingTask(HoldingTask):
     def __init__(self, model: mujoco.MjModel, n: int, box_centre: np.ndarray, box_noise: float) -> None:
         super().__init__(model, n)
         self._box_centre, self._box_noise = box_centre, box_noise
+        self.start_draws = 2 + self.nv  # the box's x, y, then the velocity noise
 
-    def start_states(
-        self, slots: np.ndarray, rngs: Sequence[np.random.Generator], sim: Simulation
-    ) -> tuple[np.ndarray, np.ndarray]:
+    def start_states_from(self, slots: np.ndarray, draws: np.ndarray, sim: Simulation) -> tuple[np.ndarray, np.ndarray]:
         """The authors' reset: initial pose with the shoulder at -1 rad, velocity noise, box at a random spot."""
-        draws = uniforms(rngs, 2 + self.nv)  # the box's x, y, then the velocity noise
-        box = np.empty((len(slots), 3))
+        return self._starts(draws)
+
+    def preview(self, draws: np.ndarray) -> np.ndarray:
+        return self._state_preview(*self._starts(draws))
+
+    def _starts(self, draws: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        box = np.empty((len(draws), 3))
         box[:, :2] = uniform_square(draws[:, :2], self._box_centre, self._box_noise)
         box[:, 2] = BOX_START_HEIGHT
         return box_start_states(self._init_qpos, self._init_qvel, box, draws[:, 2:])

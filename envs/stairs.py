@@ -16,7 +16,6 @@ layouts (:func:`terrain_height`, :func:`stairs_observation`, :func:`stairs_rewar
 from __future__ import annotations
 
 import inspect
-from collections.abc import Sequence
 from typing import Any
 
 import mujoco
@@ -26,7 +25,7 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 from gymnasium.spaces import Box
 
 from .simulation import Readout, Simulation
-from .task import EVERY, Columns, Records, Slots, Task, TaskEnv, uniform, uniforms
+from .task import EVERY, Columns, Records, Slots, Task, TaskEnv, uniform
 from .validation import check_horizon, check_interval, check_scalar, render_kwargs
 
 #: Gymnasium's walker model (RK4, 0.002 s), stepped 4 times per env step as in Walker2d-v5
@@ -216,6 +215,28 @@ def _context_indices(
 _DEFAULT_CONTEXT = _context_indices((0.05, 0.25), (0.5, 0.6), 5e-3 + 1e-3)
 
 
+def layout_edges(heights: np.ndarray, lengths: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """
+    Where the stairs of k layouts begin and how high they are, as :func:`terrain_lookup` reads them.
+
+    :param heights: rise of each stair (k, n_stairs) (m)
+    :param lengths: tread length of each stair (k, n_stairs) (m)
+    :return: the front edges of the stairs and of the landing (k, n_stairs + 1), the stairs' tops (k, n_stairs),
+        and the layouts' ``edges`` (k, n_stairs + 1) and ``edge_values`` (k, n_stairs + 2)
+    """
+    k = heights.shape[1]
+    starts = np.empty((len(heights), k + 1))
+    starts[:, 0] = 0.0
+    np.cumsum(lengths, axis=1, out=starts[:, 1:])
+    starts += FIRST_STAIR_X
+    tops = np.cumsum(heights, axis=1)
+    edges = starts.copy()
+    edges[:, k] += LANDING_LENGTH
+    edge_values = np.zeros((len(heights), k + 2))  # the floor (0) before the first edge and past the landing
+    edge_values[:, 1:-1] = tops
+    return starts, tops, edges, edge_values
+
+
 class StairLayouts:
     """
     Where each slot's stairs are, and how to write a staircase into a model without recompiling it.
@@ -271,14 +292,8 @@ class StairLayouts:
             already be the models', as the compiled mid-range stairs are)
         """
         k = self._n_stairs
-        starts = np.empty((len(slots), k + 1))  # the stairs' front edges, then the landing's
-        starts[:, 0] = 0.0
-        np.cumsum(lengths, axis=1, out=starts[:, 1:])
-        starts += FIRST_STAIR_X
-        tops = np.cumsum(heights, axis=1)
+        starts, tops, self.edges[slots], self.edge_values[slots] = layout_edges(heights, lengths)
         self.heights[slots], self.lengths[slots], self.starts[slots] = heights, lengths, starts[:, :k]
-        self.edges[slots, :k], self.edges[slots, k] = starts[:, :k], starts[:, k] + LANDING_LENGTH
-        self.edge_values[slots, 1:-1] = tops  # the floor (0) before the first edge and past the landing
         if sim is None:
             return
         # one box per stair and one for the landing, from the floor up to their tops; zero-height boxes are
@@ -366,6 +381,8 @@ class StairsTask(Task):
         super().__init__(model, n)
         self._n_stairs = n_stairs
         self._per_stair = check_stair_randomization(stair_randomization) == "stair"
+        # rises, treads (one each per trajectory, or per stair), the qpos noise, the qvel noise
+        self.start_draws = 2 * (n_stairs if self._per_stair else 1) + self.nq + self.nv
         self._height_range, self._length_range = height_range, length_range
         self._success_stairs = success_stairs
         self._forward_reward_weight = forward_reward_weight
@@ -395,20 +412,28 @@ class StairsTask(Task):
         """x of each stair's front edge in a slot's episode (metres, a copy)."""
         return self.layouts.starts[slot].copy()
 
-    def start_states(
-        self, slots: np.ndarray, rngs: Sequence[np.random.Generator], sim: Simulation
-    ) -> tuple[np.ndarray, np.ndarray]:
+    def start_states_from(self, slots: np.ndarray, draws: np.ndarray, sim: Simulation) -> tuple[np.ndarray, np.ndarray]:
         """Draw and install new staircases, then apply Walker2d-v5's uniform reset noise to the robot."""
-        # per trajectory: one rise and one tread, repeated over the staircase
-        per_layout = self._n_stairs if self._per_stair else 1
-        draws = uniforms(rngs, 2 * per_layout + self.nq + self.nv)  # rises, treads, qpos noise, qvel noise
+        heights, lengths, qpos, qvel = self._starts(draws)
+        self.layouts.install(slots, heights, lengths, sim)
+        return qpos, qvel
+
+    def preview(self, draws: np.ndarray) -> np.ndarray:
+        # the whole start observation: the walker's state and the terrain, neither of which needs the physics
+        heights, lengths, qpos, qvel = self._starts(draws)
+        _, _, edges, edge_values = layout_edges(heights, lengths)
+        return stairs_observation(qpos, qvel, terrain_lookup(qpos, edges, edge_values))
+
+    def _starts(self, draws: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The stairs' rises and treads (k, n_stairs) and the walker's qpos, qvel of each row of random numbers."""
+        per_layout = self._n_stairs if self._per_stair else 1  # per trajectory: one rise and one tread for all
         rises, treads, noise_q, noise_v = np.split(draws, np.cumsum((per_layout, per_layout, self.nq)), axis=1)
-        shape = (len(slots), self._n_stairs)
+        shape = (len(draws), self._n_stairs)
         heights = np.broadcast_to(uniform(rises, *self._height_range), shape)
         lengths = np.broadcast_to(uniform(treads, *self._length_range), shape)
-        self.layouts.install(slots, heights, lengths, sim)
         noise = self._reset_noise_scale
-        return self._init_qpos + uniform(noise_q, -noise, noise), self._init_qvel + uniform(noise_v, -noise, noise)
+        return heights, lengths, self._init_qpos + uniform(noise_q, -noise, noise), self._init_qvel + uniform(
+            noise_v, -noise, noise)
 
     def begin(self, slots: Slots, sim: Simulation) -> None:
         self._x_start[slots] = sim.qpos[slots, 0]

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import contextlib
 from abc import ABC, abstractmethod
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import mujoco
@@ -53,7 +53,9 @@ class Task(ABC):
         self.nq, self.nv = model.nq, model.nv
         self.dt = model.opt.timestep * self.readout.frame_skip
 
-    @abstractmethod
+    #: U[0, 1) numbers an episode's start takes per slot (one :func:`uniforms` row; subclasses set it)
+    start_draws: int
+
     def start_states(
         self, slots: np.ndarray, rngs: Sequence[np.random.Generator], sim: Simulation
     ) -> tuple[np.ndarray, np.ndarray]:
@@ -69,6 +71,31 @@ class Task(ABC):
         :param sim: the simulation (for :meth:`~dnc_envs.simulation.Simulation.set_model_field`)
         :return: the start qpos (k, nq) and qvel (k, nv)
         """
+        return self.start_states_from(slots, uniforms(rngs, self.start_draws), sim)
+
+    @abstractmethod
+    def start_states_from(self, slots: np.ndarray, draws: np.ndarray, sim: Simulation) -> tuple[np.ndarray, np.ndarray]:
+        """
+        :meth:`start_states` from the slots' random numbers.
+
+        :param slots: the slots, sorted (k,)
+        :param draws: each slot's U[0, 1) numbers (k, :attr:`start_draws`)
+        :param sim: the simulation
+        :return: the start qpos (k, nq) and qvel (k, nv)
+        """
+
+    def preview(self, draws: np.ndarray) -> np.ndarray | None:
+        """
+        The observation entries that starts from these random numbers determine before any physics (e.g. the
+        goal): what the context restriction tests candidate starts on without simulating them.
+
+        It changes nothing: neither the task's episode variables nor any model.
+
+        :param draws: U[0, 1) numbers of candidate starts (k, :attr:`start_draws`)
+        :return: (k, obs_size) observations with NaN where an entry needs the physics; None: the task has no
+            preview (the default)
+        """
+        return None
 
     def begin(self, slots: Slots, sim: Simulation) -> None:
         """
@@ -159,6 +186,15 @@ def repeat_rows(row: np.ndarray, k: int) -> np.ndarray:
     return rows
 
 
+def unknown_observations(k: int, size: int) -> np.ndarray:
+    """``k`` observations of ``size`` entries, all unknown (NaN): the start of a :meth:`Task.preview`."""
+    return np.full((k, size), np.nan)
+
+
+#: a start condition: (slots (k,), their candidates' previews (k, obs_size)) -> whether each may start, (k,) bool
+StartCondition = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
 def _info_dicts(columns: Columns, rows: int) -> list[dict[str, Any]]:
     """One info dict per row: scalar columns as Python numbers, vector columns as per-row arrays."""
     values = {name: (column.tolist() if column.ndim == 1 else column.copy()) for name, column in columns.items()}
@@ -177,6 +213,11 @@ class Episodes:
     (``terminated=True``): the episode ends there as part of the task, as rllab's horizon did, so that a
     learner does not bootstrap past it (a time limit's truncation, by contrast, is bootstrapped by SB3).
 
+    A start condition (:meth:`condition_starts`) screens candidate starts on the task's :meth:`Task.preview`
+    before any of them is simulated: a slot draws again from its own generator, as a reset would, until the
+    condition accepts its candidate or it has drawn ``max_draws`` times. The context restriction sets one, so
+    that its rejection sampling costs array operations instead of a simulated reset per rejected start.
+
     :param task: the task
     :param sim: the simulation it runs on
     :param horizon: None, or the number of steps after which every episode terminates
@@ -186,6 +227,8 @@ class Episodes:
         self.task = task
         self.sim = sim
         self.horizon = horizon
+        self._condition: StartCondition | None = None
+        self._max_draws = 1
         self._elapsed = np.zeros(sim.n, dtype=np.int64)
         #: slots reset and not stepped since
         self._fresh = np.zeros(sim.n, dtype=bool)
@@ -213,7 +256,8 @@ class Episodes:
             sim.reset(slots[~fresh])
         self._fresh[slots] = True
         self._elapsed[slots] = 0
-        sim.set_state(slots, *self.task.start_states(slots, rngs, sim))
+        draws = self._screened_draws(slots, rngs)
+        sim.set_state(slots, *self.task.start_states_from(slots, draws, sim))
         self.task.begin(slots, sim)
         obs = self.task.observe(slots, sim)
         columns = self.task.state_info(slots, sim)
@@ -223,6 +267,35 @@ class Episodes:
         for slot, info in zip(slots.tolist(), infos):
             self._last_info[slot] = dict(info)
         return obs, infos
+
+    def condition_starts(self, condition: StartCondition | None, max_draws: int = 1) -> None:
+        """
+        Screen the starts of every later reset with a condition on their previews (None: no screening).
+
+        :param condition: the condition; the task's previews leave NaN where an entry needs the physics, and a
+            condition that cannot judge a candidate from the known entries accepts it
+        :param max_draws: the most candidates a slot draws in one reset (>= 1); its last is taken regardless
+        """
+        if max_draws < 1:
+            raise ValueError(f"max_draws must be >= 1, got {max_draws!r}")
+        self._condition, self._max_draws = condition, int(max_draws)
+
+    def _screened_draws(self, slots: np.ndarray, rngs: Sequence[np.random.Generator]) -> np.ndarray:
+        """The slots' random numbers, drawn again per slot while the start condition rejects their preview."""
+        task = self.task
+        draws = uniforms(rngs, task.start_draws)
+        if self._condition is None:
+            return draws
+        preview = task.preview(draws)
+        if preview is None:
+            return draws
+        pending = np.flatnonzero(~self._condition(slots, preview))
+        for _ in range(self._max_draws - 1):
+            if pending.size == 0:
+                break
+            draws[pending] = uniforms([rngs[i] for i in pending], task.start_draws)
+            pending = pending[~self._condition(slots[pending], task.preview(draws[pending]))]
+        return draws
 
     def step(self, ctrl: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
         """

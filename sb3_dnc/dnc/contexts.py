@@ -9,7 +9,7 @@ sampling on reset), which is the context-restricted MDP M_omega of Section 4.1.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from functools import lru_cache
 from typing import Any
 
@@ -108,6 +108,23 @@ class ContextPartition:
     def __call__(self, observations: Observations) -> np.ndarray:
         """Context ids of a batch of observations."""
         return self.assign_features(select_features(observations, self.observation_space, self.features))
+
+    def assign_known(self, observations: Observations) -> np.ndarray:
+        """
+        Context ids of the observations whose features are all known (finite), -1 for the others: how a start's
+        preview (NaN where an entry needs the physics) is judged before it is simulated.
+
+        :param observations: batch of observations, possibly with NaN entries
+        :return: int array of shape (n,)
+        """
+        if callable(self.features):  # a user's feature function may hide unknown entries: not judged
+            return np.full(len(flatten_observations(observations, self.observation_space)), -1)
+        features = select_features(observations, self.observation_space, self.features)
+        ids = np.full(len(features), -1)
+        known = np.isfinite(features).all(axis=1)
+        if known.any():
+            ids[known] = self.assign_features(features[known])
+        return ids
 
     def fit(self, initial_observations: Observations) -> ContextPartition:
         """
@@ -211,6 +228,10 @@ class FunctionPartition(ContextPartition):
     def __call__(self, observations: Observations) -> np.ndarray:
         return np.asarray(self.assign(observations), dtype=int).reshape(-1)
 
+    def assign_known(self, observations: Observations) -> np.ndarray:
+        # the callable may not tell unknown entries: no preview is judged
+        return np.full(len(np.asarray(observations)), -1)
+
 
 # None (k-means), "grid" (the env's declared grid), a partition, or a callable from observations to context ids
 PartitionSpec = None | str | ContextPartition | Callable[[Observations], np.ndarray]
@@ -259,7 +280,10 @@ def build_partition(
         raise ValueError(f"partition must be None, 'grid', a ContextPartition or a callable, got {spec!r}")
     if partition.n_contexts != n_contexts:
         raise ValueError(f"The partition has {partition.n_contexts} contexts but n_contexts={n_contexts}")
-    return partition.fit(sample_initial_observations(raw_env, n_samples, seed))
+    restriction = find_restriction(venv)
+    # a restricted VecEnv may screen its starts: sample the whole distribution with the restriction lifted
+    with restriction.lifted() if restriction is not None else nullcontext():
+        return partition.fit(sample_initial_observations(raw_env, n_samples, seed))
 
 
 def declared_attribute(venv: VecEnv, name: str) -> Any:
@@ -314,7 +338,10 @@ class ContextRestrictedVecEnv(VecEnv):
     After every reset of slots, whether by :meth:`reset` or by the VecEnv's automatic reset at the end of an
     episode, their initial observations are classified; while some lie in another context those slots'
     environments are reset again (rejection sampling), all of them in one ``env_method("reset")`` call per
-    round, each slot at most ``max_resets`` times.
+    round, each slot at most ``max_resets`` times. Where the VecEnv screens starts before simulating them
+    (``condition_starts``, as the project's batched VecEnv does on its tasks' previews), the restriction hands it
+    the test, so that most rejected starts cost array operations only; the observations are checked as before,
+    and rounds redraw whatever the screening let through in a wrong context.
 
     It also stops at the first non-finite observation or reward with an error naming the context, the slot
     and the step, before anything above it (``VecNormalize``'s statistics, the rollout buffers, the policies)
@@ -355,6 +382,18 @@ class ContextRestrictedVecEnv(VecEnv):
         self.slot_contexts = np.asarray(slot_contexts, dtype=int)
         self.max_resets = max_resets
         self.active = True
+        self._screen_starts(True)
+
+    def _screen_starts(self, on: bool) -> None:
+        """Hand the VecEnv the test of a start's context (or withdraw it), where it screens starts."""
+        condition_starts = getattr(self.venv, "condition_starts", None)
+        if condition_starts is not None:
+            condition_starts(self._accepts if on else None, self.max_resets)
+
+    def _accepts(self, slots: np.ndarray, previews: np.ndarray) -> np.ndarray:
+        """Which candidate starts may stand: in their slot's context, or not judged from their previews."""
+        ids = self.partition.assign_known(previews)
+        return (ids < 0) | (ids == self.slot_contexts[slots])
 
     @contextmanager
     def lifted(self) -> Iterator[None]:
@@ -363,10 +402,12 @@ class ContextRestrictedVecEnv(VecEnv):
         the central policy's own rollouts. The finiteness checks stay on.
         """
         self.active = False
+        self._screen_starts(False)
         try:
             yield
         finally:
             self.active = True
+            self._screen_starts(True)
 
     def reset(self) -> VecEnvObs:
         observations = self.venv.reset()
@@ -415,21 +456,27 @@ class ContextRestrictedVecEnv(VecEnv):
         Every slot still in a wrong context is reset in one ``env_method`` call per round and all are assigned
         in one partition call, so a round costs one batched reset (in the project's batched VecEnv) whatever the
         number of slots. A slot leaves the rounds once right, so all slots left after ``r`` rounds have been
-        redrawn ``r`` times: the bound ``max_resets`` holds per slot.
+        redrawn ``r`` times: the bound ``max_resets`` holds per slot. The rounds reset without the VecEnv's
+        screening (which let these starts through: unjudged, or out of draws), so they are the plain rejection
+        sampling.
         """
         slots = np.flatnonzero(started)
         if slots.size == 0 or not self.active:
             return observations
         wrong = slots[self._wrong(index_observations(observations, slots), slots)]
-        redraws = 0
-        while wrong.size:
-            if redraws == self.max_resets:
-                raise self._unreachable(int(wrong[0]))
-            redrawn = self._redraw(wrong)
-            redraws += 1
-            _put(observations, wrong, redrawn)
-            wrong = wrong[self._wrong(redrawn, wrong)]
-        return observations
+        if wrong.size == 0:
+            return observations
+        self._screen_starts(False)  # the rounds: plain resets, each slot at most max_resets
+        try:
+            for _ in range(self.max_resets):
+                redrawn = self._redraw(wrong)
+                _put(observations, wrong, redrawn)
+                wrong = wrong[self._wrong(redrawn, wrong)]
+                if wrong.size == 0:
+                    return observations
+            raise self._unreachable(int(wrong[0]))
+        finally:
+            self._screen_starts(True)
 
     def _wrong(self, observations: VecEnvObs, slots: np.ndarray) -> np.ndarray:
         """Which of ``slots`` (whose observations these are) lie outside their context, (k,) bool."""
