@@ -1,4 +1,5 @@
-"""The peer tasks of the grid (issue 24): Gymnasium's Pusher-v5 and gymnasium-robotics' Fetch tasks.
+"""The peer tasks of the grid (issue 24): Gymnasium's Pusher-v5 and Reacher-v5, gymnasium-robotics' Fetch tasks and
+PointMaze.
 
 Each family: the grid's settings build DnC and TRPO at the smoke budget, the context features are the object's (and
 goal's) position as the env's own state gives it, and one iteration learns. The Fetch tests fail, not skip, where
@@ -193,6 +194,51 @@ def test_joint_accessors_read_the_free_joint_of_the_block():
         get_joint_qpos(env.model, env.data, "no_such_joint")
     hinge = mujoco.mjtJoint.mjJNT_HINGE
     assert enum_membership_broken() == (np.int32(int(hinge)) not in (hinge,))
+
+
+# ------------------------------------------------------------------------------------------------ PointMaze
+
+MAZE = "PointMaze_UMazeDense-v3"
+#: the free cells (row, column) of gymnasium-robotics' U_MAZE
+MAZE_FREE_CELLS = [(1, 1), (1, 2), (1, 3), (2, 3), (3, 1), (3, 2), (3, 3)]
+
+
+def maze_cell(env, xy: np.ndarray) -> tuple[int, int]:
+    """The maze cell (row, column) of a point, from the maze's own map geometry."""
+    maze = env.maze
+    column = int(np.floor((xy[0] + maze.x_map_center) / maze.maze_size_scaling))
+    row = int(np.floor((maze.y_map_center - xy[1]) / maze.maze_size_scaling))
+    return row, column
+
+
+def test_point_maze_contexts_are_the_points_start_and_the_goal():
+    require_robotics()
+    trial = settings("dnc", MAZE)
+    assert trial.features == ("achieved_goal", "desired_goal")
+    space = gym.make(MAZE).observation_space
+    pairs = set()
+    for observation, env in initial_states(MAZE, range(60)):
+        batch = {key: value[None] for key, value in observation.items()}
+        selected = select_features(batch, space, list(trial.features))[0]
+        np.testing.assert_allclose(selected[:2], env.point_env.data.qpos[:2])  # the point's slide joints
+        np.testing.assert_allclose(selected[2:], env.goal)
+        start, goal = maze_cell(env, selected[:2]), maze_cell(env, selected[2:])
+        assert start in MAZE_FREE_CELLS and goal in MAZE_FREE_CELLS and start != goal
+        pairs.add((start, goal))
+    assert len(pairs) > 20  # of the 42 ordered pairs of distinct free cells, most appear in 60 episodes
+
+
+def test_point_maze_builds_dnc_and_reports_its_success_flag():
+    require_robotics()
+    dnc_trial = settings("dnc", MAZE)
+    dnc = build_model(dnc_trial, None)
+    assert isinstance(dnc.policy, MultiInputPolicy)
+    one_iteration_learns(dnc, dnc_trial)
+    metrics = evaluate(dnc, make_eval_env(dnc_trial), dnc_trial)
+    # the metric is info["success"] at the last step: 2 smoke episodes of at most 50 steps, from a start in
+    # another cell than the goal's, so a rate of 0, 0.5 or 1; PointMaze has no is_success
+    assert metrics["eval_metric"] in (0.0, 0.5, 1.0)
+    assert np.isnan(metrics["eval_success_rate"])
 
 
 # -------------------------------------------------------------------------------------- budget and options

@@ -22,7 +22,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from sb3_dnc.benchmark.peers import FETCH_OBJECT_AND_GOAL, PUSHER_OBJECT_XY, REACHER_TARGET_XY, ROBOTICS_MODULE
+from sb3_dnc.benchmark.peers import PUSHER_OBJECT_XY, REACHER_TARGET_XY, ROBOTICS_MODULE, START_AND_GOAL
 
 REFERENCE_CONTEXTS = 4  # the paper's partition (Section 5); budgets are per local policy of this partition
 
@@ -111,10 +111,13 @@ PEER_TASKS: dict[str, TaskSpec] = {
     # the target's x and y, anywhere in a disc around the arm: the direction to reach in is the context's
     "Reacher-v5": TaskSpec("Reacher-v5", context_features=REACHER_TARGET_XY),
     # the block's start (achieved_goal at reset) and the goal
-    "FetchPushDense-v4": TaskSpec("FetchPushDense-v4", context_features=FETCH_OBJECT_AND_GOAL,
+    "FetchPushDense-v4": TaskSpec("FetchPushDense-v4", context_features=START_AND_GOAL,
                                   package=ROBOTICS_MODULE),
-    "FetchPickAndPlaceDense-v4": TaskSpec("FetchPickAndPlaceDense-v4", context_features=FETCH_OBJECT_AND_GOAL,
+    "FetchPickAndPlaceDense-v4": TaskSpec("FetchPickAndPlaceDense-v4", context_features=START_AND_GOAL,
                                           package=ROBOTICS_MODULE),
+    # the point's start and the goal, in two different cells of the U: which way round the wall is the context's
+    "PointMaze_UMazeDense-v3": TaskSpec("PointMaze_UMazeDense-v3", context_features=START_AND_GOAL,
+                                        package=ROBOTICS_MODULE),
 }
 
 # The task metric that Section 5 discusses besides the return, as the env reports it in the last step's info.
@@ -127,6 +130,8 @@ TASK_METRICS: dict[str, str] = {
     # info["is_success"] (the success rate) and no metric
     "Pusher-v5": "reward_dist",
     "Reacher-v5": "reward_dist",
+    # PointMaze's info["success"]: within 0.45 m of the goal at the last step (it must reach the goal and stay)
+    "PointMaze_UMazeDense-v3": "success",
 }
 
 PAPER: dict[str, Budget] = {
@@ -163,6 +168,9 @@ CPU: dict[str, Budget] = {
     "Reacher-v5": Budget(1600, 48, 8, 0.02, eval_every=4, n_eval_episodes=40, n_partition_samples=2000),
     "FetchPushDense-v4": Budget(1600, 48, 8, 0.02, eval_every=4, n_eval_episodes=40, n_partition_samples=2000),
     "FetchPickAndPlaceDense-v4": Budget(1600, 48, 8, 0.02, eval_every=4, n_eval_episodes=40, n_partition_samples=2000),
+    # 300-step episodes (an iteration holds 5 1/3 per context: the time limit's truncations are bootstrapped);
+    # 42 start and goal cell pairs, so 40 evaluation episodes
+    "PointMaze_UMazeDense-v3": Budget(1600, 48, 8, 0.02, eval_every=4, n_eval_episodes=40, n_partition_samples=2000),
 }
 
 SMOKE_DEFAULT = Budget(64, 4, 2, 0.02, eval_every=2, n_eval_episodes=2, n_partition_samples=200, max_episode_steps=50)

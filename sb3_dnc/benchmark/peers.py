@@ -9,6 +9,11 @@
   goal; the block's start (within 0.15 m of the gripper in x and y, at least 0.1 m from it) and the goal (within
   0.15 m in each axis; for pick-and-place in the air for half the episodes) are drawn per episode. Dict
   observations (``observation``, ``achieved_goal``, ``desired_goal``), ``info["is_success"]`` every step.
+* gymnasium-robotics' ``PointMaze_UMazeDense-v3``: a point mass (force actions) in a U-shaped maze of 7 free cells
+  reaches a goal and stays there; the goal and the start are drawn per episode in two different cells (each with
+  uniform noise of a quarter cell), so that the way round the U's wall depends on both. Dense reward
+  ``exp(-distance to the goal)`` per step for 300 steps, the goal fixed for the episode; Dict observations as
+  Fetch's, ``info["success"]`` (within 0.45 m of the goal) every step.
 
 What k-means clusters the initial states on (``context_features``, see :func:`sb3_dnc.dnc.contexts.select_features`)
 is declared per task here and read by the tasks of :mod:`sb3_dnc.benchmark.budgets`; why each, in
@@ -30,9 +35,10 @@ PUSHER_OBJECT_XY = (17, 18)
 #: Reacher-v5's observation entries of the target's x and y (4, 5): the only thing drawn wide per episode (the arm
 #: starts within 0.1 rad of straight and near rest)
 REACHER_TARGET_XY = (4, 5)
-#: Fetch's Dict keys: at reset ``achieved_goal`` is the block's position (the same three numbers as
-#: ``observation[3:6]``) and ``desired_goal`` the goal
-FETCH_OBJECT_AND_GOAL = ("achieved_goal", "desired_goal")
+#: the Dict keys of gymnasium-robotics' goal envs: at reset ``achieved_goal`` is the start of what must reach the goal
+#: (Fetch's block, the same three numbers as ``observation[3:6]``; PointMaze's point, ``observation[0:2]``) and
+#: ``desired_goal`` the goal
+START_AND_GOAL = ("achieved_goal", "desired_goal")
 
 ROBOTICS_MODULE = "gymnasium_robotics"
 #: the module that registers a task family's ids -> (the distribution that installs it, the extra of setup.cfg)

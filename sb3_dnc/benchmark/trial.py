@@ -39,7 +39,7 @@ from sb3_dnc.methods import METHODS, is_dnc, learner_of
 
 # Keys of the last step's info recorded at the end of every evaluation episode (whichever the task reports).
 INFO_KEYS = ("is_success", "distance_to_target", "distance_to_goal", "forward_progress", "distance_to_hand",
-             "reward_dist")
+             "reward_dist", "success")
 N_EVAL_ENVS = 4  # parallel evaluation envs; evaluate_policy balances the episodes over them
 EVAL_SEED_OFFSET = 10_000  # evaluation episodes are seeded apart from the training envs' seeds
 MARKER_FILE = "invocations.txt"  # one line per start of the trainable in a trial dir (for resume checks)
