@@ -240,6 +240,13 @@ def oracle_tables(summary: pd.DataFrame, tasks: list[str]) -> list[str]:
     return out
 
 
+def metric_names(tasks: list[str]) -> str:
+    """Which last-step info entry is each task's metric, for the tasks that have one."""
+    named = [f"{task}: {TASK_METRICS[resolve_task(task).budget_key]}" for task in tasks
+             if resolve_task(task).budget_key in TASK_METRICS]
+    return "the last step's info entry; " + ", ".join(named) if named else "none of these tasks has one"
+
+
 def markdown(trials: pd.DataFrame, summary: pd.DataFrame, title: str | None = None) -> str:
     """The whole Markdown report: status, Table 1 (return, penalty, success, metric), Appendix C and D, failures."""
     tasks = list(dict.fromkeys(trials["task"])) if len(trials) else []
@@ -257,9 +264,7 @@ def markdown(trials: pd.DataFrame, summary: pd.DataFrame, title: str | None = No
              *([f"Final average return with mean actions\n\n{table(summary, rows, tasks)}"]
                if final != "final_return" else []),
              f"Success rate (`info['is_success']` at episode end)\n\n{table(summary, rows, tasks, 'final_success_rate')}",
-             "Task metric (Lobbing: distance_to_target, AntPosition: distance_to_goal, Stairs: forward_progress, "
-             "Pusher and Reacher: reward_dist)\n\n"
-             f"{table(summary, rows, tasks, 'final_metric')}"]
+             f"Task metric ({metric_names(tasks)})\n\n{table(summary, rows, tasks, 'final_metric')}"]
     if partition_rows(summary):
         prow = partition_rows(summary)
         parts.append(f"## Partitions (Appendix C)\n\nFinal average return\n\n{table(summary, prow, tasks, header='DnC')}"
