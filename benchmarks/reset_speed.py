@@ -31,6 +31,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import math
 import os
 import statistics
 import subprocess
@@ -248,7 +249,7 @@ def report(before: dict[str, dict[str, Any]], after: dict[str, dict[str, Any]], 
           f"{args.resets} more resets):")
     for task in args.tasks:
         b, a = before[task], after[task]
-        after_cost = ("no calls" if a["call_fixed_us"] != a["call_fixed_us"]  # NaN: no redraw call to time
+        after_cost = ("no calls" if math.isnan(a["call_fixed_us"])  # no redraw call to time
                       else f"{a['call_fixed_us']:.0f} + {a['call_per_slot_us']:.1f} per slot")
         print(f"  {task:<16} before {b['call_fixed_us']:.0f} (one slot a call)   after {after_cost}")
     print("\nredraws: candidate starts after the first, per slot reset; screened: those of them the screening "

@@ -432,8 +432,9 @@ class StairsTask(Task):
         heights = np.broadcast_to(uniform(rises, *self._height_range), shape)
         lengths = np.broadcast_to(uniform(treads, *self._length_range), shape)
         noise = self._reset_noise_scale
-        return heights, lengths, self._init_qpos + uniform(noise_q, -noise, noise), self._init_qvel + uniform(
-            noise_v, -noise, noise)
+        qpos = self._init_qpos + uniform(noise_q, -noise, noise)
+        qvel = self._init_qvel + uniform(noise_v, -noise, noise)
+        return heights, lengths, qpos, qvel
 
     def begin(self, slots: Slots, sim: Simulation) -> None:
         self._x_start[slots] = sim.qpos[slots, 0]
