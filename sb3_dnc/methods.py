@@ -1,13 +1,14 @@
 """The registry of methods: every method is a DnC variant (Section 5) times a local learner, or a learner's baseline.
 
-A learner entry (:class:`Learner`) owns everything that differs per learner: the local learner class and the DnC
-arguments it takes, the suffix of its methods' names, its Optuna sampler, its hyperparameter file, its baseline
-and what the benchmark grid gives its methods. :data:`METHODS` (the names of the training commands, rl-zoo3's
+A learner entry (:class:`LearnerEntry`) owns everything that differs per learner: the local learner class (registered
+in the core where it lives, :data:`sb3_dnc.dnc.local_learner.LOCAL_LEARNERS`), the suffix of its methods' names, its
+Optuna sampler, its hyperparameter file, its baseline, what the benchmark grid gives its methods and what each
+configuration gives it (:mod:`sb3_dnc.configurations`). :data:`METHODS` (the names of the training commands, rl-zoo3's
 ``--algo``), the samplers, the grid's methods and the report's rows are derived from the entries and the
 variants (:data:`sb3_dnc.dnc.variants.VARIANTS`). :func:`register_learner` adds one, with all of that::
 
-    register_learner(Learner("mylearner", MyPenalizedLearner, MyBaseline, label="Mine", method_suffix="_mine",
-                             sampler=..., grid_settings=lambda target_kl: {}))
+    register_learner(LearnerEntry("mylearner", MyPenalizedLearner, MyBaseline, label="Mine", method_suffix="_mine",
+                                  sampler=..., grid_settings=lambda target_kl: {}))
 
 Each variant with the paper's learner (TRPO) is a class of its own here (``CentralizedDnC``, ``Distral``, ...)
 that declares its variant; with another learner the class is derived from it (``DnCPPO``, ``DistralA2C``, ...)
@@ -27,8 +28,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_dnc import hyperparams_opt
 from sb3_dnc.dnc import DnC
-from sb3_dnc.dnc.learners import LEARNER_ARGUMENTS, PPO_ARGUMENTS, LocalAlgorithm, register_local_algorithm
-from sb3_dnc.dnc.local_learner import LocalLearner
+from sb3_dnc.dnc.local_learner import LOCAL_LEARNERS, LocalLearner, constructor_parameters, register_local_learner
 from sb3_dnc.dnc.penalized_a2c import PenalizedA2C
 from sb3_dnc.dnc.penalized_ppo import PenalizedPPO
 from sb3_dnc.dnc.penalized_trpo import PenalizedTRPO, averaged_action_dims, per_dimension
@@ -118,23 +118,22 @@ class PaperTRPO(TRPO):
 
 
 @dataclass(frozen=True)
-class Learner:
+class LearnerEntry:
     """
     A local learner of DnC and everything the tools need of it.
 
-    :param name: its name: ``DnC(local_algorithm=name)``, and the method name of its baseline
+    :param name: its name: ``DnC(local_learner=name)``, and the method name of its baseline
     :param learner_class: the local learner of each context
     :param baseline: the algorithm the learner's DnC methods are compared against (the method ``name``)
     :param label: its name in the report (the baseline's row, and ``DnC-<label>`` for its DnC methods)
     :param method_suffix: what it adds to a variant's method name (``dnc`` + ``_ppo``); "" for the paper's
         learner, whose methods are the variants' own names
-    :param dnc_arguments: DnC's constructor arguments that are hyperparameters of this learner (passed on when
-        set); its other hyperparameters go in ``local_kwargs``
     :param sampler: the Optuna sampler of its DnC methods, ``sampler(trial, n_actions, n_envs, additional_args,
         tune_penalty, tune_distillation_period)`` (None: rl-zoo3 cannot tune them)
     :param converter: turns a stored trial's parameters into the algorithm's arguments (rl-zoo3's ``--trial-id``)
     :param grid_settings: what the benchmark grid gives every method of the learner, from the budget's TRPO step
-        size D_KL (the same samples per iteration are given to all)
+        size D_KL (the same samples per iteration are given to all), as the baseline takes them (a DnC method
+        gets the learner's own in ``local_kwargs``, :func:`arrange_kwargs`)
     :param hyperparameters: the name of its hyperparameter file under ``sb3_dnc/hyperparams/`` (the pairwise
         DnC's entries per task; the other variants' and the baseline's are derived from it), None: none
     """
@@ -144,7 +143,6 @@ class Learner:
     baseline: type[BaseAlgorithm]
     label: str
     method_suffix: str
-    dnc_arguments: tuple[str, ...] = ()
     sampler: Callable[..., dict[str, Any]] | None = None
     converter: Callable[[dict[str, Any]], dict[str, Any]] = hyperparams_opt.convert_dnc_params
     grid_settings: Callable[[float], dict[str, Any]] = lambda target_kl: {}
@@ -160,11 +158,11 @@ class Learner:
 
 
 #: the learners, by name; the first is the paper's (its DnC methods are the variant classes themselves)
-LEARNERS: dict[str, Learner] = {}
+LEARNERS: dict[str, LearnerEntry] = {}
 #: every method by its name in the training commands: each variant with each learner, and each baseline
 METHODS: dict[str, type[BaseAlgorithm]] = {}
 #: which (variant, learner) each DnC method is, and which learner each baseline is (variant None)
-METHOD_PARTS: dict[str, tuple[Variant | None, Learner]] = {}
+METHOD_PARTS: dict[str, tuple[Variant | None, LearnerEntry]] = {}
 #: Table 1's methods, in the paper's order: the paper learner's baseline and four variants
 TABLE1_VARIANTS = ("distral", "unconstrained", "centralized", "dnc")
 #: the variant whose partitions Appendix C compares, and the oracle ablations of Appendix D
@@ -176,9 +174,9 @@ ABLATIONS: dict[str, tuple[str, str]] = {
 }
 
 
-def register_learner(learner: Learner) -> None:
+def register_learner(learner: LearnerEntry) -> None:
     """
-    Add a learner: DnC accepts ``local_algorithm=learner.name``, and every variant with it becomes a method
+    Add a learner: DnC accepts ``local_learner=learner.name``, and every variant with it becomes a method
     (training commands, rl-zoo3's ``--algo`` and ``-optimize``, the grid and its report), beside its baseline.
 
     :param learner: the entry
@@ -188,9 +186,12 @@ def register_learner(learner: Learner) -> None:
     if not LEARNERS and learner.method_suffix:
         raise ValueError("the first learner is the paper's: its methods are the variants' own names "
                          "(method_suffix='')")
+    known = LOCAL_LEARNERS.get(learner.name)
+    if known is not None and known is not learner.learner_class:
+        raise ValueError(f"The local learner {learner.name!r} is {known.__name__} in the core, not "
+                         f"{learner.learner_class.__name__}")
+    register_local_learner(learner.name, learner.learner_class)  # a learner of the user's, for DnC(local_learner=...)
     LEARNERS[learner.name] = learner
-    register_local_algorithm(learner.name, LocalAlgorithm(learner.learner_class, learner.dnc_arguments,
-                                                          learner.method_suffix))
     for name, variant in VARIANTS.items():
         method = learner.method(variant)
         METHODS[method] = _variant_class(VARIANT_CLASSES[name], learner)
@@ -199,7 +200,7 @@ def register_learner(learner: Learner) -> None:
     METHOD_PARTS[learner.name] = (None, learner)
 
 
-def _variant_class(variant_class: type[DnC], learner: Learner) -> type[DnC]:
+def _variant_class(variant_class: type[DnC], learner: LearnerEntry) -> type[DnC]:
     """The class of a variant with a learner: the variant's own for the paper's learner, else derived from it."""
     if not learner.method_suffix:
         return variant_class
@@ -208,13 +209,13 @@ def _variant_class(variant_class: type[DnC], learner: Learner) -> type[DnC]:
         "__doc__": f"{variant_class.__name__} with {learner.label} local learners "
                    f"(:class:`{learner.learner_class.__module__}.{learner.learner_class.__name__}`).",
         "__module__": __name__,
-        "default_local_algorithm": learner.name,
+        "default_local_learner": learner.name,
     })
     globals()[name] = derived  # importable as sb3_dnc.methods.<name>, as the variant classes are
     return derived
 
 
-def method_parts(method: str) -> tuple[Variant | None, Learner]:
+def method_parts(method: str) -> tuple[Variant | None, LearnerEntry]:
     """The (variant, learner) of a method (variant None for a baseline), or a ValueError listing the methods."""
     if method not in METHOD_PARTS:
         raise ValueError(f"Unknown method {method!r}; expected one of {sorted(METHODS)}")
@@ -232,7 +233,7 @@ def uses_penalty(method: str) -> bool:
     return variant is not None and variant.penalty is not None
 
 
-def learner_of(method: str) -> Learner:
+def learner_of(method: str) -> LearnerEntry:
     """The learner that makes a method's policy steps: its local learner, or the baseline's own."""
     return method_parts(method)[1]
 
@@ -245,12 +246,32 @@ def method_label(method: str) -> str:
     return learner.label if variant is None else learner.label_of(variant)
 
 
-def method_name(variant: str, learner: str) -> str:
-    """The method of a variant (a key of VARIANTS) with a learner (a key of LEARNERS)."""
+def method_name(variant: str, learner: str | None) -> str:
+    """The method of a variant (a key of VARIANTS) with a learner (a key of LEARNERS), or a ValueError."""
+    if learner not in LEARNERS:
+        raise ValueError(f"The local learner {learner!r} has no methods (registered: {sorted(LEARNERS)}): "
+                         "register_learner(LearnerEntry(...)) adds them")
     return LEARNERS[learner].method(VARIANTS[variant])
 
 
-def paper_learner() -> Learner:
+def arrange_kwargs(method: str, kwargs: dict[str, Any]) -> dict[str, Any]:
+    """
+    A method's constructor arguments from flat hyperparameters: a DnC method takes those of its constructor
+    itself and hands the others (its learner's own) to the learner in ``local_kwargs``; a baseline takes all.
+
+    :param method: a key of :data:`METHODS`
+    :param kwargs: flat hyperparameters (a ``local_kwargs`` among them is merged under the flat ones)
+    :return: the arguments
+    """
+    if not is_dnc(method):
+        return dict(kwargs)
+    own = constructor_parameters(METHODS[method])
+    local_kwargs = {**kwargs.get("local_kwargs", {}), **{k: v for k, v in kwargs.items() if k not in own}}
+    arranged = {k: v for k, v in kwargs.items() if k in own and k != "local_kwargs"}
+    return {**arranged, "local_kwargs": local_kwargs} if local_kwargs else arranged
+
+
+def paper_learner() -> LearnerEntry:
     """The paper's learner (TRPO): the first registered."""
     return next(iter(LEARNERS.values()))
 
@@ -261,32 +282,22 @@ def table1_methods(learner: str | None = None) -> list[str]:
     return [entry.name, *(entry.method(VARIANTS[name]) for name in TABLE1_VARIANTS)]
 
 
-def local_algorithm_of(method: str) -> str:
-    """
-    The name of the learner that makes a method's policy steps (kept for the tools that ask by name).
-
-    :param method: a key of :data:`METHODS`
-    :return: a key of :data:`LEARNERS`
-    """
-    return learner_of(method).name
-
-
-register_learner(Learner(
-    "trpo", PenalizedTRPO, PaperTRPO, label="TRPO", method_suffix="", dnc_arguments=LEARNER_ARGUMENTS,
+register_learner(LearnerEntry(
+    "trpo", PenalizedTRPO, PaperTRPO, label="TRPO", method_suffix="",
     sampler=hyperparams_opt.sample_dnc_params,
     grid_settings=lambda target_kl: dict(target_kl=target_kl),
     hyperparameters="dnc.yml",
 ))
 # SB3's PPO defaults, rl-zoo3's entry for the MuJoCo tasks (10 epochs, clip 0.2), with the learning rate and
 # minibatch given in the grid since DnC's defaults are its TRPO critic's
-register_learner(Learner(
-    "ppo", PenalizedPPO, PPO, label="PPO", method_suffix="_ppo", dnc_arguments=PPO_ARGUMENTS,
+register_learner(LearnerEntry(
+    "ppo", PenalizedPPO, PPO, label="PPO", method_suffix="_ppo",
     sampler=hyperparams_opt.sample_dnc_ppo_params, converter=hyperparams_opt.convert_dnc_ppo_params,
     grid_settings=lambda target_kl: dict(learning_rate=3e-4, batch_size=64),
     hyperparameters="dnc_ppo.yml",
 ))
 # SB3's A2C: one gradient step per iteration on the whole batch, RMSprop at SB3's learning rate
-register_learner(Learner(
+register_learner(LearnerEntry(
     "a2c", PenalizedA2C, A2C, label="A2C", method_suffix="_a2c",
     sampler=hyperparams_opt.sample_dnc_a2c_params,
     grid_settings=lambda target_kl: dict(learning_rate=7e-4),

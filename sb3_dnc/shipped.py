@@ -5,6 +5,8 @@ pairwise DnC method's entries: ``dnc.yml`` for TRPO, ``dnc_ppo.yml`` for PPO, ..
 follow from it and the variant (:func:`derive_entry`): a variant without a penalty drops ``penalty``, one that
 does not distil periodically drops the period and schedule, Distral distils one epoch per iteration, and the
 baseline keeps what its constructor takes, with the learner's ``local_kwargs`` as its own arguments.
+
+Importing this module installs the shipped budgets as ``DnC.learn()``'s default (:func:`shipped_budget`).
 """
 
 from __future__ import annotations
@@ -17,12 +19,18 @@ from typing import Any
 import yaml
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_dnc.dnc.distillation import SCHEDULE_KEYS
+from sb3_dnc.dnc.dnc import DnC, register_default_budget
+from sb3_dnc.dnc.local_learner import constructor_parameters
+from sb3_dnc.methods import METHODS, method_name, method_parts
+
 # Distral distils every iteration, one epoch each time, as the authors' code did (30 would cost it about 1.7
 # times DnC's time per sample)
 DISTRAL_EPOCHS = 1
-# the keys rl-zoo3 reads itself (and the project's batched_env), kept for every method
-ZOO_KEYS = ("policy", "n_envs", "n_timesteps", "normalize", "batched_env", "env_kwargs", "env_wrapper",
-            "vec_env_wrapper", "frame_stack", "callback", "monitor_kwargs")
+#: the keys rl-zoo3 consumes itself (``ExperimentManager._preprocess_hyperparams``) and the project's ``batched_env``
+#: (:class:`sb3_dnc.zoo.ProjectExperimentManager`); the other keys of an entry go to the algorithm's constructor
+ZOO_KEYS = frozenset({"n_envs", "n_timesteps", "normalize", "monitor_kwargs", "env_kwargs", "frame_stack",
+                      "env_wrapper", "vec_env_wrapper", "callback", "noise_type", "noise_std", "batched_env"})
 
 
 def shipped_file(name: str) -> Path:
@@ -37,8 +45,6 @@ def method_entries(method: str) -> dict[str, dict[str, Any]]:
     :param method: a key of :data:`sb3_dnc.methods.METHODS`
     :return: the entries
     """
-    from sb3_dnc.methods import method_parts
-
     variant, learner = method_parts(method)
     if learner.hyperparameters is None:
         raise ValueError(f"The {learner.name} learner ships no hyperparameter file: pass --conf-file (or "
@@ -55,22 +61,22 @@ def derive_entry(entry: dict[str, Any], method: str) -> dict[str, Any]:
     :param method: a key of :data:`sb3_dnc.methods.METHODS`
     :return: the method's entry
     """
-    from sb3_dnc.methods import METHODS, method_parts
-    from sb3_dnc.train import constructor_parameters
-
     variant, _ = method_parts(method)
     if variant is None:  # the baseline: what its constructor takes, the learner's own arguments at top level
-        accepted = constructor_parameters(METHODS[method]) | set(ZOO_KEYS)
+        accepted = constructor_parameters(METHODS[method]) | ZOO_KEYS
         own = entry.get("local_kwargs", {})
         return {**{key: value for key, value in entry.items() if key in accepted}, **own}
     out = dict(entry)
+    distillation = dict(out.pop("distillation_kwargs", {}))
     if not variant.tunes_penalty:
         out.pop("penalty", None)
     if not variant.tunes_distillation_period:
         out.pop("distillation_period", None)
-        out.pop("distillation_schedule", None)
+        distillation = {key: value for key, value in distillation.items() if key not in SCHEDULE_KEYS}
     if variant.distillation == "every_iteration":
-        out["distillation_epochs"] = DISTRAL_EPOCHS
+        distillation["n_epochs"] = DISTRAL_EPOCHS
+    if distillation:
+        out["distillation_kwargs"] = distillation
     return out
 
 
@@ -83,8 +89,6 @@ def hyperparams_file(method: str) -> Path:
     :param method: a key of :data:`sb3_dnc.methods.METHODS`
     :return: the path
     """
-    from sb3_dnc.methods import method_parts
-
     _, learner = method_parts(method)
     if learner.hyperparameters == f"{method}.yml":
         return shipped_file(learner.hyperparameters)
@@ -119,3 +123,17 @@ def task_id(venv: VecEnv) -> str | None:
     """The Gymnasium id of the environments of a VecEnv (None where they were not made from a registered id)."""
     spec = venv.get_attr("spec", indices=[0])[0]
     return spec.id if spec is not None else None
+
+
+def shipped_budget(model: DnC) -> int:
+    """
+    ``DnC.learn()``'s default budget: the shipped ``n_timesteps`` of the model's method (its variant with its local
+    learner) on its task.
+
+    :param model: a DnC model with an env
+    :return: the budget in environment steps
+    """
+    return shipped_timesteps(method_name(model.variant, model.local_learner_name), task_id(model.env))
+
+
+register_default_budget(shipped_budget)

@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import difflib
 import importlib
-import inspect
 import sys
 from collections.abc import Sequence
 from typing import Any
@@ -28,26 +27,11 @@ import yaml
 from rl_zoo3.train import train as zoo_train
 from rl_zoo3.utils import StoreDict
 
+from sb3_dnc.dnc.local_learner import constructor_parameters
 from sb3_dnc.methods import METHODS
+from sb3_dnc.shipped import ZOO_KEYS
 from sb3_dnc.zoo import command_line, hyperparams_path, project_experiment_manager, register
 
-# keys rl-zoo3 consumes itself (ExperimentManager._preprocess_hyperparams); the rest go to the constructor
-ZOO_KEYS = frozenset(
-    {
-        "n_envs",
-        "n_timesteps",
-        "normalize",
-        "monitor_kwargs",
-        "env_kwargs",
-        "frame_stack",
-        "env_wrapper",
-        "vec_env_wrapper",
-        "callback",
-        "noise_type",
-        "noise_std",
-        "batched_env",  # the project's: sb3_dnc.zoo.ProjectExperimentManager
-    }
-)
 # constructor arguments rl-zoo3 sets from its own flags (a hyperparameter of the same name would clash)
 FLAG_ARGUMENTS = {"seed": "--seed", "verbose": "--verbose", "device": "--device", "tensorboard_log": "--tensorboard-log"}
 
@@ -61,24 +45,6 @@ def _pre_parser() -> argparse.ArgumentParser:
     parser.add_argument("-params", "--hyperparams", nargs="+", action=StoreDict, default=None)
     parser.add_argument("--gym-packages", nargs="+", default=[])
     return parser
-
-
-def constructor_parameters(algorithm: type) -> set[str]:
-    """
-    The keyword arguments an algorithm class accepts, following ``**kwargs`` up the class hierarchy.
-
-    :param algorithm: the algorithm class (e.g. a DnC variant whose ``__init__`` forwards ``**kwargs``)
-    :return: parameter names
-    """
-    names: set[str] = set()
-    for klass in algorithm.__mro__:
-        if "__init__" not in klass.__dict__:
-            continue
-        parameters = inspect.signature(klass.__dict__["__init__"]).parameters.values()
-        names |= {p.name for p in parameters if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)}
-        if not any(p.kind is p.VAR_KEYWORD for p in parameters):
-            break
-    return names - {"self", "env", "_init_setup_model"}
 
 
 def read_entry(config: str, env_id: str) -> dict[str, Any] | None:

@@ -17,7 +17,8 @@ from typing import Any
 
 import dnc_envs  # noqa: F401  (registers Picking-v0, ... with Gymnasium)
 import rl_zoo3.train
-from dnc_envs.batched import batched_vec_env_cls, check_backend, is_task
+from dnc_envs.backends import DEFAULT_BACKEND, check_backend
+from dnc_envs.batched import batched_vec_env_cls, is_task
 from gymnasium import spaces
 from rl_zoo3 import ALGOS
 from rl_zoo3.exp_manager import ExperimentManager
@@ -98,7 +99,8 @@ def batched_env_class(options: bool | dict[str, Any], env_id: str) -> Callable[.
 
     rl-zoo3 passes a VecEnv class no arguments of its own, so the backend travels in the hyperparameter:
     ``batched_env: true`` (MuJoCo C's batch) or e.g. ``batched_env: {backend: warp, device: cuda}`` (MuJoCo Warp;
-    on the command line ``-params "batched_env:dict(backend='warp', device='cuda')"``).
+    on the command line ``-params "batched_env:dict(backend='warp', device='cuda')"``); any backend of
+    ``dnc_envs.backends.BACKENDS`` by its name.
 
     :param options: True, or a dict of :data:`BATCHED_ENV_OPTIONS`
     :param env_id: the ``--env`` (one of the project's tasks)
@@ -111,7 +113,7 @@ def batched_env_class(options: bool | dict[str, Any], env_id: str) -> Callable[.
         return batched_vec_env_cls
     if not isinstance(options, dict) or set(options) - set(BATCHED_ENV_OPTIONS):
         raise ValueError(f"batched_env: expected true or a dict of {', '.join(BATCHED_ENV_OPTIONS)}, got {options!r}")
-    check_backend(options.get("backend", "mujoco"), options.get("device"), options.get("n_threads"))
+    check_backend(options.get("backend", DEFAULT_BACKEND), options.get("device"), options.get("n_threads"))
     return functools.partial(batched_vec_env_cls, **options)
 
 

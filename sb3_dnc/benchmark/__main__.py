@@ -21,7 +21,9 @@ import os
 import sys
 from collections.abc import Sequence
 
-from sb3_dnc.benchmark.budgets import BUDGETS, PAPER_TASKS, PEER_TASKS, feature_spec, get_budget
+from dnc_envs.backends import BACKENDS, DEFAULT_BACKEND
+
+from sb3_dnc.benchmark.budgets import BUDGETS, NAMED_TASKS, PAPER_TASKS, PEER_TASKS, feature_spec, get_budget
 from sb3_dnc.benchmark.grid import (
     ABLATIONS,
     DEFAULT_PARTITION,
@@ -111,8 +113,8 @@ def run_parser() -> argparse.ArgumentParser:
                     "Prints one line per evaluation (trial, samples, return, elapsed time, ETA of the grid)\n"
                     "and writes the report to OUT/report; the same command again resumes the grid in OUT.")
     parser.add_argument("--tasks", nargs="+", default=["Lobbing-v0"],
-                        help="paper tasks (" + ", ".join(PAPER_TASKS) + "), reduced tasks (LobbingShort-v0, "
-                             "AntPositionShort-v0), peer tasks (" + ", ".join(PEER_TASKS) + ") or any Gymnasium id")
+                        help="paper tasks (" + ", ".join(PAPER_TASKS) + "), their variants (" + ", ".join(NAMED_TASKS)
+                             + "), peer tasks (" + ", ".join(PEER_TASKS) + ") or any Gymnasium id")
     parser.add_argument("--context-features", nargs="+", default=[], metavar="FEATURE",
                         help="what DnC's k-means clusters the initial states on: observation indices (Box "
                              "observations) or Dict keys (Dict observations), for every task (17 18) or per task "
@@ -138,12 +140,14 @@ def run_parser() -> argparse.ArgumentParser:
                         help="the TRPO baseline's step-size sweep, D_KL (Section 6: .0025 .005 .01 .02 .04); "
                              "default: the budget's")
     parser.add_argument("--iterations", type=int, default=None, help="override the budget's iterations")
-    parser.add_argument("--backend", choices=["mujoco", "warp"], default="mujoco",
-                        help="physics of the training envs: MuJoCo C's batch, or MuJoCo Warp (the project's tasks only; "
-                             'pip install "sb3-dnc[gpu]"); evaluations run on MuJoCo C')
+    parser.add_argument("--backend", choices=list(BACKENDS), default=DEFAULT_BACKEND,
+                        help="physics of the training envs: " + "; ".join(f"{backend.name}: {backend.description}"
+                                                                          for backend in BACKENDS.values())
+                             + f" (other backends than {DEFAULT_BACKEND} run the project's tasks only); evaluations "
+                               "run on MuJoCo C")
     parser.add_argument("--device", default="cpu",
-                        help="torch device of the models, also Warp's with --backend warp: cpu, cuda or cuda:N "
-                             "(cuda: Ray Tune gives every trial one GPU)")
+                        help="torch device of the models, also the backend's where it takes one (warp): cpu, cuda or "
+                             "cuda:N (cuda: Ray Tune gives every trial one GPU)")
     parser.add_argument("--worlds", type=int, default=None,
                         help="slots of every trial's training env (default: one per context, 4 for TRPO); with "
                              "--backend warp thousands, e.g. 4000 for the paper budget (30 or 50 steps per slot "

@@ -12,7 +12,7 @@ all of them in one batch, Appendix A's ``B * N``).
   2 cores; the arithmetic and the measured throughput of every task are in ``docs/benchmarks/grid.rst``.
 * ``smoke``: seconds per trial, for tests; episodes are cut to 50 steps.
 
-Besides the paper's tasks and their reduced versions the grid knows the peer tasks of :mod:`sb3_dnc.benchmark.peers`
+Besides the paper's tasks and their named variants the grid knows the peer tasks of :mod:`sb3_dnc.benchmark.peers`
 by name (:data:`PEER_TASKS`), each with what k-means clusters its initial states on and a cpu budget.
 """
 
@@ -93,12 +93,8 @@ class TaskSpec:
 
 PAPER_TASKS = ["Picking-v0", "Lobbing-v0", "Catching-v0", "AntPosition-v0", "Stairs-v0"]
 
-# Reduced versions of the paper's tasks for CPU-scale runs (stated precisely in docs/benchmarks/grid.rst).
+# Variants of the paper's tasks under names of their own (stated precisely in docs/benchmarks/grid.rst).
 NAMED_TASKS: dict[str, TaskSpec] = {
-    # Lobbing with 50-step episodes (2.5 s at 20 Hz) instead of 100, everything else unchanged.
-    "LobbingShort-v0": TaskSpec("Lobbing-v0", max_episode_steps=50, base="Lobbing-v0"),
-    # AntPosition with 200-step episodes instead of 500, on the same circle of goals.
-    "AntPositionShort-v0": TaskSpec("AntPosition-v0", max_episode_steps=200, base="AntPosition-v0"),
     # Stairs with a rise and a tread drawn for every stair (the default draws one of each per staircase).
     "StairsPerStair-v0": TaskSpec("Stairs-v0", env_kwargs={"stair_randomization": "stair"}, base="Stairs-v0"),
 }
@@ -186,7 +182,7 @@ DEFAULT_BUDGETS: dict[str, Budget] = {
 
 def resolve_task(name: str) -> TaskSpec:
     """
-    The task a ``--tasks`` entry names: a peer task of :data:`PEER_TASKS`, a reduced task of :data:`NAMED_TASKS`,
+    The task a ``--tasks`` entry names: a peer task of :data:`PEER_TASKS`, a variant of :data:`NAMED_TASKS`,
     or any Gymnasium id.
 
     :param name: the name on the command line
@@ -202,7 +198,7 @@ def get_budget(budget: str, task: str) -> Budget:
     The budget of a task.
 
     :param budget: "paper", "cpu" or "smoke"
-    :param task: a task name (a paper task, a reduced task or any Gymnasium id)
+    :param task: a task name (a paper task, a variant or any Gymnasium id)
     :return: the budget
     """
     if budget not in BUDGETS:

@@ -8,8 +8,17 @@ import os
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from sb3_dnc.benchmark.budgets import BUDGETS, PAPER_TASKS, feature_spec
-from sb3_dnc.benchmark.trial import TrialSettings, check_context_features, check_placement, check_worlds, run_trial
+from dnc_envs.backends import DEFAULT_BACKEND
+
+from sb3_dnc.benchmark.budgets import BUDGETS, feature_spec
+from sb3_dnc.benchmark.trial import (
+    TrialSettings,
+    check_context_features,
+    check_placement,
+    check_worlds,
+    run_trial,
+    trial_resources,
+)
 from sb3_dnc.configurations import get_configuration
 from sb3_dnc.dnc.variants import VARIANTS
 from sb3_dnc.methods import (
@@ -40,7 +49,7 @@ class GridSpec:
     """
     What a grid runs; saved next to Tune's experiment so that a resume can check it is the same grid.
 
-    :param tasks: task names (paper tasks, reduced tasks of ``NAMED_TASKS`` or any Gymnasium id)
+    :param tasks: task names (paper tasks, their variants of ``NAMED_TASKS`` or any Gymnasium id)
     :param methods: keys of :data:`sb3_dnc.methods.METHODS`
     :param penalties: the penalty sweep of the methods with a penalty
     :param seeds: random seeds
@@ -54,10 +63,11 @@ class GridSpec:
         budget's D_KL only); the DnC variants keep the budget's
     :param context_features: per task, what DnC's k-means clusters on (observation indices for Box observations,
         Dict keys for Dict observations) instead of the task's own (``TaskSpec.context_features``, else "auto")
-    :param backend: the training envs' physics: "mujoco" (MuJoCo C) or "warp" (MuJoCo Warp; the project's tasks
-        only); evaluations run on MuJoCo C
-    :param device: the models' torch device, and Warp's with ``backend="warp"``: "cpu" or "cuda" (one GPU per
-        trial)
+    :param backend: the training envs' physics, a name of ``dnc_envs.backends.BACKENDS``: "mujoco" (MuJoCo C) or
+        "warp" (MuJoCo Warp); other backends than the default run the project's tasks only; evaluations run on
+        MuJoCo C
+    :param device: the models' torch device, and the backend's where it takes one (Warp's): "cpu" or "cuda" (one
+        GPU per trial)
     :param worlds: slots of every trial's training env (None: one per context, 4 for TRPO); the iteration's
         samples must split evenly over them (and they over each DnC partition's contexts)
     """
@@ -74,14 +84,15 @@ class GridSpec:
     configuration: str = "paper"
     step_sizes: list[float] = field(default_factory=list)
     context_features: dict[str, list[int | str]] = field(default_factory=dict)
-    backend: str = "mujoco"
+    backend: str = DEFAULT_BACKEND
     device: str = "cpu"
     worlds: int | None = None
 
     @property
-    def resources(self) -> dict[str, int]:
-        """What Ray Tune reserves for a trial: one core, and one GPU where the models run on CUDA."""
-        return {"cpu": 1, "gpu": 1} if self.device.startswith("cuda") else {"cpu": 1}
+    def resources(self) -> dict[str, float]:
+        """What Ray Tune reserves for a trial (:func:`~sb3_dnc.benchmark.trial.trial_resources`): one core, one GPU
+        where the models run on CUDA, and what the backend needs on its device."""
+        return trial_resources(self.backend, self.device)
 
     def validate(self) -> None:
         """
@@ -278,7 +289,7 @@ def trial_name(trial) -> str:
         parts.append(f"kl{cell['step_size']:g}")
     if config.get("configuration", "paper") != "paper":
         parts.append(config["configuration"])
-    if config.get("backend", "mujoco") != "mujoco":
+    if config.get("backend", DEFAULT_BACKEND) != DEFAULT_BACKEND:
         parts.append(config["backend"])
     parts += [f"s{config['seed']}", trial.trial_id]
     return "_".join(str(part) for part in parts)
@@ -297,7 +308,3 @@ def _check_same_grid(spec: GridSpec, out: str) -> None:
             f"{out} holds another grid ({stored}); resume it with the same arguments or write to a new --out"
         )
 
-
-def default_tasks() -> list[str]:
-    """The paper's five tasks."""
-    return list(PAPER_TASKS)

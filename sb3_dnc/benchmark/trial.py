@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import json
 import os
+import re
 import tempfile
 import time
 from dataclasses import dataclass
@@ -12,6 +13,7 @@ from typing import Any
 
 import numpy as np
 import torch as th
+from dnc_envs.backends import BACKENDS, DEFAULT_BACKEND, check_backend, get_backend
 from gymnasium import spaces
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.evaluation import evaluate_policy
@@ -46,6 +48,8 @@ MARKER_FILE = "invocations.txt"  # one line per start of the trainable in a tria
 CHECKPOINT_MODEL = "model.zip"
 CHECKPOINT_VECNORMALIZE = "vecnormalize.pkl"
 CHECKPOINT_CLOCK = "clock.json"
+#: the devices a trial's model may run on (torch's names)
+TORCH_DEVICES = re.compile(r"cpu|cuda(:\d+)?")
 # the central policy as the authors trained it: also one distillation epoch every iteration (never R iterations stale)
 DISTILLATION_SCHEDULE = "authors"
 
@@ -69,9 +73,10 @@ class TrialSettings:
     :param step_size: the TRPO step size D_KL of this cell (None: the budget's)
     :param context_features: what DnC's k-means clusters on for this grid (observation indices or Dict keys);
         None: the task's (:attr:`TaskSpec.context_features`)
-    :param backend: the training env's physics, "mujoco" (MuJoCo C) or "warp" (MuJoCo Warp, the project's tasks
-        only); the evaluation env is MuJoCo C's in either case
-    :param device: the torch device of the model, also Warp's device with ``backend="warp"``: "cpu" or "cuda"
+    :param backend: the training env's physics, a name of ``dnc_envs.backends.BACKENDS``: "mujoco" (MuJoCo C) or
+        "warp" (MuJoCo Warp); other backends than the default run the project's tasks only; the evaluation env is
+        MuJoCo C's in every case
+    :param device: the torch device of the model, also the backend's where it takes one (Warp): "cpu" or "cuda"
     :param worlds: slots of the training env (None: one per context for DnC variants, ``REFERENCE_CONTEXTS``
         for the others); each slot steps ``samples_per_iteration / worlds`` times per iteration, so a batched
         backend takes the same batch in fewer, wider steps
@@ -90,7 +95,7 @@ class TrialSettings:
     configuration: str = "paper"
     step_size: float | None = None
     context_features: tuple[int, ...] | tuple[str, ...] | None = None
-    backend: str = "mujoco"
+    backend: str = DEFAULT_BACKEND
     device: str = "cpu"
     worlds: int | None = None
 
@@ -113,7 +118,7 @@ class TrialSettings:
             configuration=config.get("configuration", "paper"),
             step_size=cell.get("step_size"),
             context_features=None if features is None else feature_spec(features),
-            backend=config.get("backend", "mujoco"),
+            backend=config.get("backend", DEFAULT_BACKEND),
             device=config.get("device", "cpu"),
             worlds=config.get("worlds"),
         )
@@ -167,29 +172,30 @@ def samples_per_iteration(settings: TrialSettings) -> int:
 
 
 def make_env(spec: TaskSpec, n_envs: int, seed: int, schedule: Budget, configuration: Configuration,
-             backend: str = "mujoco", device: str = "cpu") -> VecEnv:
+             backend: str = DEFAULT_BACKEND, device: str = "cpu") -> VecEnv:
     """
-    ``n_envs`` monitored copies of the task: the project's tasks as one VecEnv stepped by MuJoCo's threads
-    (``dnc_envs.make_batched_vec_env``), or by MuJoCo Warp on ``device``; other ids as a DummyVecEnv.
+    ``n_envs`` monitored copies of the task (``dnc_envs.make_any_vec_env``): the project's tasks as one batched
+    VecEnv on the physics backend (MuJoCo C's batch on one thread, MuJoCo Warp on ``device``...), other ids as a
+    DummyVecEnv.
 
     :param spec: the task
     :param n_envs: number of copies
     :param seed: seed of the first copy (the others get seed + i)
     :param schedule: the budget (its ``max_episode_steps`` caps the episode length)
     :param configuration: the configuration, whose task options the project's tasks get
-    :param backend: "mujoco" (MuJoCo C's batch, one thread) or "warp" (the project's tasks only)
-    :param device: Warp's device with ``backend="warp"`` ("cpu", "cuda" or "cuda:N")
+    :param backend: a name of ``dnc_envs.backends.BACKENDS``; other backends than the default run the project's
+        tasks only
+    :param device: the trial's device ("cpu", "cuda" or "cuda:N"), also the backend's where it takes one
     :return: the VecEnv
     """
-    from dnc_envs import make_any_vec_env, make_batched_vec_env  # also registers the paper's tasks in this worker
+    from dnc_envs import make_any_vec_env  # also registers the paper's tasks in this worker
 
     import_task_package(spec.package)  # a peer task's ids, registered in this worker process
-    kwargs = task_env_kwargs(spec, schedule, configuration)
-    if backend == "warp":
-        return make_batched_vec_env(spec.env_id, n_envs=n_envs, seed=seed, env_kwargs=kwargs, backend="warp",
-                                    device=device)
+    physics = get_backend(backend)
     # one thread: Tune gives every trial one core
-    return make_any_vec_env(spec.env_id, n_envs=n_envs, seed=seed, env_kwargs=kwargs, n_threads=1)
+    return make_any_vec_env(spec.env_id, n_envs=n_envs, seed=seed, env_kwargs=task_env_kwargs(spec, schedule, configuration),
+                            n_threads=1 if physics.threaded else None, backend=backend,
+                            device=physics.device_for(device))
 
 
 def task_env_kwargs(spec: TaskSpec, schedule: Budget, configuration: Configuration) -> dict[str, Any]:
@@ -210,30 +216,47 @@ def task_env_kwargs(spec: TaskSpec, schedule: Budget, configuration: Configurati
 
 def check_placement(tasks: list[str], backend: str, device: str) -> None:
     """
-    Refuse a backend or device a grid cannot run, before any trial starts: an unknown name, ``"warp"`` for a
-    task that is not one of the project's (peer tasks are Gymnasium envs of their own packages), MuJoCo Warp
-    missing, or a CUDA device this machine lacks.
+    Refuse a backend or device a grid cannot run, before any trial starts: a backend the registry
+    (``dnc_envs.backends.BACKENDS``) lacks, a device torch cannot name, a backend other than the default for a task
+    that is not one of the project's (peer tasks are Gymnasium envs of their own packages), or a device the backend
+    cannot use here (its library missing, a CUDA device this machine lacks).
 
     :param tasks: the grid's task names (see :func:`resolve_task`)
-    :param backend: "mujoco" or "warp"
+    :param backend: a name of ``dnc_envs.backends.BACKENDS``
     :param device: "cpu", "cuda" or "cuda:N"
     """
-    from dnc_envs.batched import BACKENDS, check_backend, is_task
-    from dnc_envs.warp_simulation import DEVICE_PATTERN  # the names Warp takes (imports no Warp)
+    from dnc_envs.batched import is_task
 
     if backend not in BACKENDS:
         raise ValueError(f"Unknown backend {backend!r}; expected one of {', '.join(BACKENDS)}")
-    if not isinstance(device, str) or DEVICE_PATTERN.fullmatch(device) is None:
+    if not isinstance(device, str) or TORCH_DEVICES.fullmatch(device) is None:
         raise ValueError(f"Unknown device {device!r}; expected 'cpu', 'cuda' or 'cuda:N'")
-    if backend == "warp":
+    physics = BACKENDS[backend]
+    if backend != DEFAULT_BACKEND:
         others = [task for task in tasks if not is_task(resolve_task(task).env_id)]
         if others:
-            raise ValueError(f"--backend warp runs the project's tasks ({', '.join(PAPER_TASKS)} and their reduced "
-                             f"forms) only, not {', '.join(others)} (Gymnasium envs of other packages): run those "
-                             "with --backend mujoco")
-        check_backend("warp", device, None)  # MuJoCo Warp installed, the CUDA device present
+            raise ValueError(f"--backend {backend} runs the project's tasks ({', '.join(PAPER_TASKS)} and their "
+                             f"variants) only, not {', '.join(others)} (Gymnasium envs of other packages): run those "
+                             f"with --backend {DEFAULT_BACKEND}")
+    # the library installed, the device present (a threaded backend gets its thread count in the trial)
+    check_backend(backend, physics.device_for(device), None)
     if device.startswith("cuda") and not th.cuda.is_available():
         raise ValueError(f"--device {device}: torch finds no CUDA GPU on this machine; use --device cpu")
+
+
+def trial_resources(backend: str, device: str) -> dict[str, float]:
+    """
+    What Ray Tune reserves for a trial: one core, one GPU where the model runs on CUDA, and what the backend needs
+    on its device (``dnc_envs.backends.Backend.resources``), each the most that one of them asks for.
+
+    :param backend: a name of ``dnc_envs.backends.BACKENDS``
+    :param device: the trial's device ("cpu", "cuda" or "cuda:N")
+    """
+    needs: dict[str, float] = {"cpu": 1, **({"gpu": 1} if device.startswith("cuda") else {})}
+    physics = get_backend(backend)
+    for resource, amount in physics.resources(physics.device_for(device)).items():
+        needs[resource] = max(needs.get(resource, 0), amount)
+    return needs
 
 
 def n_train_envs(settings: TrialSettings) -> int:

@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager, nullcontext
 from functools import lru_cache
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import gymnasium as gym
 import numpy as np
@@ -26,6 +26,50 @@ from sb3_dnc.dnc.observations import all_finite, index_observations, stack_obser
 Observations = np.ndarray | dict[str, np.ndarray]
 # None (whole flattened observation), observation indices, Dict keys, or a callable observations -> features
 FeatureSpec = None | Sequence[int] | Sequence[str] | Callable[[Observations], np.ndarray]
+#: a start condition: (slots (k,), previews of their candidate starts (k, obs dim)) -> which may stand, (k,) bool
+StartCondition = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+@runtime_checkable
+class ScreenedStarts(Protocol):
+    """
+    A VecEnv that screens its slots' starts before it simulates them: what :class:`ContextRestrictedVecEnv`
+    hands its test of a start's context to, so that most rejected starts cost array operations instead of a
+    simulated reset. The project's batched VecEnv (``dnc_envs.batched.BatchedVecEnv``) is one; any VecEnv with
+    this method is (``isinstance`` checks the method is there and not None, so an instance can hide it by
+    setting the attribute to None).
+
+    ``condition_starts(condition, max_draws)`` applies to every later start of a slot (reset, automatic reset,
+    ``env_method("reset")``): the slot previews a candidate start (its observation as far as it is known before
+    the physics runs, NaN elsewhere) and, while ``condition`` rejects it, draws another as a rejected reset
+    would have, at most ``max_draws`` candidates in all, the last one taken regardless; only that one is
+    simulated. ``condition`` None stops the screening. The restriction still checks the observations it gets
+    and redraws what the screening let through in a wrong context, so screening saves work and changes no
+    episode.
+    """
+
+    def condition_starts(self, condition: StartCondition | None, max_draws: int = 1) -> None:
+        """
+        Screen every later start on ``condition`` (None: no screening).
+
+        :param condition: (slots (k,), previews (k, obs dim)) -> accepted (k,) bool; it accepts a candidate it
+            cannot judge from the known entries
+        :param max_draws: the most candidates a slot draws in one start (>= 1)
+        """
+
+
+def screened_starts(venv: VecEnv) -> ScreenedStarts | None:
+    """
+    The VecEnv of a wrapper chain that screens starts (:class:`ScreenedStarts`): the outermost one that does,
+    looked for through ``VecEnvWrapper`` levels (``VecMonitor``...); None where none does.
+
+    :param venv: the top of the chain
+    """
+    while not isinstance(venv, ScreenedStarts):
+        if not isinstance(venv, VecEnvWrapper):
+            return None
+        venv = venv.venv
+    return venv
 
 
 def flatten_observations(observations: Observations, observation_space: spaces.Space) -> np.ndarray:
@@ -339,7 +383,7 @@ class ContextRestrictedVecEnv(VecEnv):
     episode, their initial observations are classified; while some lie in another context those slots'
     environments are reset again (rejection sampling), all of them in one ``env_method("reset")`` call per
     round, each slot at most ``max_resets`` times. Where the VecEnv screens starts before simulating them
-    (``condition_starts``, as the project's batched VecEnv does on its tasks' previews), the restriction hands it
+    (:class:`ScreenedStarts`, as the project's batched VecEnv does on its tasks' previews), the restriction hands it
     the test, so that most rejected starts cost array operations only; the observations are checked as before,
     and rounds redraw whatever the screening let through in a wrong context.
 
@@ -386,9 +430,9 @@ class ContextRestrictedVecEnv(VecEnv):
 
     def _screen_starts(self, on: bool) -> None:
         """Hand the VecEnv the test of a start's context (or withdraw it), where it screens starts."""
-        condition_starts = getattr(self.venv, "condition_starts", None)
-        if condition_starts is not None:
-            condition_starts(self._accepts if on else None, self.max_resets)
+        screening = screened_starts(self.venv)
+        if screening is not None:
+            screening.condition_starts(self._accepts if on else None, self.max_resets)
 
     def _accepts(self, slots: np.ndarray, previews: np.ndarray) -> np.ndarray:
         """Which candidate starts may stand: in their slot's context, or not judged from their previews."""

@@ -17,6 +17,7 @@ from torch.distributions import Distribution as TorchDistribution
 from sb3_dnc.dnc.observations import concat_observations, index_observations
 from sb3_dnc.dnc.penalty import action_distribution, concat_distributions, distribution_rows, kl_per_state
 from sb3_dnc.dnc.policies import actor_parameters, named_actor_parameters
+from sb3_dnc.dnc.variants import Variant
 
 DISTILLATION_LOSSES = ("kl", "nll", "mean")
 
@@ -35,45 +36,64 @@ def reset_actor(local: ActorCriticPolicy, central: ActorCriticPolicy, log_std: b
                 target.copy_(source)
 
 
+#: ``first_distillation``: the iteration (counted from 1) of the first full distillation and reset: R (Algorithm 1,
+#: None), or the first iteration (the authors' ``itr % R == 0`` from itr = 0: the locals start from a distilled
+#: central policy)
+FIRST_DISTILLATION: dict[str, int | None] = {"paper": None, "authors": 1}
+#: ``between_distillations``: (distillation epochs on the current iteration's states after every iteration without a
+#: full distillation, whether a reset copies the central log-std): nothing between and a whole copy (Algorithm 1),
+#: or one epoch every iteration and a reset that keeps each local log-std (the authors' ``dnc/algos/npo.py``)
+BETWEEN_DISTILLATIONS: dict[str, tuple[int, bool]] = {"paper": (0, True), "authors": (1, False)}
+#: the keys of ``DnC(distillation_kwargs=...)`` the schedule takes; the others are the :class:`Distiller`'s
+SCHEDULE_KEYS = ("first_distillation", "between_distillations")
+
+
 @dataclass(frozen=True)
-class DistillationSchedule:
+class CentralSchedule:
     """
-    How the central policy is trained between the full distillations, and what a reset copies.
+    When the central policy is distilled from the local policies and the locals are reset to it.
 
-    :param epochs_every_iteration: distillation epochs on the current iteration's states after every iteration
-        without a full distillation (0: none)
-    :param reset_log_std: whether a reset copies the central log-std into the local policies
+    :param variant: the DnC variant (whether and how often it distils, whether it resets)
+    :param period: R, the iterations between full distillations of a periodically distilling variant
+    :param first_distillation: when the first full distillation falls (a key of :data:`FIRST_DISTILLATION`)
+    :param between_distillations: what happens between full distillations and what a reset copies (a key of
+        :data:`BETWEEN_DISTILLATIONS`)
     """
 
-    epochs_every_iteration: int
-    reset_log_std: bool
+    variant: Variant
+    period: int
+    first_distillation: str = "paper"
+    between_distillations: str = "paper"
 
+    def __post_init__(self) -> None:
+        for name, table in (("first_distillation", FIRST_DISTILLATION), ("between_distillations", BETWEEN_DISTILLATIONS)):
+            if getattr(self, name) not in table:
+                raise ValueError(f"Unknown {name} {getattr(self, name)!r}; expected one of {sorted(table)}")
+        if not isinstance(self.period, int | np.integer) or self.period < 1:
+            raise ValueError(f"distillation_period must be an integer >= 1 iteration, got {self.period!r}")
 
-SCHEDULES: dict[str, DistillationSchedule] = {
-    # Algorithm 1 of the paper: distil every R iterations, then set pi_i = pi_c
-    "paper": DistillationSchedule(epochs_every_iteration=0, reset_log_std=True),
-    # the authors' code (dnc/algos/npo.py): one epoch every iteration, and the reset skips the log-std
-    "authors": DistillationSchedule(epochs_every_iteration=1, reset_log_std=False),
-}
+    def full_at(self, iteration: int) -> bool:
+        """Whether the full distillation (and the reset, if the variant resets) is due after an iteration (from 1)."""
+        return self.variant.distils_at(iteration, self.period, FIRST_DISTILLATION[self.first_distillation])
 
+    def count(self, iterations: int) -> int:
+        """The full distillations of a run of ``iterations`` iterations."""
+        return sum(self.full_at(i) for i in range(1, iterations + 1))
 
-#: the iteration (counted from 1) of the first full distillation and reset, by name: R (Algorithm 1), or the
-#: first iteration (the authors' ``itr % R == 0`` from itr = 0: the locals start from a distilled central policy)
-RESET_SCHEDULES: dict[str, int | None] = {"paper": None, "authors": 1}
+    @property
+    def interim_epochs(self) -> int:
+        """Distillation epochs on the iteration's states after an iteration without a full distillation."""
+        return BETWEEN_DISTILLATIONS[self.between_distillations][0]
 
+    @property
+    def resets(self) -> bool:
+        """Whether a full distillation resets the local actors to the central one."""
+        return self.variant.reset_locals
 
-def first_reset(name: str) -> int | None:
-    """The first full-distillation iteration of a reset schedule (None: R), or a ValueError listing the names."""
-    if name not in RESET_SCHEDULES:
-        raise ValueError(f"Unknown reset_schedule {name!r}; expected one of {sorted(RESET_SCHEDULES)}")
-    return RESET_SCHEDULES[name]
-
-
-def get_schedule(name: str) -> DistillationSchedule:
-    """A distillation schedule by name, or a ValueError listing the valid names."""
-    if name not in SCHEDULES:
-        raise ValueError(f"Unknown distillation schedule {name!r}; expected one of {sorted(SCHEDULES)}")
-    return SCHEDULES[name]
+    @property
+    def reset_log_std(self) -> bool:
+        """Whether a reset copies the central log-std into the local policies."""
+        return BETWEEN_DISTILLATIONS[self.between_distillations][1]
 
 
 def _state_independent_std(policy: ActorCriticPolicy) -> bool:
@@ -114,7 +134,7 @@ class Distiller:
         batch_size: int = 1000,
         n_epochs: int = 30,
         history: int = 1,
-        loss: str = "kl",
+        loss: str = "mean",
         pool_std: bool = True,
     ) -> None:
         if loss not in DISTILLATION_LOSSES:

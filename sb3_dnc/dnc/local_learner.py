@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 from collections import deque
 from collections.abc import Callable
 from typing import Any, ClassVar, Protocol, TypeVar, runtime_checkable
@@ -169,3 +170,59 @@ def _refuse_unsupported(learner: str, kwargs: dict[str, Any]) -> None:
     if kwargs.get("rollout_buffer_class") not in SUPPORTED_BUFFERS:
         raise ValueError(f"{learner} supports SB3's RolloutBuffer and DictRolloutBuffer (chosen by default), "
                          f"got rollout_buffer_class={kwargs['rollout_buffer_class']!r}")
+
+
+#: the local learners ``DnC(local_learner=name)`` builds, by name; each built-in registers itself in its module
+LOCAL_LEARNERS: dict[str, type[LocalLearner]] = {}
+
+
+def register_local_learner(name: str, learner_class: type[LocalLearner]) -> None:
+    """
+    Make ``DnC(local_learner=name)`` build ``learner_class`` for every context.
+
+    :param name: the learner's name
+    :param learner_class: a subclass of :class:`LocalLearner`
+    """
+    if not (isinstance(learner_class, type) and issubclass(learner_class, LocalLearner)):
+        raise TypeError(f"local learner {name!r}: expected a subclass of LocalLearner, got {learner_class!r}")
+    LOCAL_LEARNERS[name] = learner_class
+
+
+def get_local_learner(spec: str | type[LocalLearner]) -> type[LocalLearner]:
+    """
+    The learner class of a registered name or of a :class:`LocalLearner` subclass.
+
+    :param spec: a key of :data:`LOCAL_LEARNERS` ("trpo", "ppo", "a2c", ...), or a learner class
+    :return: the learner class
+    """
+    if isinstance(spec, type) and issubclass(spec, LocalLearner):
+        return spec
+    if isinstance(spec, str) and spec in LOCAL_LEARNERS:
+        return LOCAL_LEARNERS[spec]
+    raise ValueError(f"Unknown local learner {spec!r}; expected one of {sorted(LOCAL_LEARNERS)} "
+                     "or a subclass of sb3_dnc.dnc.local_learner.LocalLearner")
+
+
+def local_learner_name(spec: str | type[LocalLearner]) -> str | None:
+    """The registered name of a learner (None: an unregistered class)."""
+    if isinstance(spec, str):
+        return spec
+    return next((name for name, cls in LOCAL_LEARNERS.items() if cls is spec), None)
+
+
+def constructor_parameters(algorithm: type) -> set[str]:
+    """
+    The keyword arguments an algorithm class accepts, following ``**kwargs`` up the class hierarchy.
+
+    :param algorithm: the algorithm class (e.g. a learner or a DnC variant whose ``__init__`` forwards ``**kwargs``)
+    :return: parameter names (without ``self``, ``env`` and ``_init_setup_model``)
+    """
+    names: set[str] = set()
+    for klass in algorithm.__mro__:
+        if "__init__" not in klass.__dict__:
+            continue
+        parameters = inspect.signature(klass.__dict__["__init__"]).parameters.values()
+        names |= {p.name for p in parameters if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)}
+        if not any(p.kind is p.VAR_KEYWORD for p in parameters):
+            break
+    return names - {"self", "env", "_init_setup_model"}

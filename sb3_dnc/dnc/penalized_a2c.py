@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from stable_baselines3 import A2C
 
+from sb3_dnc.dnc.local_learner import register_local_learner
 from sb3_dnc.dnc.penalized_gradient import PenalizedGradientLearner
 
 
@@ -21,3 +22,6 @@ class PenalizedA2C(PenalizedGradientLearner, A2C):
     """
 
     algorithm = A2C
+
+
+register_local_learner("a2c", PenalizedA2C)

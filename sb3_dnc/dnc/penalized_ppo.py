@@ -6,6 +6,7 @@ from typing import Any
 
 from stable_baselines3 import PPO
 
+from sb3_dnc.dnc.local_learner import register_local_learner
 from sb3_dnc.dnc.penalized_gradient import PenalizedGradientLearner
 
 
@@ -44,3 +45,6 @@ class PenalizedPPO(PenalizedGradientLearner, PPO):
         if self.penalty_fraction is not None:
             return self.penalty_fraction
         return min(1.0, self.batch_size / (self.n_steps * self.n_envs))
+
+
+register_local_learner("ppo", PenalizedPPO)

@@ -20,7 +20,7 @@ from torch import nn
 from torch.nn import functional as F
 from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
-from sb3_dnc.dnc.local_learner import LocalLearner, PenaltyCallback
+from sb3_dnc.dnc.local_learner import LocalLearner, PenaltyCallback, register_local_learner
 from sb3_dnc.dnc.observations import index_observations
 from sb3_dnc.dnc.penalty import mean_kl
 from sb3_dnc.dnc.policies import actor_parameters, gaussian_log_std
@@ -280,3 +280,6 @@ class PenalizedTRPO(LocalLearner, TRPO):
         if hasattr(self.policy, "log_std"):  # the std the distribution uses (floored where the policy has a min_std)
             self.logger.record("train/std", th.exp(gaussian_log_std(self.policy)).mean().item())
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+
+
+register_local_learner("trpo", PenalizedTRPO)

@@ -1,11 +1,16 @@
 """All local policies in one batched network: the rollout forward of every context in one pass, and the
-critics of every context fitted together."""
+critics of every context fitted together (beside the policy updates)."""
 
 from __future__ import annotations
 
 import math
 import warnings
 from collections.abc import Iterator, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
+from typing import TYPE_CHECKING
+
+import joblib
 
 import torch as th
 from stable_baselines3.common.buffers import RolloutBuffer
@@ -15,6 +20,9 @@ from stable_baselines3.common.type_aliases import PyTorchObs
 from torch import nn
 
 from sb3_dnc.dnc.policies import gaussian_log_std
+
+if TYPE_CHECKING:
+    from sb3_dnc.dnc.local_learner import LocalLearner
 
 # (actions of all slots in slot order, values (n_contexts, n), log-probabilities (n_contexts, n))
 RolloutOutputs = tuple[th.Tensor, th.Tensor, th.Tensor]
@@ -259,3 +267,62 @@ def _context_view(row: th.Tensor, param: th.Tensor, transposed: bool) -> th.Tens
 
 def _critic_parameters(policy: ActorCriticPolicy) -> list[th.Tensor]:
     return [param for module in (*policy.mlp_extractor.value_net, policy.value_net) for param in module.parameters()]
+
+
+class StackedCriticFit:
+    """
+    The critic regressions that learners with a separate one (TRPO's) leave to DnC: every context's critic in
+    one stacked network (:class:`StackedCritics`) where their Adam states allow, fitted on a second thread while
+    the local policies update where a second CPU is free. A critic plays no part in the penalties or the actor
+    steps, so the weights are those of each learner's own :meth:`~LocalLearner.fit_critic` after its update.
+
+    Learners whose critic is fitted in their update (PPO, A2C), or policies that cannot be stacked, keep doing
+    so: then :meth:`beside` does nothing.
+
+    :param learners: the local learners, one per context
+    :param concurrent: fit beside the policy updates (None: when this process may use more than one CPU,
+        ``joblib.cpu_count()``); the weights are the same either way
+    """
+
+    def __init__(self, learners: Sequence[LocalLearner], concurrent: bool | None = None) -> None:
+        self.learners = list(learners)
+        self.concurrent = concurrent
+        self.deferred = all(learner.separate_critic for learner in learners) and stackable(
+            [learner.policy for learner in learners])
+        for learner in self.learners:
+            learner.fit_critic_in_train = not self.deferred
+
+    @property
+    def runs_concurrently(self) -> bool:
+        """Whether the fit runs on a second thread."""
+        return self.concurrent if self.concurrent is not None else joblib.cpu_count() > 1
+
+    @contextmanager
+    def beside(self, progress_remaining: float) -> Iterator[None]:
+        """
+        Fit the critics during (or, on one thread, after) the policy updates run in this context, and log each
+        context's value loss.
+
+        :param progress_remaining: the training progress (1 to 0) for the learners' learning-rate schedule
+        """
+        if not self.deferred:
+            yield
+            return
+        learning_rate = self.learners[0].lr_schedule(progress_remaining)
+        # read before the updates: the weights and Adam states the critics start this iteration's fit from
+        critics = StackedCritics.build([learner.policy for learner in self.learners], learning_rate=learning_rate)
+        with ThreadPoolExecutor(max_workers=1) as pool:
+            future = pool.submit(self._fit, critics) if critics is not None and self.runs_concurrently else None
+            yield
+            losses = future.result() if future is not None else self._fit(critics)
+        for learner, loss in zip(self.learners, losses):
+            learner.logger.record("train/value_loss", loss)
+
+    def _fit(self, critics: StackedCritics | None) -> list[float]:
+        """Each learner's mean minibatch value loss; without stacked critics (Adam states at different step
+        counts) each learner fits its own, after the policy updates, since its optimizer also holds its actor."""
+        if critics is None:
+            return [learner.fit_critic() for learner in self.learners]
+        first = self.learners[0]
+        return critics.fit([learner.rollout_buffer for learner in self.learners], n_epochs=first.critic_epochs,
+                           batch_size=first.critic_batch_size)
