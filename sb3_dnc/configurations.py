@@ -11,16 +11,26 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from sb3_contrib import TRPO
-from stable_baselines3.common.base_class import BaseAlgorithm
-
-from sb3_dnc.dnc import DnC
 from sb3_dnc.dnc.dnc import central_rollout_steps
-from sb3_dnc.dnc.learners import get_local_algorithm
-from sb3_dnc.dnc.local_learner import LocalLearner
-from sb3_dnc.dnc.penalized_trpo import PenalizedTRPO
 from sb3_dnc.dnc.penalty import PairwiseKLPenalty
-from sb3_dnc.dnc.variants import Variant, get_variant
+from sb3_dnc.methods import method_parts
+
+#: the keys of a DnC entry whose values are one collaborator's settings: options merge into them key by key
+NESTED = ("local_kwargs", "distillation_kwargs")
+
+
+def merge_options(*parts: dict[str, Any]) -> dict[str, Any]:
+    """
+    Hyperparameters from several sources, later ones winning; ``local_kwargs`` and ``distillation_kwargs`` merge key
+    by key, so an option of a learner's joins the entry's own instead of replacing them.
+
+    :param parts: the sources, in increasing priority
+    """
+    out: dict[str, Any] = {}
+    for part in parts:
+        for key, value in part.items():
+            out[key] = {**out.get(key, {}), **value} if key in NESTED else value
+    return out
 
 
 @dataclass(frozen=True)
@@ -31,8 +41,11 @@ class Configuration:
     :param name: the configuration's name
     :param dnc_kwargs: DnC constructor options of every variant that trains its central policy
     :param pairwise_kwargs: further DnC options of the variants with the pairwise penalty (its form)
-    :param trpo_kwargs: options of every TRPO step: DnC's TRPO learners and the TRPO baseline
-    :param trpo_learner_kwargs: further options of DnC's TRPO learners only (sb3-contrib's TRPO has no such option)
+    :param learner_kwargs: options of every step of a learner, by learner name (a key of
+        :data:`sb3_dnc.methods.LEARNERS`): DnC's local learners get them in ``local_kwargs``, the learner's baseline
+        as its own arguments
+    :param local_learner_kwargs: further options of DnC's local learners only, by learner name (sb3-contrib's TRPO has
+        no ``kl_direction``)
     :param algorithm_kwargs: options of every method
     :param task_algorithm_kwargs: options of every method on one task, by Gymnasium id
     :param policy_kwargs: policy options of every method (DnC's policies and the baselines')
@@ -45,8 +58,8 @@ class Configuration:
     name: str
     dnc_kwargs: dict[str, Any] = field(default_factory=dict)
     pairwise_kwargs: dict[str, Any] = field(default_factory=dict)
-    trpo_kwargs: dict[str, Any] = field(default_factory=dict)
-    trpo_learner_kwargs: dict[str, Any] = field(default_factory=dict)
+    learner_kwargs: dict[str, dict[str, Any]] = field(default_factory=dict)
+    local_learner_kwargs: dict[str, dict[str, Any]] = field(default_factory=dict)
     algorithm_kwargs: dict[str, Any] = field(default_factory=dict)
     task_algorithm_kwargs: dict[str, dict[str, Any]] = field(default_factory=dict)
     policy_kwargs: dict[str, Any] = field(default_factory=dict)
@@ -54,34 +67,23 @@ class Configuration:
     normalize: bool | None = None
     horizon_termination: bool = False
 
-    def dnc_options(self, variant: Variant, learner: type[LocalLearner] = PenalizedTRPO) -> dict[str, Any]:
-        """
-        The DnC-only options a variant with a local learner gets in this configuration.
-
-        :param variant: the variant's settings
-        :param learner: the local learner's class
-        """
-        options = dict(self.dnc_kwargs) if variant.distils else {}
-        if variant.penalty is PairwiseKLPenalty:
-            options.update(self.pairwise_kwargs)
-        if issubclass(learner, PenalizedTRPO):
-            options.update({**self.trpo_kwargs, **self.trpo_learner_kwargs})
-        return options
-
-    def method_options(self, algorithm: type[BaseAlgorithm], task: str) -> dict[str, Any]:
+    def method_options(self, method: str, task: str) -> dict[str, Any]:
         """
         The constructor options (policy options aside) a method gets on a task in this configuration.
 
-        :param algorithm: the method's class (a DnC variant or a baseline)
+        :param method: a key of :data:`sb3_dnc.methods.METHODS` (a DnC variant or a baseline)
         :param task: the task's Gymnasium id
         """
+        variant, learner = method_parts(method)
         options = {**self.algorithm_kwargs, **self.task_algorithm_kwargs.get(task, {})}
-        if issubclass(algorithm, DnC):
-            learner = get_local_algorithm(algorithm.default_local_algorithm).learner_class
-            options.update(self.dnc_options(get_variant(algorithm.default_variant), learner))
-        elif issubclass(algorithm, TRPO):
-            options.update(self.trpo_kwargs)
-        return options
+        own = self.learner_kwargs.get(learner.name, {})
+        if variant is None:
+            return {**options, **own}
+        dnc = dict(self.dnc_kwargs) if variant.distils else {}
+        if variant.penalty is PairwiseKLPenalty:
+            dnc.update(self.pairwise_kwargs)
+        local_kwargs = {**own, **self.local_learner_kwargs.get(learner.name, {})}
+        return merge_options(options, dnc, {"local_kwargs": local_kwargs} if local_kwargs else {})
 
 
 CONFIGURATIONS: dict[str, Configuration] = {
@@ -93,10 +95,11 @@ CONFIGURATIONS: dict[str, Configuration] = {
     # path ends it)
     "authors": Configuration(
         "authors",
-        dnc_kwargs=dict(central_rl=True, reset_schedule="authors", distillation_schedule="authors"),
+        dnc_kwargs=dict(central_rl=True,
+                        distillation_kwargs=dict(first_distillation="authors", between_distillations="authors")),
         pairwise_kwargs=dict(penalty_form="authors"),
-        trpo_kwargs=dict(cg_max_steps=10, line_search_max_iter=15),
-        trpo_learner_kwargs=dict(kl_direction="old_new"),
+        learner_kwargs={"trpo": dict(cg_max_steps=10, line_search_max_iter=15)},
+        local_learner_kwargs={"trpo": dict(kl_direction="old_new")},
         algorithm_kwargs=dict(gae_lambda=1.0),
         task_algorithm_kwargs={"Picking-v0": dict(gamma=1.0)},
         policy_kwargs=dict(min_std=0.01),
@@ -127,10 +130,7 @@ def hyperparameter_entry(configuration: Configuration, method: str, entry: dict[
     :return: the entry; ``n_timesteps`` keeps the paper's iterations where the central policy's own rollouts
         add samples, and a pairwise penalty is converted to the authors' form's units (4 equal contexts: x 0.375)
     """
-    from sb3_dnc.methods import METHODS
-
-    algorithm = METHODS[method]
-    out = {**entry, **configuration.method_options(algorithm, task or "")}
+    out = merge_options(entry, configuration.method_options(method, task or ""))
     policy_kwargs = ", ".join(f"{key}={value!r}" for key, value in configuration.policy_kwargs.items())
     if policy_kwargs:
         out["policy_kwargs"] = entry["policy_kwargs"][:-1] + f", {policy_kwargs})"

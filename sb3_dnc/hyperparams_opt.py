@@ -11,8 +11,9 @@ constant whatever the number of contexts, as in the paper's comparison of 2, 4 a
 
 The variants with PPO learners (``dnc_ppo``, ...) tune the same DnC hyperparameters, and PPO's step instead of
 TRPO's: the learning rate (log scale), the epochs and the clip range, from rl-zoo3's PPO sampler's ranges. The
-learner's two go in ``local_kwargs``, which rl-zoo3 replaces whole: the shipped files' ``local_kwargs`` hold
-exactly these two, so nothing of a file is lost. ``ppo`` keeps rl-zoo3's own PPO sampler. The variants with A2C
+learner's own sampled hyperparameters (TRPO's ``target_kl``, PPO's epochs and clip range) go in ``local_kwargs``,
+which the project's experiment manager merges into the file's (:class:`sb3_dnc.zoo.ProjectExperimentManager`: rl-zoo3
+alone would replace it whole). ``ppo`` keeps rl-zoo3's own PPO sampler. The variants with A2C
 learners tune A2C's learning rate and the DnC hyperparameters. Each learner's entry in the registry of methods
 (:mod:`sb3_dnc.methods`) names its sampler; :func:`variant_sampler` gives each variant the part it uses.
 """
@@ -102,34 +103,34 @@ def sample_context_params(
     return params
 
 
-def convert_dnc_ppo_params(sampled_params: dict[str, Any]) -> dict[str, Any]:
+def into_local_kwargs(names: tuple[str, ...]) -> Callable[[dict[str, Any]], dict[str, Any]]:
     """
-    Convert the parameters of a stored trial of a PPO-learner variant to algorithm arguments: the learner's
-    own (``n_epochs``, ``clip_range``) into ``local_kwargs``, the others as they are.
+    The converter of a learner's sampled (or stored trial's) parameters to DnC's arguments: the learner's own
+    hyperparameters ``names`` into ``local_kwargs``, the others as they are.
 
-    :param sampled_params: ``trial.params``
-    :return: keyword arguments of the algorithm
+    :param names: the learner's own hyperparameters among the sampled ones
     """
-    params = {key: value for key, value in sampled_params.items() if key not in PPO_LOCAL_KWARGS}
-    params["local_kwargs"] = {key: sampled_params[key] for key in PPO_LOCAL_KWARGS if key in sampled_params}
-    return params
+
+    def convert(sampled_params: dict[str, Any]) -> dict[str, Any]:
+        params = {key: value for key, value in sampled_params.items() if key not in names}
+        own = {key: sampled_params[key] for key in names if key in sampled_params}
+        return {**params, "local_kwargs": own} if own else params
+
+    return convert
 
 
-def convert_dnc_params(sampled_params: dict[str, Any]) -> dict[str, Any]:
-    """
-    Convert the parameters of a stored trial to algorithm arguments (rl-zoo3's ``--trial-id``).
-
-    The samplers use the argument names directly, so this is a copy.
-
-    :param sampled_params: ``trial.params``
-    :return: keyword arguments of the algorithm
-    """
-    return dict(sampled_params)
+#: TRPO learners' own: the step size D_KL
+TRPO_LOCAL_KWARGS = ("target_kl",)
+#: stored trials of TRPO-learner (and A2C-learner) variants (rl-zoo3's ``--trial-id``)
+convert_dnc_params = into_local_kwargs(TRPO_LOCAL_KWARGS)
+#: stored trials of PPO-learner variants
+convert_dnc_ppo_params = into_local_kwargs(PPO_LOCAL_KWARGS)
 
 
 #: TRPO learners: the paper's step-size grid
 sample_dnc_params = learner_sampler(
-    lambda trial: {"target_kl": trial.suggest_categorical("target_kl", list(TARGET_KL_CHOICES))})
+    lambda trial: {"target_kl": trial.suggest_categorical("target_kl", list(TARGET_KL_CHOICES))},
+    convert=convert_dnc_params)
 #: PPO learners: the learning rate (log scale), the epochs and the clip range, the last two in ``local_kwargs``
 sample_dnc_ppo_params = learner_sampler(
     lambda trial: {

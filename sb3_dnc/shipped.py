@@ -20,7 +20,8 @@ import yaml
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_dnc.dnc.distillation import SCHEDULE_KEYS
-from sb3_dnc.dnc.dnc import DnC, register_default_budget
+from sb3_dnc.dnc.dnc import DnC
+from sb3_dnc.dnc.hooks import register_default_budget
 from sb3_dnc.dnc.local_learner import constructor_parameters
 from sb3_dnc.methods import METHODS, method_name, method_parts
 

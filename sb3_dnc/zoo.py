@@ -126,6 +126,23 @@ class ProjectExperimentManager(ExperimentManager):
     wrappers are rl-zoo3's as usual.
     """
 
+    def objective(self, trial: Any) -> float:
+        """rl-zoo3's Optuna objective, with a sampled ``local_kwargs`` merged into the entry's (rl-zoo3 would
+        replace the entry's whole: a sampled ``target_kl`` would drop the file's ``n_critic_updates``)."""
+        sampler, entry = HYPERPARAMS_SAMPLER.get(self.algo), self._hyperparams.get("local_kwargs") or {}
+        if sampler is None or not entry:
+            return super().objective(trial)
+
+        def merged(*args: Any) -> dict[str, Any]:
+            sampled = sampler(*args)
+            return {**sampled, "local_kwargs": {**entry, **sampled["local_kwargs"]}} if "local_kwargs" in sampled else sampled
+
+        HYPERPARAMS_SAMPLER[self.algo] = merged
+        try:
+            return super().objective(trial)
+        finally:
+            HYPERPARAMS_SAMPLER[self.algo] = sampler
+
     def _preprocess_hyperparams(self, hyperparams: dict[str, Any]) -> tuple[Any, ...]:
         options = hyperparams.pop("batched_env", False)
         if options:

@@ -31,13 +31,13 @@ from sb3_dnc.benchmark.budgets import (
     with_overrides,
 )
 from sb3_dnc.benchmark.peers import import_task_package
-from sb3_dnc.configurations import Configuration, get_configuration
+from sb3_dnc.configurations import Configuration, get_configuration, merge_options
 from sb3_dnc.dnc.contexts import select_features
 from sb3_dnc.dnc.diagnostics import policy_divergences
-from sb3_dnc.dnc.dnc import PAPER_NET_ARCH, central_rollout_steps
+from sb3_dnc.dnc.dnc import PAPER_NET_ARCH, DnC, central_rollout_steps
 from sb3_dnc.dnc.observations import index_observations, stack_observations
 from sb3_dnc.dnc.policies import MlpPolicy, MultiInputPolicy
-from sb3_dnc.methods import METHODS, is_dnc, learner_of
+from sb3_dnc.methods import METHODS, arrange_kwargs, is_dnc, learner_of
 
 # Keys of the last step's info recorded at the end of every evaluation episode (whichever the task reports).
 INFO_KEYS = ("is_success", "distance_to_target", "distance_to_goal", "forward_progress", "distance_to_hand",
@@ -51,7 +51,7 @@ CHECKPOINT_CLOCK = "clock.json"
 #: the devices a trial's model may run on (torch's names)
 TORCH_DEVICES = re.compile(r"cpu|cuda(:\d+)?")
 # the central policy as the authors trained it: also one distillation epoch every iteration (never R iterations stale)
-DISTILLATION_SCHEDULE = "authors"
+DISTILLATION_KWARGS = {"between_distillations": "authors"}
 
 
 @dataclass(frozen=True)
@@ -165,7 +165,7 @@ def samples_per_iteration(settings: TrialSettings) -> int:
     budget = settings.schedule.samples_per_iteration
     if not is_dnc(settings.method):
         return budget
-    if not settings.options.method_options(METHODS[settings.method], settings.spec.budget_key).get("central_rl"):
+    if not settings.options.method_options(settings.method, settings.spec.budget_key).get("central_rl"):
         return budget
     slots = n_train_envs(settings)
     return budget + slots * central_rollout_steps(budget // slots, settings.n_contexts)
@@ -354,29 +354,29 @@ def build_model(settings: TrialSettings, tensorboard_log: str | None) -> BaseAlg
     schedule = settings.schedule
     total = schedule.samples_per_iteration
     steps = learner_of(settings.method).grid_settings(schedule.target_kl)
-    common = dict(seed=settings.seed, tensorboard_log=tensorboard_log, device=settings.device, **steps)
+    common = dict(seed=settings.seed, tensorboard_log=tensorboard_log, device=settings.device)
     options = settings.options
     env = make_train_env(settings)
     policy = policy_for(env.observation_space)
     if is_dnc(settings.method):
         if total % settings.n_contexts:
             raise ValueError(f"{total} samples per iteration do not split over {settings.n_contexts} contexts")
-        method = METHODS[settings.method]
-        dnc_options = {"distillation_schedule": DISTILLATION_SCHEDULE,
-                       **options.method_options(method, settings.spec.budget_key)}
+        dnc_options = merge_options({"distillation_kwargs": DISTILLATION_KWARGS},
+                                    arrange_kwargs(settings.method, steps),
+                                    options.method_options(settings.method, settings.spec.budget_key))
         features = settings.features
-        return method(
+        return on_one_core(METHODS[settings.method](
             policy, env, n_contexts=settings.n_contexts, penalty=settings.penalty, partition=settings.partition,
             context_features=features if isinstance(features, str) else list(features),
             distillation_period=schedule.distillation_period, n_steps=steps_per_slot(settings),
             n_partition_samples=schedule.n_partition_samples, policy_kwargs=dict(options.policy_kwargs),
-            concurrent_critics=False, **dnc_options, **common,  # one core per trial
-        )
+            **dnc_options, **common,
+        ))
     # Appendix A's net, as DnC's default
     policy_kwargs = dict(net_arch=dict(pi=list(PAPER_NET_ARCH), vf=list(PAPER_NET_ARCH)), **options.policy_kwargs)
     return METHODS[settings.method](policy, env, n_steps=steps_per_slot(settings), policy_kwargs=policy_kwargs,
-                                    **options.method_options(METHODS[settings.method], settings.spec.budget_key),
-                                    **common)
+                                    **options.method_options(settings.method, settings.spec.budget_key),
+                                    **common, **steps)
 
 
 class TrialClock:
@@ -437,6 +437,13 @@ def load_checkpoint(settings: TrialSettings, folder: str, tensorboard_log: str |
         env = VecNormalize.load(stats, env)
     model = METHODS[settings.method].load(os.path.join(folder, CHECKPOINT_MODEL), env=env, device=settings.device)
     model.tensorboard_log = tensorboard_log
+    return on_one_core(model)
+
+
+def on_one_core(model: BaseAlgorithm) -> BaseAlgorithm:
+    """A trial's model on its one core: a DnC model fits its critics on the updates' thread (the same weights)."""
+    if isinstance(model, DnC):
+        model.critic_fit.concurrent = False
     return model
 
 

@@ -2,8 +2,9 @@
 simulator, zoo or tuner: the plugin layer (:mod:`sb3_dnc`) installs what the project's tasks add."""
 
 from sb3_dnc.dnc.contexts import ContextPartition, FunctionPartition, GridPartition, KMeansPartition
-from sb3_dnc.dnc.dnc import DnC, register_default_budget
+from sb3_dnc.dnc.dnc import DnC
 from sb3_dnc.dnc.ensemble import LocalEnsemble
+from sb3_dnc.dnc.hooks import register_default_budget
 from sb3_dnc.dnc.local_learner import LOCAL_LEARNERS, LocalLearner, register_local_learner
 from sb3_dnc.dnc.penalized_a2c import PenalizedA2C  # each built-in learner registers itself as it is imported
 from sb3_dnc.dnc.penalized_ppo import PenalizedPPO

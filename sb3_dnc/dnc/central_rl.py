@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.policies import ActorCriticPolicy
@@ -81,3 +82,20 @@ class CentralRL:
         self.learner.set_logger(ContextLogger(logger, "central"))
         if clear_episodes:
             self.learner.clear_episodes()
+
+
+def central_rl_overrides(central_rl: bool | dict[str, Any]) -> dict[str, Any] | None:
+    """
+    ``DnC(central_rl=...)`` as the central learner's overrides of the local learners' hyperparameters.
+
+    :param central_rl: False, True, or a dict of hyperparameters (``n_steps`` per slot, ...)
+    :return: None without a central RL step, else the overrides (empty for True)
+    """
+    if isinstance(central_rl, bool):
+        return {} if central_rl else None
+    if not isinstance(central_rl, dict):
+        raise ValueError(f"central_rl must be a bool or a dict of the central learner's hyperparameters, got {central_rl!r}")
+    n_steps = central_rl.get("n_steps", 1)
+    if not isinstance(n_steps, int | np.integer) or n_steps < 1:
+        raise ValueError(f"central_rl n_steps must be >= 1 step per slot, got {n_steps!r}")
+    return dict(central_rl)

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from typing import Any
 
+from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.logger import Logger
+from stable_baselines3.common.utils import safe_mean
 
 
 class ContextLogger(Logger):
@@ -34,3 +36,12 @@ class ContextLogger(Logger):
 
     def dump(self, step: int = 0) -> None:
         pass
+
+
+def record_episodes(logger: Logger, prefix: str, learner: BaseAlgorithm) -> None:
+    """Log a learner's episode statistics (return, length, success rate) under ``prefix``."""
+    if learner.ep_info_buffer:
+        logger.record(f"{prefix}/ep_rew_mean", safe_mean([info["r"] for info in learner.ep_info_buffer]))
+        logger.record(f"{prefix}/ep_len_mean", safe_mean([info["l"] for info in learner.ep_info_buffer]))
+    if learner.ep_success_buffer:
+        logger.record(f"{prefix}/success_rate", safe_mean(learner.ep_success_buffer))

@@ -36,8 +36,8 @@ class ScreenedStarts(Protocol):
     A VecEnv that screens its slots' starts before it simulates them: what :class:`ContextRestrictedVecEnv`
     hands its test of a start's context to, so that most rejected starts cost array operations instead of a
     simulated reset. The project's batched VecEnv (``dnc_envs.batched.BatchedVecEnv``) is one; any VecEnv with
-    this method is (``isinstance`` checks the method is there and not None, so an instance can hide it by
-    setting the attribute to None).
+    this method is (``isinstance`` checks that the method is there; a subclass that sets ``condition_starts =
+    None`` withdraws it).
 
     ``condition_starts(condition, max_draws)`` applies to every later start of a slot (reset, automatic reset,
     ``env_method("reset")``): the slot previews a candidate start (its observation as far as it is known before

@@ -11,6 +11,7 @@ from collections.abc import Sequence
 
 import numpy as np
 import torch as th
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 from sb3_dnc.dnc.observations import ObservationBatch, index_observations, n_observations
@@ -59,3 +60,11 @@ def policy_divergences(
         matrix = pairwise_kl_matrix([local_policies[i] for i in present], per_context)
         result["pairwise_kl"] = float(matrix[~np.eye(len(present), dtype=bool)].mean())
     return result
+
+
+def record_divergences(logger: Logger, policies: Sequence[ActorCriticPolicy], states: Sequence[ObservationBatch]) -> None:
+    """Log the mean and largest KL between two local policies on the first one's states (two policies or more)."""
+    matrix = pairwise_kl_matrix(policies, states)
+    off_diagonal = matrix[~np.eye(len(policies), dtype=bool)]
+    logger.record("dnc/pairwise_kl_mean", float(off_diagonal.mean()))
+    logger.record("dnc/pairwise_kl_max", float(off_diagonal.max()))

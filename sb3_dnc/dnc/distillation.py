@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import inspect
 import warnings
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import PyTorchObs
 from torch.distributions import Distribution as TorchDistribution
@@ -259,3 +262,29 @@ class Distiller:
         loss.backward()
         self.optimizer.step()
 
+
+
+def split_distillation_kwargs(kwargs: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """
+    ``DnC(distillation_kwargs=...)`` as the schedule's and the distiller's arguments, checked by name.
+
+    :param kwargs: the keys of :data:`SCHEDULE_KEYS` and the :class:`Distiller`'s (``learning_rate``, ``batch_size``,
+        ``n_epochs``, ``history``, ``loss``)
+    :return: (the :class:`CentralSchedule`'s, the :class:`Distiller`'s)
+    """
+    accepted = set(inspect.signature(Distiller).parameters) - {"central", "pool_std"} | set(SCHEDULE_KEYS)
+    unknown = sorted(set(kwargs) - accepted)
+    if unknown:
+        raise ValueError(f"{', '.join(unknown)} in distillation_kwargs: expected some of {', '.join(sorted(accepted))}")
+    schedule = {key: value for key, value in kwargs.items() if key in SCHEDULE_KEYS}
+    return schedule, {key: value for key, value in kwargs.items() if key not in SCHEDULE_KEYS}
+
+
+def record_distillation(logger: Logger, stats: dict[str, float]) -> None:
+    """Log a distillation's losses and each context's KL to the central policy."""
+    kl_to_central = [stats[key] for key in stats if key.startswith("kl_to_central_")]
+    logger.record("distillation/loss_before", stats["loss_before"])
+    logger.record("distillation/loss_after", stats["loss_after"])
+    logger.record("distillation/kl_to_central_mean", float(np.mean(kl_to_central)))
+    for i, kl in enumerate(kl_to_central):
+        logger.record(f"context_{i}/kl_to_central", kl)

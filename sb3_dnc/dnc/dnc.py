@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import inspect
 import warnings
 from collections.abc import Callable
 from typing import Any, ClassVar, TypeVar
@@ -15,21 +14,24 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, PyTorchObs, RolloutBufferSamples
-from stable_baselines3.common.utils import obs_as_tensor, safe_mean
+from stable_baselines3.common.utils import obs_as_tensor
 from stable_baselines3.common.vec_env import VecEnv
 from torch import nn
 
-from sb3_dnc.dnc.central_rl import CentralRL
-from sb3_dnc.dnc.context_logger import ContextLogger
+from sb3_dnc.dnc.central_rl import CentralRL, central_rl_overrides
+from sb3_dnc.dnc.context_logger import ContextLogger, record_episodes
 from sb3_dnc.dnc.contexts import ContextPartition, FeatureSpec, PartitionSpec, build_partition, restrict_to_contexts
-from sb3_dnc.dnc.distillation import SCHEDULE_KEYS, CentralSchedule, Distiller, reset_actor
+from sb3_dnc.dnc.diagnostics import record_divergences
+from sb3_dnc.dnc.distillation import CentralSchedule, Distiller, record_distillation, reset_actor, split_distillation_kwargs
 from sb3_dnc.dnc.ensemble import LocalEnsemble
+from sb3_dnc.dnc.hooks import default_budget
 from sb3_dnc.dnc.legacy import refuse_moved_arguments, upgrade_flat_layout
 from sb3_dnc.dnc.local_learner import LocalLearner, constructor_parameters, get_local_learner, local_learner_name
-from sb3_dnc.dnc.observations import index_observations, stack_observations
-from sb3_dnc.dnc.penalty import Iteration, pairwise_kl_matrix
+from sb3_dnc.dnc.observations import index_observations
+from sb3_dnc.dnc.penalty import Iteration
 from sb3_dnc.dnc.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
-from sb3_dnc.dnc.stacked import RolloutOutputs, StackedCriticFit, StackedPolicies, forward_each
+from sb3_dnc.dnc.rollouts import bootstrap_truncated, env_actions, rollout_policy
+from sb3_dnc.dnc.stacked import RolloutOutputs, StackedCriticFit, forward_each
 from sb3_dnc.dnc.variants import DEFAULT_VARIANT, Variant, get_variant
 from sb3_dnc.dnc.vec_env_factory import make_env_vec_env
 
@@ -38,22 +40,6 @@ SelfDnC = TypeVar("SelfDnC", bound="DnC")
 PAPER_NET_ARCH = [150, 100, 50]  # Appendix A: mean network with hidden layers 150, 100, 50
 #: fewer full distillations than this in one learn() call and DnC warns (see DnC.learn)
 MIN_DISTILLATIONS = 3
-#: the budget ``learn()`` takes without ``total_timesteps``, installed by a plugin layer (:func:`register_default_budget`)
-_default_budget: Callable[[DnC], int] | None = None
-
-
-def register_default_budget(lookup: Callable[[DnC], int]) -> None:
-    """
-    Let ``learn()`` without ``total_timesteps`` train for ``lookup(model)`` steps (the project's plugin layer
-    installs the shipped budgets of its tasks, :mod:`sb3_dnc.shipped`); the lookup raises a ``ValueError`` for a
-    model it has no budget for.
-
-    :param lookup: the model -> its budget in environment steps
-    """
-    global _default_budget
-    _default_budget = lookup
-
-
 def central_rollout_steps(n_steps: int, n_contexts: int) -> int:
     """Default steps per slot of the central policy's own rollouts: one context's batch over every slot."""
     return max(1, n_steps // n_contexts)
@@ -76,48 +62,36 @@ class DnC(OnPolicyAlgorithm):
     budget (``n_timesteps`` of ``sb3_dnc/hyperparams/dnc.yml``).
 
     :param policy: the policy model (MlpPolicy, MultiInputPolicy, CnnPolicy), or the env when given alone
-    :param env: the environment: an id or an Env with a spec (DnC makes ``n_contexts * n_envs_per_context``
-        slots: for the project's tasks one VecEnv stepped by MuJoCo's threads, ``dnc_envs.make_batched_vec_env``;
-        for other ids a DummyVecEnv), or a VecEnv whose ``n_envs`` is a multiple of ``n_contexts`` (slots are tied
-        to contexts in consecutive blocks), possibly under VecNormalize, used as given
+    :param env: an id or an Env with a spec (DnC makes ``n_contexts * n_envs_per_context`` slots: the VecEnv its
+        task package registered, else a DummyVecEnv), or a VecEnv whose ``n_envs`` is a multiple of ``n_contexts``
+        (slots tied to contexts in consecutive blocks), possibly under VecNormalize
     :param n_contexts: number of contexts (local policies)
     :param penalty: the penalty coefficient alpha (>= 0)
     :param distillation_period: R, iterations between distillations (and resets) of the local policies
     :param variant: "dnc", "centralized", "distral", "unconstrained" or "no_distillation" (paper, Section 5);
         None: the class's ``default_variant``
-    :param penalty_form: the pairwise penalty's form: "paper" (Eq. 5) or "authors" (their code's ``kl_on_others``:
-        alpha times the mean over the other contexts of the symmetrised KL on their states; with 4 equal contexts
-        Eq. 5 at alpha is about this form at 0.375 alpha). Only the pairwise variants take "authors"
-    :param local_learner: the learner of each context: "trpo" (the paper's, :class:`PenalizedTRPO`), "ppo"
-        (:class:`PenalizedPPO`), "a2c" (:class:`PenalizedA2C`), another name of
+    :param penalty_form: the pairwise penalty's form: "paper" (Eq. 5) or "authors" (their ``kl_on_others``; with 4
+        equal contexts Eq. 5 at alpha is about it at 0.375 alpha); only the pairwise variants take "authors"
+    :param local_learner: the learner of each context: "trpo" (the paper's), "ppo", "a2c", another name of
         :data:`~sb3_dnc.dnc.local_learner.LOCAL_LEARNERS` or a :class:`~sb3_dnc.dnc.local_learner.LocalLearner`
         subclass; None: the class's ``default_local_learner``
-    :param local_kwargs: the learner's own hyperparameters (TRPO's ``target_kl``, the paper's D_KL summed over the
-        action dimensions, ``batch_size``, ``n_critic_updates``, ``kl_direction``, ...; PPO's ``n_epochs``,
-        ``clip_range``, ``batch_size``, ...). Those every learner shares (``n_steps``, ``gamma``, ``gae_lambda``,
-        ``learning_rate``, ...) are DnC's own arguments; ``normalize_advantage`` is True unless given here
-    :param distillation_kwargs: the central policy's training: the :class:`~sb3_dnc.dnc.distillation.Distiller`'s
-        ``learning_rate`` (1e-3), ``batch_size`` (1000), ``n_epochs`` per full distillation (30), ``history``
-        (iterations of states per context it fits on, 1: the paper's T_i) and ``loss`` ("mean": the authors'
-        squared error of the means with the locals' pooled std; "kl"; "nll": Eq. 6), and the
-        :class:`~sb3_dnc.dnc.distillation.CentralSchedule`'s ``first_distillation`` ("paper": after iteration R,
-        Algorithm 1; "authors": after iteration 1, then every R) and ``between_distillations`` ("paper": nothing,
-        and a reset copies the whole actor; "authors": one epoch on each iteration's states, and a reset keeps
-        each local log-std)
-    :param central_rl: also train the central policy by RL, as the authors' code does (:class:`CentralRL`): after
-        the local updates and the distillation of every iteration it collects its own rollouts on the unrestricted
-        task and takes one step of the local learner's algorithm on them. True, or a dict of the central learner's
-        hyperparameters that differ from the locals' (``n_steps`` per slot: by default one context's batch over
-        every slot, as the authors' central sampler). Those samples count in ``num_timesteps``
+    :param local_kwargs: the learner's own hyperparameters (TRPO's ``target_kl``, the paper's D_KL, ``batch_size``,
+        ``n_critic_updates``, ...; PPO's ``n_epochs``, ``clip_range``, ...); those every learner shares (``n_steps``,
+        ``gamma``, ``learning_rate``, ...) are DnC's; ``normalize_advantage`` is True unless given here
+    :param distillation_kwargs: the :class:`~sb3_dnc.dnc.distillation.Distiller`'s ``learning_rate`` (1e-3),
+        ``batch_size`` (1000), ``n_epochs`` (30), ``history`` (1) and ``loss`` ("mean", "kl" or "nll"), and the
+        :class:`~sb3_dnc.dnc.distillation.CentralSchedule`'s ``first_distillation`` and ``between_distillations``
+        ("paper", Algorithm 1, or "authors", their code)
+    :param central_rl: also train the central policy by RL every iteration, as the authors' code does
+        (:class:`~sb3_dnc.dnc.central_rl.CentralRL`; its samples count in ``num_timesteps``): True, or a dict of the
+        central learner's hyperparameters that differ from the locals' (``n_steps`` per slot: one context's batch)
     :param partition: None for k-means on ``context_features``; "grid" for the manual 2 x 2 grid the env declares
         (``context_grid``); a :class:`ContextPartition`; or a callable from observations to context ids
-    :param context_features: what k-means clusters on: "auto" (the env's declared ``context_features`` if it has
-        them, else the whole observation), None (whole flattened observation), observation indices, Dict keys,
-        or a callable on observations
+    :param context_features: what k-means clusters on: "auto" (the env's declared ``context_features``, else the
+        whole observation), None (the whole observation), observation indices, Dict keys, or a callable
     :param n_partition_samples: initial states sampled to fit the partition and estimate rho
     :param n_envs_per_context: slots per context when DnC makes the VecEnv
-    :param max_context_resets: bound on rejection-sampling resets for one initial state in a context; past it
-        a ``RuntimeError`` names the context
+    :param max_context_resets: bound on rejection-sampling resets for one initial state in a context
     :param learning_rate: learning rate of the local learners' optimizer (TRPO: its critic's), can be a schedule
     :param n_steps: steps per slot per iteration (a context's batch is ``n_steps * n_envs_per_context``)
     :param gamma: discount factor
@@ -196,24 +170,10 @@ class DnC(OnPolicyAlgorithm):
         policy_kwargs = dict(policy_kwargs or {})
         policy_kwargs.setdefault("net_arch", dict(pi=list(PAPER_NET_ARCH), vf=list(PAPER_NET_ARCH)))
         super().__init__(
-            policy,
-            env,
-            learning_rate=learning_rate,
-            n_steps=n_steps,
-            gamma=gamma,
-            gae_lambda=gae_lambda,
-            ent_coef=0.0,
-            vf_coef=0.0,
-            max_grad_norm=0.0,
-            use_sde=False,
-            sde_sample_freq=-1,
-            stats_window_size=stats_window_size,
-            tensorboard_log=tensorboard_log,
-            policy_kwargs=policy_kwargs,
-            verbose=verbose,
-            device=device,
-            seed=seed,
-            _init_setup_model=False,
+            policy, env, learning_rate=learning_rate, n_steps=n_steps, gamma=gamma, gae_lambda=gae_lambda,
+            ent_coef=0.0, vf_coef=0.0, max_grad_norm=0.0, use_sde=False, sde_sample_freq=-1,  # the learners' own
+            stats_window_size=stats_window_size, tensorboard_log=tensorboard_log, policy_kwargs=policy_kwargs,
+            verbose=verbose, device=device, seed=seed, _init_setup_model=False,
             supported_action_spaces=(spaces.Box, spaces.Discrete),
         )
         self.partition_spec = partition
@@ -240,9 +200,9 @@ class DnC(OnPolicyAlgorithm):
                              f"got {self.n_partition_samples!r}")
         self.variant_settings.penalty_class(self.penalty_form)
         self.central_schedule  # noqa: B018  (checks the period and the schedule's names)
-        self._distiller_kwargs()
         learner_class = get_local_learner(self.local_learner)
-        for name, kwargs in (("local_kwargs", self.local_kwargs), ("central_rl", self._central_rl_kwargs() or {})):
+        central = central_rl_overrides(self.central_rl) or {}
+        for name, kwargs in (("local_kwargs", self.local_kwargs), ("central_rl", central)):
             unknown = sorted(set(kwargs) - constructor_parameters(learner_class))
             if unknown:
                 raise ValueError(f"{', '.join(unknown)} in {name}: not hyperparameters of the {learner_class.__name__} "
@@ -256,30 +216,8 @@ class DnC(OnPolicyAlgorithm):
     @property
     def central_schedule(self) -> CentralSchedule:
         """When the central policy is distilled and the locals reset."""
-        schedule = {key: value for key, value in self.distillation_kwargs.items() if key in SCHEDULE_KEYS}
-        return CentralSchedule(self.variant_settings, self.distillation_period, **schedule)
-
-    def _distiller_kwargs(self) -> dict[str, Any]:
-        """The :class:`Distiller`'s arguments of ``distillation_kwargs``, checked by name."""
-        kwargs = {key: value for key, value in self.distillation_kwargs.items() if key not in SCHEDULE_KEYS}
-        accepted = set(inspect.signature(Distiller).parameters) - {"central", "pool_std"}
-        unknown = sorted(set(kwargs) - accepted)
-        if unknown:
-            raise ValueError(f"{', '.join(unknown)} in distillation_kwargs: expected some of "
-                             f"{', '.join(sorted(accepted | set(SCHEDULE_KEYS)))}")
-        return kwargs
-
-    def _central_rl_kwargs(self) -> dict[str, Any] | None:
-        """The central learner's overrides of the locals' hyperparameters (None: no central RL step)."""
-        if isinstance(self.central_rl, bool):
-            return {} if self.central_rl else None
-        if not isinstance(self.central_rl, dict):
-            raise ValueError(f"central_rl must be a bool or a dict of the central learner's hyperparameters, "
-                             f"got {self.central_rl!r}")
-        n_steps = self.central_rl.get("n_steps", 1)
-        if not isinstance(n_steps, int | np.integer) or n_steps < 1:
-            raise ValueError(f"central_rl n_steps must be >= 1 step per slot, got {n_steps!r}")
-        return dict(self.central_rl)
+        return CentralSchedule(self.variant_settings, self.distillation_period,
+                               **split_distillation_kwargs(self.distillation_kwargs)[0])
 
     # ------------------------------------------------------------------ set-up
 
@@ -298,10 +236,10 @@ class DnC(OnPolicyAlgorithm):
         elif self.partition is None:
             raise ValueError("DnC needs an environment to partition its initial states (got env=None)")
         learner_class = get_local_learner(self.local_learner)
-        central = self._central_rl_kwargs()
+        central = self._central_learner_kwargs()
         self.central_step = None if central is None else CentralRL.build(
             learner_class, self.policy_class, self.observation_space, self.action_space,
-            self.n_contexts * self.n_envs_per_context, **{**self._learner_kwargs(), **central, "n_steps": self._central_steps()})
+            self.n_contexts * self.n_envs_per_context, **central)
         if self.central_step is not None:
             self.policy = self.central_step.policy  # the central policy is the one its RL step trains
         else:
@@ -317,7 +255,8 @@ class DnC(OnPolicyAlgorithm):
         for local in self.local_policies:
             reset_actor(local, self.policy)  # Algorithm 1: pi_i = pi_c
         # with its own RL step the central policy learns its std itself
-        self.distiller = Distiller(self.policy, pool_std=self.central_step is None, **self._distiller_kwargs())
+        distiller_kwargs = split_distillation_kwargs(self.distillation_kwargs)[1]
+        self.distiller = Distiller(self.policy, pool_std=self.central_step is None, **distiller_kwargs)
         self.rollout_buffer = None  # type: ignore[assignment]  # each learner holds its context's buffer
 
     def _check_slots(self, env: VecEnv) -> None:
@@ -334,9 +273,12 @@ class DnC(OnPolicyAlgorithm):
         slot_contexts = np.arange(env.num_envs) // self.n_envs_per_context
         self.env = restrict_to_contexts(env, self.partition, slot_contexts, self.max_context_resets)
 
-    def _central_steps(self) -> int:
-        """Steps per slot of the central policy's rollouts."""
-        return (self._central_rl_kwargs() or {}).get("n_steps", central_rollout_steps(self.n_steps, self.n_contexts))
+    def _central_learner_kwargs(self) -> dict[str, Any] | None:
+        """The central learner's hyperparameters (None: no central RL step): the locals', over one context's batch."""
+        overrides = central_rl_overrides(self.central_rl)
+        if overrides is None:
+            return None
+        return {**self._learner_kwargs(), "n_steps": central_rollout_steps(self.n_steps, self.n_contexts), **overrides}
 
     def _learner_kwargs(self) -> dict[str, Any]:
         """A local learner's hyperparameters: those DnC shares with every learner, then ``local_kwargs``."""
@@ -384,7 +326,8 @@ class DnC(OnPolicyAlgorithm):
         """
         if self._stop_training:  # a callback asked to stop during the central policy's rollouts
             return False
-        return self._rollout(env, callback, self.learners, self._context_slices(), self._rollout_policy(),
+        slices = self._context_slices()
+        return self._rollout(env, callback, self.learners, slices, rollout_policy(list(self.local_policies), slices),
                              n_rollout_steps)
 
     def _rollout(
@@ -412,7 +355,7 @@ class DnC(OnPolicyAlgorithm):
                 actions, values, log_probs = act(obs_as_tensor(self._last_obs, self.device))
             # one device-to-host copy each per step, not one per context in the buffers' add
             actions, values, log_probs = actions.cpu().numpy(), values.cpu(), log_probs.cpu()
-            new_obs, rewards, dones, infos = env.step(self._env_actions(actions))
+            new_obs, rewards, dones, infos = env.step(env_actions(self.policy, self.action_space, actions))
             self.num_timesteps += env.num_envs
             callback.update_locals(locals())
             if not callback.on_step():
@@ -423,7 +366,7 @@ class DnC(OnPolicyAlgorithm):
                 learner.rollout_buffer.add(
                     index_observations(self._last_obs, s),
                     actions[s],
-                    self._bootstrap_truncated(learner, rewards[s], dones[s], infos[s]),
+                    bootstrap_truncated(learner.policy, self.gamma, rewards[s], dones[s], infos[s]),
                     self._last_episode_starts[s],
                     values[group],
                     log_probs[group],
@@ -437,15 +380,6 @@ class DnC(OnPolicyAlgorithm):
         callback.on_rollout_end()
         return True
 
-    def _rollout_policy(self) -> Callable[[PyTorchObs], RolloutOutputs]:
-        """All local policies in one batched forward, or one forward per context where they cannot be stacked."""
-        policies = list(self.local_policies)
-        stacked = StackedPolicies.build(policies)
-        if stacked is not None:
-            return stacked
-        slices = self._context_slices()
-        return lambda obs: forward_each(policies, [index_observations(obs, s) for s in slices])
-
     def _collect_central(self, learner: LocalLearner) -> bool:
         """The central policy's rollouts: every slot, episodes started anew, into its learner's buffer."""
         self._last_obs = self.env.reset()
@@ -453,30 +387,6 @@ class DnC(OnPolicyAlgorithm):
         callback = getattr(self, "_callback", None) or self._init_callback(None)
         return self._rollout(self.env, callback, [learner], [slice(None)],
                              lambda obs: forward_each([learner.policy], [obs]), learner.n_steps)
-
-    def _env_actions(self, actions: np.ndarray) -> np.ndarray:
-        if not isinstance(self.action_space, spaces.Box):
-            return actions
-        if self.policy.squash_output:
-            return self.policy.unscale_action(actions)
-        return np.clip(actions, self.action_space.low, self.action_space.high)
-
-    def _bootstrap_truncated(self, learner: LocalLearner, rewards: np.ndarray, dones: np.ndarray, infos) -> np.ndarray:
-        """
-        Add gamma * V(terminal state) to the reward of episodes cut by a time limit (as SB3 does), all cut slots in
-        one forward: with thousands of slots whose time limits fall on the same step, one forward per slot would
-        cost more than the step.
-        """
-        rewards = rewards.copy()
-        cut = [idx for idx in np.flatnonzero(dones).tolist()
-               if infos[idx].get("terminal_observation") is not None and infos[idx].get("TimeLimit.truncated", False)]
-        if cut:
-            terminals = stack_observations([infos[idx]["terminal_observation"] for idx in cut])
-            with th.no_grad():
-                values = learner.policy.predict_values(learner.policy.obs_to_tensor(terminals)[0]).flatten()
-            # the value rounded to the rewards' dtype before the sum, as a Python scalar added to one entry is
-            rewards[cut] += (self.gamma * values.cpu().numpy().astype(np.float64)).astype(rewards.dtype)
-        return rewards
 
     # ------------------------------------------------------------------ update
 
@@ -492,7 +402,8 @@ class DnC(OnPolicyAlgorithm):
                 penalty = variant.penalty_for(i, iteration, self.penalty, self.penalty_form)
                 learner.train(rollout, penalty=penalty, progress_remaining=self._current_progress_remaining)
         self._n_updates += 1
-        self._record_divergences(states)
+        if self.n_contexts > 1:
+            record_divergences(self.logger, list(self.local_policies), states)
         if variant.distils:
             self._train_central(rollouts)
 
@@ -509,7 +420,7 @@ class DnC(OnPolicyAlgorithm):
         if full:
             self._distill_fully()
         elif schedule.interim_epochs > 0:
-            self._record_distillation(self.distiller.distill(list(self.local_policies), self.partition.weights,
+            record_distillation(self.logger, self.distiller.distill(list(self.local_policies), self.partition.weights,
                                                              n_epochs=schedule.interim_epochs, n_recent=1))
         if self.central_step is not None:
             if not self.central_step.step(self.env, self._collect_central, self._current_progress_remaining):
@@ -533,7 +444,7 @@ class DnC(OnPolicyAlgorithm):
     def _distill_fully(self) -> dict[str, float]:
         stats = self.distiller.distill(list(self.local_policies), self.partition.weights)
         self.n_distillations += 1
-        self._record_distillation(stats)
+        record_distillation(self.logger, stats)
         self.logger.record("distillation/count", self.n_distillations)
         return stats
 
@@ -544,37 +455,14 @@ class DnC(OnPolicyAlgorithm):
             for local in self.local_policies:
                 reset_actor(local, self.policy, log_std=schedule.reset_log_std)
 
-    def _record_distillation(self, stats: dict[str, float]) -> None:
-        kl_to_central = [stats[f"kl_to_central_{i}"] for i in range(self.n_contexts)]
-        self.logger.record("distillation/loss_before", stats["loss_before"])
-        self.logger.record("distillation/loss_after", stats["loss_after"])
-        self.logger.record("distillation/kl_to_central_mean", float(np.mean(kl_to_central)))
-        for i, kl in enumerate(kl_to_central):
-            self.logger.record(f"context_{i}/kl_to_central", kl)
-
-    def _record_divergences(self, states: list[PyTorchObs]) -> None:
-        if self.n_contexts < 2:
-            return
-        matrix = pairwise_kl_matrix(list(self.local_policies), states)
-        off_diagonal = matrix[~np.eye(self.n_contexts, dtype=bool)]
-        self.logger.record("dnc/pairwise_kl_mean", float(off_diagonal.mean()))
-        self.logger.record("dnc/pairwise_kl_max", float(off_diagonal.max()))
-
     def dump_logs(self, iteration: int = 0) -> None:
         for i, learner in enumerate(self.learners):
-            self._record_episodes(f"context_{i}", learner)
+            record_episodes(self.logger, f"context_{i}", learner)
             self.logger.record(f"context_{i}/rho", float(self.partition.weights[i]))
         if self.central_step is not None:
             # the central policy's stochastic return on the full task (what the authors' diagnostics log)
-            self._record_episodes("central", self.central_step.learner)
+            record_episodes(self.logger, "central", self.central_step.learner)
         super().dump_logs(iteration)
-
-    def _record_episodes(self, prefix: str, learner: LocalLearner) -> None:
-        if learner.ep_info_buffer:
-            self.logger.record(f"{prefix}/ep_rew_mean", safe_mean([info["r"] for info in learner.ep_info_buffer]))
-            self.logger.record(f"{prefix}/ep_len_mean", safe_mean([info["l"] for info in learner.ep_info_buffer]))
-        if learner.ep_success_buffer:
-            self.logger.record(f"{prefix}/success_rate", safe_mean(learner.ep_success_buffer))
 
     def learn(
         self: SelfDnC,
@@ -586,38 +474,14 @@ class DnC(OnPolicyAlgorithm):
         progress_bar: bool = False,
     ) -> SelfDnC:
         """
-        Train, as SB3's ``learn``.
-
-        :param total_timesteps: environment steps to train for; None: the task's shipped budget (the lookup a
-            plugin layer installs, :func:`register_default_budget`: ``import sb3_dnc`` installs the project tasks').
-            A new run whose budget gives a periodically distilling variant fewer than 3 distillations warns,
-            naming the period that would give 3
-        :param callback: callback(s) called at every step
-        :param log_interval: iterations between logs
-        :param tb_log_name: name of the TensorBoard run
-        :param reset_num_timesteps: start the timestep count (and the episode statistics) anew
-        :param progress_bar: show a progress bar
-        :return: the trained model
+        Train, as SB3's ``learn``; ``total_timesteps=None`` takes the task's shipped budget (the lookup a plugin layer
+        installs, :func:`~sb3_dnc.dnc.hooks.register_default_budget`). A new run whose budget gives fewer than 3
+        full distillations warns, naming the period that would give 3.
         """
         if total_timesteps is None:
-            total_timesteps = self._default_budget()
+            total_timesteps = default_budget(self)
         self._warn_if_rarely_distilled(total_timesteps, reset_num_timesteps)
-        return super().learn(
-            total_timesteps=total_timesteps,
-            callback=callback,
-            log_interval=log_interval,
-            tb_log_name=tb_log_name,
-            reset_num_timesteps=reset_num_timesteps,
-            progress_bar=progress_bar,
-        )
-
-    def _default_budget(self) -> int:
-        if self.env is None:
-            raise ValueError("learn() needs an environment: DnC.load(path, env=...) or set_env(env) first")
-        if _default_budget is None:
-            raise ValueError("learn() needs total_timesteps: no default budget is installed (import sb3_dnc "
-                             "installs the shipped budgets of the project's tasks)")
-        return _default_budget(self)
+        return super().learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)
 
     @property
     def local_learner_name(self) -> str | None:
@@ -628,26 +492,23 @@ class DnC(OnPolicyAlgorithm):
     def samples_per_iteration(self) -> int:
         """Environment steps of one iteration: every context's batch, and the central policy's own rollouts."""
         slots = self.n_contexts * self.n_envs_per_context
-        return slots * (self.n_steps + (self._central_steps() if self._central_rl_kwargs() is not None else 0))
+        central = self._central_learner_kwargs()
+        return slots * (self.n_steps + (central["n_steps"] if central is not None else 0))
 
     def _warn_if_rarely_distilled(self, total_timesteps: int, reset_num_timesteps: bool) -> None:
-        """
-        Warn when a new run's budget gives a periodically distilling variant fewer than ``MIN_DISTILLATIONS`` full
-        distillations (and resets): the paper's R (100) assumes its budgets, a user's million samples may never
-        reach the first one.
-        """
+        """Warn when a new run's budget gives fewer than ``MIN_DISTILLATIONS`` full distillations (and resets): the
+        paper's R (100) assumes its budgets, a user's million samples may never reach the first one."""
         if not (self.variant_settings.tunes_distillation_period and reset_num_timesteps):  # a continued run's plan
             return
         iterations = -(-total_timesteps // self.samples_per_iteration)
         distillations = self.central_schedule.count(iterations)
         if distillations < MIN_DISTILLATIONS:
-            suggested = max(1, iterations // MIN_DISTILLATIONS)
             warnings.warn(
                 f"learn({total_timesteps}) runs {iterations} iterations of {self.samples_per_iteration} samples "
                 f"(n_steps={self.n_steps} x {self.n_contexts * self.n_envs_per_context} slots): with "
                 f"distillation_period={self.distillation_period} the local policies are distilled into the central "
-                f"policy and reset {distillations} time(s). Set distillation_period={suggested} (or less) for at "
-                f"least {MIN_DISTILLATIONS}, or train longer",
+                f"policy and reset {distillations} time(s). Set distillation_period={max(1, iterations // MIN_DISTILLATIONS)}"
+                f" (or less) for at least {MIN_DISTILLATIONS}, or train longer",
                 UserWarning,
                 stacklevel=3,
             )
@@ -667,7 +528,7 @@ class DnC(OnPolicyAlgorithm):
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         local_optimizers = [f"local_policies.{i}.optimizer" for i in range(self.n_contexts)]
         # the central policy's own optimizer only trains its critic, in its RL step
-        central_optimizer = ["policy.optimizer"] if self._central_rl_kwargs() is not None else []
+        central_optimizer = ["policy.optimizer"] if central_rl_overrides(self.central_rl) is not None else []
         return ["policy", "local_policies", "distiller.optimizer", *local_optimizers, *central_optimizer], []
 
 

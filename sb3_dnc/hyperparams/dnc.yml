@@ -25,14 +25,12 @@ Picking-v0:
   n_timesteps: 120000000
   normalize: true
   n_contexts: 4
-  distillation_schedule: authors
+  distillation_kwargs: {between_distillations: authors}
   penalty: 0.1
   distillation_period: 100
   n_partition_samples: 10000
   n_steps: 15000
-  target_kl: 0.01
-  batch_size: 1024
-  n_critic_updates: 10
+  local_kwargs: {target_kl: 0.01, batch_size: 1024, n_critic_updates: 10}
   gamma: 0.99
   gae_lambda: 0.97
   policy_kwargs: "dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]), log_std_init=0.0)"
@@ -45,14 +43,12 @@ Lobbing-v0:
   n_timesteps: 120000000
   normalize: true
   n_contexts: 4
-  distillation_schedule: authors
+  distillation_kwargs: {between_distillations: authors}
   penalty: 0.1
   distillation_period: 100
   n_partition_samples: 10000
   n_steps: 15000
-  target_kl: 0.02
-  batch_size: 1024
-  n_critic_updates: 10
+  local_kwargs: {target_kl: 0.02, batch_size: 1024, n_critic_updates: 10}
   gamma: 0.99
   gae_lambda: 0.97
   policy_kwargs: "dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]), log_std_init=0.0)"
@@ -65,14 +61,12 @@ Catching-v0:
   n_timesteps: 90000000
   normalize: true
   n_contexts: 4
-  distillation_schedule: authors
+  distillation_kwargs: {between_distillations: authors}
   penalty: 0.1
   distillation_period: 100
   n_partition_samples: 10000
   n_steps: 15000
-  target_kl: 0.02
-  batch_size: 1024
-  n_critic_updates: 10
+  local_kwargs: {target_kl: 0.02, batch_size: 1024, n_critic_updates: 10}
   gamma: 0.99
   gae_lambda: 0.97
   policy_kwargs: "dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]), log_std_init=0.0)"
@@ -85,14 +79,12 @@ AntPosition-v0:
   n_timesteps: 150000000
   normalize: true
   n_contexts: 4
-  distillation_schedule: authors
+  distillation_kwargs: {between_distillations: authors}
   penalty: 0.1
   distillation_period: 50
   n_partition_samples: 10000
   n_steps: 25000
-  target_kl: 0.01
-  batch_size: 1024
-  n_critic_updates: 10
+  local_kwargs: {target_kl: 0.01, batch_size: 1024, n_critic_updates: 10}
   gamma: 0.99
   gae_lambda: 0.97
   policy_kwargs: "dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]), log_std_init=0.0)"
@@ -105,14 +97,12 @@ Stairs-v0:
   n_timesteps: 200000000
   normalize: true
   n_contexts: 4
-  distillation_schedule: authors
+  distillation_kwargs: {between_distillations: authors}
   penalty: 0.1
   distillation_period: 100
   n_partition_samples: 10000
   n_steps: 25000
-  target_kl: 0.02
-  batch_size: 1024
-  n_critic_updates: 10
+  local_kwargs: {target_kl: 0.02, batch_size: 1024, n_critic_updates: 10}
   gamma: 0.99
   gae_lambda: 0.97
   policy_kwargs: "dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]), log_std_init=0.0)"
@@ -126,13 +116,12 @@ default:
   n_timesteps: 1000000
   normalize: true
   n_contexts: 4
-  distillation_schedule: authors
+  distillation_kwargs: {between_distillations: authors}
   penalty: 0.1
   distillation_period: 8
   n_partition_samples: 2000
   n_steps: 800
-  target_kl: 0.02
-  n_critic_updates: 10
+  local_kwargs: {target_kl: 0.02, n_critic_updates: 10}
   gamma: 0.99
   gae_lambda: 0.95
   policy_kwargs: "dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]), log_std_init=0.0)"

@@ -17,7 +17,7 @@ Picking-v0:
   n_timesteps: 120000000
   normalize: true
   n_contexts: 4
-  distillation_schedule: authors
+  distillation_kwargs: {between_distillations: authors}
   penalty: 0.1
   distillation_period: 100
   n_partition_samples: 10000
@@ -35,7 +35,7 @@ Lobbing-v0:
   n_timesteps: 120000000
   normalize: true
   n_contexts: 4
-  distillation_schedule: authors
+  distillation_kwargs: {between_distillations: authors}
   penalty: 0.1
   distillation_period: 100
   n_partition_samples: 10000
@@ -53,7 +53,7 @@ Catching-v0:
   n_timesteps: 90000000
   normalize: true
   n_contexts: 4
-  distillation_schedule: authors
+  distillation_kwargs: {between_distillations: authors}
   penalty: 0.1
   distillation_period: 100
   n_partition_samples: 10000
@@ -71,7 +71,7 @@ AntPosition-v0:
   n_timesteps: 150000000
   normalize: true
   n_contexts: 4
-  distillation_schedule: authors
+  distillation_kwargs: {between_distillations: authors}
   penalty: 0.1
   distillation_period: 50
   n_partition_samples: 10000
@@ -89,7 +89,7 @@ Stairs-v0:
   n_timesteps: 200000000
   normalize: true
   n_contexts: 4
-  distillation_schedule: authors
+  distillation_kwargs: {between_distillations: authors}
   penalty: 0.1
   distillation_period: 100
   n_partition_samples: 10000
@@ -108,7 +108,7 @@ default:
   n_timesteps: 1000000
   normalize: true
   n_contexts: 4
-  distillation_schedule: authors
+  distillation_kwargs: {between_distillations: authors}
   penalty: 0.1
   distillation_period: 8
   n_partition_samples: 2000

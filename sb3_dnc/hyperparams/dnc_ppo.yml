@@ -25,14 +25,13 @@ Picking-v0:
   n_timesteps: 120000000
   normalize: true
   n_contexts: 4
-  distillation_schedule: authors
+  distillation_kwargs: {between_distillations: authors}
   penalty: 0.1
   distillation_period: 100
   n_partition_samples: 10000
   n_steps: 15000
-  batch_size: 1000
+  local_kwargs: {batch_size: 1000, n_epochs: 10, clip_range: 0.2}
   learning_rate: 3.0e-4
-  local_kwargs: {n_epochs: 10, clip_range: 0.2}
   gamma: 0.99
   gae_lambda: 0.97
   policy_kwargs: "dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]), log_std_init=0.0)"
@@ -45,14 +44,13 @@ Lobbing-v0:
   n_timesteps: 120000000
   normalize: true
   n_contexts: 4
-  distillation_schedule: authors
+  distillation_kwargs: {between_distillations: authors}
   penalty: 0.1
   distillation_period: 100
   n_partition_samples: 10000
   n_steps: 15000
-  batch_size: 1000
+  local_kwargs: {batch_size: 1000, n_epochs: 10, clip_range: 0.2}
   learning_rate: 3.0e-4
-  local_kwargs: {n_epochs: 10, clip_range: 0.2}
   gamma: 0.99
   gae_lambda: 0.97
   policy_kwargs: "dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]), log_std_init=0.0)"
@@ -65,14 +63,13 @@ Catching-v0:
   n_timesteps: 90000000
   normalize: true
   n_contexts: 4
-  distillation_schedule: authors
+  distillation_kwargs: {between_distillations: authors}
   penalty: 0.1
   distillation_period: 100
   n_partition_samples: 10000
   n_steps: 15000
-  batch_size: 1000
+  local_kwargs: {batch_size: 1000, n_epochs: 10, clip_range: 0.2}
   learning_rate: 3.0e-4
-  local_kwargs: {n_epochs: 10, clip_range: 0.2}
   gamma: 0.99
   gae_lambda: 0.97
   policy_kwargs: "dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]), log_std_init=0.0)"
@@ -85,14 +82,13 @@ AntPosition-v0:
   n_timesteps: 150000000
   normalize: true
   n_contexts: 4
-  distillation_schedule: authors
+  distillation_kwargs: {between_distillations: authors}
   penalty: 0.1
   distillation_period: 50
   n_partition_samples: 10000
   n_steps: 25000
-  batch_size: 1000
+  local_kwargs: {batch_size: 1000, n_epochs: 10, clip_range: 0.2}
   learning_rate: 3.0e-4
-  local_kwargs: {n_epochs: 10, clip_range: 0.2}
   gamma: 0.99
   gae_lambda: 0.97
   policy_kwargs: "dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]), log_std_init=0.0)"
@@ -105,14 +101,13 @@ Stairs-v0:
   n_timesteps: 200000000
   normalize: true
   n_contexts: 4
-  distillation_schedule: authors
+  distillation_kwargs: {between_distillations: authors}
   penalty: 0.1
   distillation_period: 100
   n_partition_samples: 10000
   n_steps: 25000
-  batch_size: 1000
+  local_kwargs: {batch_size: 1000, n_epochs: 10, clip_range: 0.2}
   learning_rate: 3.0e-4
-  local_kwargs: {n_epochs: 10, clip_range: 0.2}
   gamma: 0.99
   gae_lambda: 0.97
   policy_kwargs: "dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]), log_std_init=0.0)"
@@ -126,14 +121,13 @@ default:
   n_timesteps: 1000000
   normalize: true
   n_contexts: 4
-  distillation_schedule: authors
+  distillation_kwargs: {between_distillations: authors}
   penalty: 0.1
   distillation_period: 8
   n_partition_samples: 2000
   n_steps: 800
-  batch_size: 64
+  local_kwargs: {batch_size: 64, n_epochs: 10, clip_range: 0.2}
   learning_rate: 3.0e-4
-  local_kwargs: {n_epochs: 10, clip_range: 0.2}
   gamma: 0.99
   gae_lambda: 0.95
   policy_kwargs: "dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]), log_std_init=0.0)"

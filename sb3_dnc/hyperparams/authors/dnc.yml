@@ -17,23 +17,17 @@ Picking-v0:
   n_timesteps: 150000000
   normalize: false
   n_contexts: 4
-  distillation_schedule: authors
+  distillation_kwargs: {between_distillations: authors, first_distillation: authors}
   penalty: 0.0375
   distillation_period: 100
   n_partition_samples: 10000
   n_steps: 15000
-  target_kl: 0.01
-  batch_size: 1024
-  n_critic_updates: 10
+  local_kwargs: {target_kl: 0.01, batch_size: 1024, n_critic_updates: 10, cg_max_steps: 10, line_search_max_iter: 15, kl_direction: old_new}
   gamma: 1.0
   gae_lambda: 1.0
   policy_kwargs: dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]), log_std_init=0.0, min_std=0.01)
   central_rl: true
-  reset_schedule: authors
   penalty_form: authors
-  cg_max_steps: 10
-  line_search_max_iter: 15
-  kl_direction: old_new
   env_kwargs: {horizon: 50}
 
 Lobbing-v0:
@@ -43,23 +37,17 @@ Lobbing-v0:
   n_timesteps: 150000000
   normalize: false
   n_contexts: 4
-  distillation_schedule: authors
+  distillation_kwargs: {between_distillations: authors, first_distillation: authors}
   penalty: 0.0375
   distillation_period: 100
   n_partition_samples: 10000
   n_steps: 15000
-  target_kl: 0.02
-  batch_size: 1024
-  n_critic_updates: 10
+  local_kwargs: {target_kl: 0.02, batch_size: 1024, n_critic_updates: 10, cg_max_steps: 10, line_search_max_iter: 15, kl_direction: old_new}
   gamma: 0.99
   gae_lambda: 1.0
   policy_kwargs: dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]), log_std_init=0.0, min_std=0.01)
   central_rl: true
-  reset_schedule: authors
   penalty_form: authors
-  cg_max_steps: 10
-  line_search_max_iter: 15
-  kl_direction: old_new
   env_kwargs: {horizon: 50}
 
 Catching-v0:
@@ -69,23 +57,17 @@ Catching-v0:
   n_timesteps: 112500000
   normalize: false
   n_contexts: 4
-  distillation_schedule: authors
+  distillation_kwargs: {between_distillations: authors, first_distillation: authors}
   penalty: 0.0375
   distillation_period: 100
   n_partition_samples: 10000
   n_steps: 15000
-  target_kl: 0.02
-  batch_size: 1024
-  n_critic_updates: 10
+  local_kwargs: {target_kl: 0.02, batch_size: 1024, n_critic_updates: 10, cg_max_steps: 10, line_search_max_iter: 15, kl_direction: old_new}
   gamma: 0.99
   gae_lambda: 1.0
   policy_kwargs: dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]), log_std_init=0.0, min_std=0.01)
   central_rl: true
-  reset_schedule: authors
   penalty_form: authors
-  cg_max_steps: 10
-  line_search_max_iter: 15
-  kl_direction: old_new
   env_kwargs: {horizon: 100}
 
 AntPosition-v0:
@@ -95,23 +77,17 @@ AntPosition-v0:
   n_timesteps: 187500000
   normalize: false
   n_contexts: 4
-  distillation_schedule: authors
+  distillation_kwargs: {between_distillations: authors, first_distillation: authors}
   penalty: 0.0375
   distillation_period: 50
   n_partition_samples: 10000
   n_steps: 25000
-  target_kl: 0.01
-  batch_size: 1024
-  n_critic_updates: 10
+  local_kwargs: {target_kl: 0.01, batch_size: 1024, n_critic_updates: 10, cg_max_steps: 10, line_search_max_iter: 15, kl_direction: old_new}
   gamma: 0.99
   gae_lambda: 1.0
   policy_kwargs: dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]), log_std_init=0.0, min_std=0.01)
   central_rl: true
-  reset_schedule: authors
   penalty_form: authors
-  cg_max_steps: 10
-  line_search_max_iter: 15
-  kl_direction: old_new
   env_kwargs: {horizon: 200}
 
 Stairs-v0:
@@ -121,26 +97,20 @@ Stairs-v0:
   n_timesteps: 250000000
   normalize: false
   n_contexts: 4
-  distillation_schedule: authors
+  distillation_kwargs: {between_distillations: authors, first_distillation: authors}
   penalty: 0.0375
   distillation_period: 100
   n_partition_samples: 10000
   n_steps: 25000
-  target_kl: 0.02
-  batch_size: 1024
-  n_critic_updates: 10
+  local_kwargs: {target_kl: 0.02, batch_size: 1024, n_critic_updates: 10, cg_max_steps: 10, line_search_max_iter: 15, kl_direction: old_new}
   gamma: 0.99
   gae_lambda: 1.0
   policy_kwargs: dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]), log_std_init=0.0, min_std=0.01)
   central_rl: true
-  reset_schedule: authors
   penalty_form: authors
-  cg_max_steps: 10
-  line_search_max_iter: 15
-  kl_direction: old_new
   env_kwargs: {horizon: 1000}
 
 default: {policy: sb3_dnc.zoo.AutoPolicy, n_envs: 8, n_timesteps: 1248000, normalize: false, n_contexts: 4, distillation_schedule: authors, penalty: 0.0375,
   distillation_period: 8, n_partition_samples: 2000, n_steps: 800, target_kl: 0.02, n_critic_updates: 10, gamma: 0.99, gae_lambda: 1.0, policy_kwargs: 'dict(net_arch=dict(pi=[150,
     100, 50], vf=[150, 100, 50]), log_std_init=0.0, min_std=0.01)', central_rl: true, reset_schedule: authors, penalty_form: authors, cg_max_steps: 10,
-  line_search_max_iter: 15, kl_direction: old_new}
+  local_kwargs: {line_search_max_iter: 15, kl_direction: old_new}}
