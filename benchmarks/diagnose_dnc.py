@@ -61,7 +61,7 @@ def main() -> None:
     parser.add_argument("--budget", default="cpu")
     parser.add_argument("--dnc", type=keyword, nargs="*", default=[],
                         help="attributes set on the built model before training (name=value), e.g. "
-                             "distillation_schedule=paper")
+                             "distillation_period=5")
     args = parser.parse_args()
     th.set_num_threads(1)
     cell = {"method": args.method, "penalty": args.penalty, "n_contexts": args.contexts, "partition": None,

@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 import torch as th
 
+import sb3_dnc.dnc.dnc as dnc_module
 from sb3_dnc.benchmark.budgets import PAPER, PAPER_TASKS
 from sb3_dnc.benchmark.trial import TrialSettings, build_model, check_worlds, samples_per_iteration
 from sb3_dnc.dnc.contexts import find_restriction, unrestricted
@@ -191,6 +192,10 @@ def dnc_settings(task: str, worlds: int, device: str, batch_per_context: int | N
     return settings
 
 
+#: DnC's builder of its rollouts' batched forward, before instrument() times it
+ROLLOUT_POLICY = dnc_module.rollout_policy
+
+
 def instrument(model: Any, profiler: Profiler) -> None:
     """Put the profiler's regions around the parts of a DnC iteration (on this model's objects only)."""
     env = model.get_env()
@@ -206,17 +211,13 @@ def instrument(model: Any, profiler: Profiler) -> None:
     if restriction is not None and hasattr(restriction, "_restrict"):  # the rejection sampling of started slots
         profiler.wrap(restriction, "_restrict", "resets", absorb=True)
     profiler.wrap(env, "step", "env host code")
-    rollout_policy = model._rollout_policy
+    def timed_rollout_policy(*args):
+        return _timed(ROLLOUT_POLICY(*args), profiler, "policy forwards")
 
-    def timed_rollout_policy():
-        act = rollout_policy()
-        return _timed(act, profiler, "policy forwards")
-
-    model._rollout_policy = timed_rollout_policy
+    dnc_module.rollout_policy = timed_rollout_policy  # DnC's rollouts build their batched forward with it
     for learner in model.learners:
         profiler.wrap(learner, "train", "local updates")
-    profiler.wrap(model, "_start_critic_fit", "critic fit")
-    profiler.wrap(model, "_finish_critic_fit", "critic fit")
+    profiler.wrap(model.critic_fit, "fit", "critic fit")  # a trial fits on its one core, after the updates
     profiler.wrap(model.distiller, "distill", "distillation")
 
 

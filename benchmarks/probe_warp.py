@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from dnc_envs import TASKS, make_batched_vec_env
+from dnc_envs.backends import get_backend
 
 #: info key of each task's progress measure and how an episode reduces it (a distance: min; progress: max)
 PROGRESS = {
@@ -58,8 +59,9 @@ class Episodes:
 def play(task: str, episodes: int, backend: str, device: str | None) -> tuple[Episodes, float]:
     """Each slot's first episode of random actions; returns the figures and the seconds it took."""
     start = time.perf_counter()
-    kwargs = {"backend": backend, "device": device} if backend == "warp" else {"n_threads": 1}
-    venv = make_batched_vec_env(task, episodes, seed=0, **kwargs)
+    # MuJoCo C on one thread; a backend without a thread pool takes no count
+    n_threads = 1 if get_backend(backend).threaded else None
+    venv = make_batched_vec_env(task, episodes, seed=0, n_threads=n_threads, backend=backend, device=device)
     key, best = PROGRESS[task]
     rngs = [np.random.default_rng(10_000 + k) for k in range(episodes)]
     low, high = venv.action_space.low, venv.action_space.high

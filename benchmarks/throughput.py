@@ -106,7 +106,7 @@ def dnc_run(args, seed: int) -> tuple[float, float, float, float]:
         n_steps=args.n_steps,
         penalty=args.penalty,
         distillation_period=args.distillation_period,
-        distillation_schedule=args.distillation_schedule,
+        distillation_kwargs=dict(between_distillations=args.distillation_schedule),
         policy_kwargs=NET,
         seed=seed,
     )
@@ -134,8 +134,8 @@ def timed_dnc_run(args, seed: int, batched: bool) -> dict[str, Any]:
     env = (dnc_envs.make_batched_vec_env(args.env, args.n_envs, seed=seed, n_threads=args.threads) if batched
            else make_vec_env(args.env, n_envs=args.n_envs, seed=seed))
     model = DnC("MlpPolicy", env, n_contexts=4, n_steps=args.n_steps, penalty=args.penalty,
-                distillation_period=args.distillation_period, distillation_schedule=args.distillation_schedule,
-                policy_kwargs=NET, seed=seed)
+                distillation_period=args.distillation_period,
+                distillation_kwargs=dict(between_distillations=args.distillation_schedule), policy_kwargs=NET, seed=seed)
     watches = {part: Seconds() for part in PARTS}
     model.env.step = partial(watches["env steps"].add, model.env.step)
     make_policy = model._rollout_policy

@@ -91,9 +91,9 @@ def parse_args() -> argparse.Namespace:
 def make_models(args: argparse.Namespace) -> dict[str, BaseAlgorithm]:
     """DnC with n_steps per context, and TRPO with n_contexts * n_steps per update (equal samples)."""
     dnc_kwargs = {} if args.penalty is None else {"penalty": args.penalty}
-    dnc = DnC(args.env, n_contexts=args.n_contexts, n_steps=args.n_steps, target_kl=args.target_kl,
-              distillation_period=5, distillation_schedule="authors", n_partition_samples=args.partition_samples,
-              seed=args.seed, **dnc_kwargs)
+    dnc = DnC(args.env, n_contexts=args.n_contexts, n_steps=args.n_steps, local_kwargs=dict(target_kl=args.target_kl),
+              distillation_period=5, distillation_kwargs=dict(between_distillations="authors"),
+              n_partition_samples=args.partition_samples, seed=args.seed, **dnc_kwargs)
     # sb3-contrib's TRPO, given target_kl = D_KL / |A| (its KL is averaged over the action dimensions)
     trpo = PaperTRPO("MlpPolicy", args.env, n_steps=args.n_contexts * args.n_steps, target_kl=args.target_kl,
                      policy_kwargs=dict(net_arch=NET_ARCH), seed=args.seed)

@@ -30,7 +30,7 @@ from sb3_dnc.dnc.local_learner import LocalLearner, constructor_parameters, get_
 from sb3_dnc.dnc.observations import index_observations
 from sb3_dnc.dnc.penalty import Iteration
 from sb3_dnc.dnc.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
-from sb3_dnc.dnc.rollouts import bootstrap_truncated, env_actions, rollout_policy
+from sb3_dnc.dnc.rollouts import env_actions, rollout_policy
 from sb3_dnc.dnc.stacked import RolloutOutputs, StackedCriticFit, forward_each
 from sb3_dnc.dnc.variants import DEFAULT_VARIANT, Variant, get_variant
 from sb3_dnc.dnc.vec_env_factory import make_env_vec_env
@@ -107,10 +107,7 @@ class DnC(OnPolicyAlgorithm):
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
-        "MlpPolicy": MlpPolicy,
-        "CnnPolicy": CnnPolicy,
-        "MultiInputPolicy": MultiInputPolicy,
-    }
+        "MlpPolicy": MlpPolicy, "CnnPolicy": CnnPolicy, "MultiInputPolicy": MultiInputPolicy}
     #: the variant this class trains when ``variant`` is not given (each method of sb3_dnc.methods declares its own)
     default_variant: ClassVar[str] = DEFAULT_VARIANT
     #: the learner of each context when ``local_learner`` is not given
@@ -196,8 +193,7 @@ class DnC(OnPolicyAlgorithm):
         if self.n_envs_per_context < 1:
             raise ValueError(f"n_envs_per_context must be >= 1, got {self.n_envs_per_context!r}")
         if self.n_partition_samples < self.n_contexts:
-            raise ValueError(f"n_partition_samples must be >= n_contexts ({self.n_contexts}), "
-                             f"got {self.n_partition_samples!r}")
+            raise ValueError(f"n_partition_samples must be >= n_contexts ({self.n_contexts}), got {self.n_partition_samples!r}")
         self.variant_settings.penalty_class(self.penalty_form)
         self.central_schedule  # noqa: B018  (checks the period and the schedule's names)
         learner_class = get_local_learner(self.local_learner)
@@ -219,7 +215,6 @@ class DnC(OnPolicyAlgorithm):
         return CentralSchedule(self.variant_settings, self.distillation_period,
                                **split_distillation_kwargs(self.distillation_kwargs)[0])
 
-    # ------------------------------------------------------------------ set-up
 
     def _setup_model(self) -> None:
         upgrade_flat_layout(self.__dict__)  # a model saved with the flat arguments
@@ -311,7 +306,6 @@ class DnC(OnPolicyAlgorithm):
             self.central_step.set_logger(self.logger, clear_episodes=reset_num_timesteps)
         return total_timesteps, callback
 
-    # ---------------------------------------------------------------- rollouts
 
     def _context_slices(self) -> list[slice]:
         k = self.n_envs_per_context
@@ -362,20 +356,12 @@ class DnC(OnPolicyAlgorithm):
                 return False
             self._update_info_buffer(infos, dones)
             for group, (learner, s) in enumerate(zip(learners, slices)):
-                learner.record_episodes(infos[s], dones[s])
-                learner.rollout_buffer.add(
-                    index_observations(self._last_obs, s),
-                    actions[s],
-                    bootstrap_truncated(learner.policy, self.gamma, rewards[s], dones[s], infos[s]),
-                    self._last_episode_starts[s],
-                    values[group],
-                    log_probs[group],
-                )
+                learner.add_step(index_observations(self._last_obs, s), actions[s], rewards[s],
+                                 self._last_episode_starts[s], values[group], log_probs[group], dones[s], infos[s],
+                                 self.gamma)
             self._last_obs, self._last_episode_starts = new_obs, dones
-        with th.no_grad():
-            for learner, s in zip(learners, slices):
-                last_values = learner.policy.predict_values(obs_as_tensor(index_observations(new_obs, s), self.device))
-                learner.rollout_buffer.compute_returns_and_advantage(last_values=last_values, dones=dones[s])
+        for learner, s in zip(learners, slices):
+            learner.finish_rollout(obs_as_tensor(index_observations(new_obs, s), self.device), dones[s])
         callback.update_locals(locals())
         callback.on_rollout_end()
         return True
@@ -388,7 +374,6 @@ class DnC(OnPolicyAlgorithm):
         return self._rollout(self.env, callback, [learner], [slice(None)],
                              lambda obs: forward_each([learner.policy], [obs]), learner.n_steps)
 
-    # ------------------------------------------------------------------ update
 
     def train(self) -> None:
         """Update the local policies one after another, then train the central policy as the schedule says."""
@@ -513,13 +498,11 @@ class DnC(OnPolicyAlgorithm):
                 stacklevel=3,
             )
 
-    # -------------------------------------------------------------- inference
 
     def local_ensemble(self) -> LocalEnsemble:
         """The oracle ensemble of the local policies (paper, Appendix D), with SB3's ``predict``."""
         return LocalEnsemble(list(self.local_policies), self.partition, self.get_vec_normalize_env())
 
-    # ---------------------------------------------------------- save and load
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "learners", "local_policies", "distiller", "central_step",

@@ -15,6 +15,8 @@ from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import RolloutBufferSamples
 
+from sb3_dnc.dnc.rollouts import bootstrap_truncated
+
 # A penalty callback: the learner's current policy -> a differentiable scalar subtracted from its objective
 PenaltyCallback = Callable[[ActorCriticPolicy], th.Tensor]
 
@@ -155,6 +157,33 @@ class LocalLearner(OnPolicyAlgorithm):
         :param dones: the step's dones of the learner's slots
         """
         self._update_info_buffer(infos, dones)
+
+    def add_step(self, observations: Any, actions: np.ndarray, rewards: np.ndarray, episode_starts: np.ndarray,
+                 values: th.Tensor, log_probs: th.Tensor, dones: np.ndarray, infos: list[dict[str, Any]],
+                 gamma: float) -> None:
+        """
+        Record one step of the learner's slots in its buffer and episode statistics; the value of a time-limit
+        cut's terminal state is added to its reward (:func:`~sb3_dnc.dnc.rollouts.bootstrap_truncated`).
+
+        :param observations: the observations the actions were taken in
+        :param actions: the actions (as the policy sampled them)
+        :param rewards: the rewards
+        :param episode_starts: whether each observation starts an episode
+        :param values: the critic's values of the observations
+        :param log_probs: the actions' log-probabilities
+        :param dones: the step's dones
+        :param infos: the step's infos
+        :param gamma: the discount of the bootstrap
+        """
+        self.record_episodes(infos, dones)
+        rewards = bootstrap_truncated(self.policy, gamma, rewards, dones, infos)
+        self.rollout_buffer.add(observations, actions, rewards, episode_starts, values, log_probs)
+
+    def finish_rollout(self, last_observations: th.Tensor | dict[str, th.Tensor], dones: np.ndarray) -> None:
+        """The returns and advantages of the buffer, from the critic's values of the states the rollout ends in."""
+        with th.no_grad():
+            last_values = self.policy.predict_values(last_observations)
+        self.rollout_buffer.compute_returns_and_advantage(last_values=last_values, dones=dones)
 
     def clear_episodes(self) -> None:
         """Forget the recorded episodes (a new ``learn`` without continuing the timestep count)."""

@@ -311,15 +311,20 @@ class StackedCriticFit:
         # read before the updates: the weights and Adam states the critics start this iteration's fit from
         critics = StackedCritics.build([learner.policy for learner in self.learners], learning_rate=learning_rate)
         with ThreadPoolExecutor(max_workers=1) as pool:
-            future = pool.submit(self._fit, critics) if critics is not None and self.runs_concurrently else None
+            future = pool.submit(self.fit, critics) if critics is not None and self.runs_concurrently else None
             yield
-            losses = future.result() if future is not None else self._fit(critics)
+            losses = future.result() if future is not None else self.fit(critics)
         for learner, loss in zip(self.learners, losses):
             learner.logger.record("train/value_loss", loss)
 
-    def _fit(self, critics: StackedCritics | None) -> list[float]:
-        """Each learner's mean minibatch value loss; without stacked critics (Adam states at different step
-        counts) each learner fits its own, after the policy updates, since its optimizer also holds its actor."""
+    def fit(self, critics: StackedCritics | None) -> list[float]:
+        """
+        Fit the critics now; without stacked critics (Adam states at different step counts) each learner fits its
+        own, after the policy updates, since its optimizer also holds its actor.
+
+        :param critics: the stacked critics built before the policy updates, or None
+        :return: each learner's mean minibatch value loss
+        """
         if critics is None:
             return [learner.fit_critic() for learner in self.learners]
         first = self.learners[0]
