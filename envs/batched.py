@@ -3,17 +3,18 @@
 :func:`make_batched_vec_env` is the drop-in replacement of ``make_vec_env(task_id, n_envs, seed=...)`` for
 the project's five tasks: the same task definition (:mod:`dnc_envs.task`) as the Gymnasium env, with the
 same seeds giving the same episodes, but one ``mujoco.batch.Batch`` call steps every slot (the GIL
-released, ``n_threads`` threads) instead of a Python loop over ``n_envs`` environments.
+released, ``n_threads`` threads) instead of a Python loop over ``n_envs`` environments. Another physics backend
+of the registry :mod:`dnc_envs.backends` (MuJoCo Warp: ``backend="warp"``) steps the same slots instead.
 """
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Sequence
 from functools import partial
 from typing import Any
 
 import gymnasium as gym
+import joblib
 import numpy as np
 from gymnasium import spaces
 from gymnasium.envs.registration import EnvSpec
@@ -25,19 +26,30 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
-from .simulation import BatchSimulation, Simulation
+from .backends import DEFAULT_BACKEND, check_backend, get_backend
 from .task import Episodes, StartCondition, TaskEnv
 from .validation import ActionChecker
 
 #: the Gymnasium env's methods that ``env_method`` runs on single slots
 SLOT_METHODS = ("reset", "set_state")
-#: physics backends: MuJoCo C's batch on the CPU (the default), or MuJoCo Warp on a GPU or Warp's CPU device
-BACKENDS = ("mujoco", "warp")
 
 
 def usable_cores() -> int:
-    """CPU cores this process may run on."""
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    """CPU cores this process may run on: joblib's count, which follows the CPU affinity and cgroup quotas."""
+    return joblib.cpu_count()
+
+
+def check_slots(n_envs: int) -> int:
+    """
+    The number of slots, checked.
+
+    :param n_envs: the requested number
+    :return: it, as an int
+    :raises ValueError: if it is not an integer >= 1
+    """
+    if not isinstance(n_envs, int | np.integer) or isinstance(n_envs, bool) or n_envs < 1:
+        raise ValueError(f"n_envs must be an integer >= 1 (the number of slots), got {n_envs!r}")
+    return int(n_envs)
 
 
 def check_threads(n_threads: int | None, n_envs: int) -> int:
@@ -59,38 +71,10 @@ def check_threads(n_threads: int | None, n_envs: int) -> int:
     return int(n_threads)
 
 
-def check_backend(backend: str, device: str | None, n_threads: int | None) -> str | None:
-    """
-    Check the physics backend and its options before anything is built or compiled.
-
-    :param backend: ``"mujoco"`` or ``"warp"``
-    :param device: for ``"warp"``: ``"cpu"`` or ``"cuda"`` (``"cuda:N"``), None for ``"cuda"``; for
-        ``"mujoco"``: None or ``"cpu"``
-    :param n_threads: the MuJoCo pool's threads; must be None with ``"warp"``
-    :return: the Warp device, or None for MuJoCo C
-    :raises ValueError: for an unknown backend or device, a CUDA device this machine lacks, or an option the
-        backend does not have
-    :raises ImportError: naming the ``gpu`` extra if ``"warp"`` is asked for without MuJoCo Warp
-    """
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {', '.join(map(repr, BACKENDS))}, got {backend!r}")
-    if backend == "mujoco":
-        if device not in (None, "cpu"):
-            raise ValueError(f"device={device!r} is a choice of backend='warp'; backend='mujoco' runs on the CPU")
-        return None
-    if n_threads is not None:
-        raise ValueError(
-            f"n_threads={n_threads!r} sets MuJoCo C's thread pool (backend='mujoco'); backend='warp' runs on its "
-            "device: leave n_threads None"
-        )
-    from .warp_simulation import check_device  # imports Warp only when asked for
-
-    return check_device("cuda" if device is None else device)
-
-
 class BatchedVecEnv(VecEnv):
     """
-    ``n_envs`` slots of one task, stepped together by MuJoCo's batch (``mujoco.batch.Batch``).
+    ``n_envs`` slots of one task, stepped together by one simulation of a physics backend: MuJoCo C's batch
+    (``mujoco.batch.Batch``) by default, any backend of :data:`dnc_envs.backends.BACKENDS` by name.
 
     It behaves as a ``DummyVecEnv`` of the task's Gymnasium env: the same seeds give the same episodes
     (slot ``k`` draws from its own generator, seeded ``seed + k`` by :meth:`seed`), episodes end at the
@@ -114,19 +98,22 @@ class BatchedVecEnv(VecEnv):
       slots' physics.
     * ``render`` draws slot 0 (copied into the prototype env, which renders it).
     * :meth:`condition_starts` screens every later start on the task's preview of it before it is simulated
-      (the context restriction's rejection sampling, as array operations).
+      (the context restriction's rejection sampling, as array operations): this VecEnv implements the protocol
+      ``sb3_dnc.dnc.contexts.ScreenedStarts``, which the restriction looks for (by its method alone: the task
+      package does not import sb3_dnc).
 
     :param env: the task's Gymnasium env, as ``gymnasium.make`` returns it: the prototype that gives the
         task's arguments, spaces, spec and time limit, and renders slot 0
     :param n_envs: number of slots (>= 1)
-    :param n_threads: threads of MuJoCo's pool, the caller's included (1 to ``n_envs``); None for
-        ``min(n_envs, usable cores)``
+    :param n_threads: threads of a threaded backend's pool (MuJoCo C's), the caller's included (1 to
+        ``n_envs``); None for ``min(n_envs, usable cores)``, and None for a backend without threads
     :param time_feature: append the remaining-time feature to the observations; None (default) to do so
         exactly when the prototype env is wrapped in ``TimeFeatureWrapper`` (as rl-zoo3's ``env_wrapper``
         leaves it), whose feature the slots then carry
-    :param backend: the physics: ``"mujoco"`` (MuJoCo C's batch, default) or ``"warp"`` (MuJoCo Warp, the
-        ``gpu`` extra; see the docs' table of differences)
-    :param device: the Warp device, ``"cuda"`` (default with ``"warp"``) or ``"cpu"``; see :func:`check_backend`
+    :param backend: the physics, a name of :data:`~dnc_envs.backends.BACKENDS`: ``"mujoco"`` (MuJoCo C's batch,
+        default) or ``"warp"`` (MuJoCo Warp, the ``gpu`` extra; see the docs' table of differences)
+    :param device: the backend's device where it takes one (Warp: ``"cuda"``, its default, or ``"cpu"``); see
+        :func:`~dnc_envs.backends.check_backend`
     """
 
     def __init__(
@@ -135,23 +122,24 @@ class BatchedVecEnv(VecEnv):
         n_envs: int,
         n_threads: int | None = None,
         time_feature: bool | None = None,
-        backend: str = "mujoco",
+        backend: str = DEFAULT_BACKEND,
         device: str | None = None,
     ) -> None:
-        warp_device = check_backend(backend, device, n_threads)
+        device = check_backend(backend, device, n_threads)
+        #: the physics backend
+        self.backend = get_backend(backend)
         task_env = env.unwrapped
         if not isinstance(task_env, TaskEnv):
             raise ValueError(
                 f"{type(task_env).__name__} has no batched task definition; expected one of the project's tasks "
                 "(dnc_envs.TASKS), whose Gymnasium envs are TaskEnvs"
             )
-        if not isinstance(n_envs, int | np.integer) or isinstance(n_envs, bool) or n_envs < 1:
-            raise ValueError(f"n_envs must be an integer >= 1 (the number of slots), got {n_envs!r}")
+        n_envs = check_slots(n_envs)
         self._wrapped = env
         self._env = task_env
-        self._task = task_env.make_task(int(n_envs))
-        self.n_threads = check_threads(n_threads, int(n_envs)) if warp_device is None else None
-        self.num_envs = int(n_envs)  # VecEnv.__init__ reads render_mode through get_attr, which needs it
+        self._task = task_env.make_task(n_envs)
+        self.n_threads = check_threads(n_threads, n_envs) if self.backend.threaded else None
+        self.num_envs = n_envs  # VecEnv.__init__ reads render_mode through get_attr, which needs it
         self._max_steps = env.spec.max_episode_steps if env.spec is not None else None
         horizon = task_env.horizon
         if horizon is not None and self._max_steps is not None and horizon > self._max_steps:
@@ -167,21 +155,15 @@ class BatchedVecEnv(VecEnv):
                 np.append(observation_space.low, 0.0), np.append(observation_space.high, 1.0),
                 dtype=observation_space.dtype,
             )
-        super().__init__(int(n_envs), observation_space, task_env.action_space)
-        self._sim = self._make_simulation(warp_device)
+        super().__init__(n_envs, observation_space, task_env.action_space)
+        self._sim = self.backend.make_simulation(
+            task_env.model, self.num_envs, self._task.readout, n_threads=self.n_threads, device=device
+        )
         self._episodes = Episodes(self._task, self._sim, horizon)
         self._check_actions = ActionChecker(task_env.action_space, n_slots=self.num_envs)
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
         self._elapsed = np.zeros(self.num_envs, dtype=np.int64)
         self._ctrl = np.zeros((self.num_envs, *task_env.action_space.shape))
-
-    def _make_simulation(self, warp_device: str | None) -> Simulation:
-        """The slots' physics: MuJoCo C's batch, or MuJoCo Warp on ``warp_device``."""
-        if warp_device is None:
-            return BatchSimulation(self._env.model, self.num_envs, self._task.readout, self.n_threads)
-        from .warp_simulation import WarpSimulation
-
-        return WarpSimulation(self._env.model, self.num_envs, self._task.readout, device=warp_device)
 
     def _check_time_feature(self, env: gym.Env, time_feature: bool | None) -> bool:
         """Whether the slots carry the time feature, checked against the prototype's wrappers and time limit."""
@@ -397,11 +379,12 @@ def make_batched_vec_env(
     n_threads: int | None = None,
     env_kwargs: dict[str, Any] | None = None,
     time_feature: bool = False,
-    backend: str = "mujoco",
+    backend: str = DEFAULT_BACKEND,
     device: str | None = None,
 ) -> VecMonitor:
     """
-    A task as a :class:`BatchedVecEnv` under SB3's ``VecMonitor``: ``make_vec_env`` for the project's tasks.
+    A task as a :class:`BatchedVecEnv` under SB3's ``VecMonitor``: ``make_vec_env`` for the project's tasks
+    (:func:`make_any_vec_env`, refusing any other id).
 
     :param task_id: a task id of :data:`dnc_envs.TASKS` (e.g. ``"AntPosition-v0"``), or an ``EnvSpec`` of one
     :param n_envs: number of slots
@@ -411,27 +394,24 @@ def make_batched_vec_env(
         ``render_mode`` defaults to ``"rgb_array"``, as in ``make_vec_env``
     :param time_feature: append the remaining time ``1 - t / max_episode_steps`` to every observation, as
         ``make_vec_env(..., wrapper_class=TimeFeatureWrapper)`` does (sb3-contrib)
-    :param backend: ``"mujoco"`` (MuJoCo C's batch) or ``"warp"`` (MuJoCo Warp: ``pip install "sb3-dnc[gpu]"``)
-    :param device: with ``"warp"``: ``"cuda"`` (default) or ``"cpu"`` (Warp's CPU device)
+    :param backend: a name of :data:`~dnc_envs.backends.BACKENDS`: ``"mujoco"`` (MuJoCo C's batch) or ``"warp"``
+        (MuJoCo Warp: ``pip install "sb3-dnc[gpu]"``)
+    :param device: the backend's device where it takes one: with ``"warp"`` ``"cuda"`` (default) or ``"cpu"``
+        (Warp's CPU device)
     :return: the VecEnv, whose episode returns, lengths and times ``VecMonitor`` puts in ``info["episode"]``
     """
     if not is_task(task_id):
         name = task_id.id if isinstance(task_id, EnvSpec) else task_id
         raise ValueError(f"Unknown task id {name!r}; expected one of {', '.join(_task_ids())}")
-    check_backend(backend, device, n_threads)  # before the env is built
-    env = gym.make(task_id, **{"render_mode": "rgb_array", **(env_kwargs or {})})
-    venv = BatchedVecEnv(env, n_envs, n_threads, time_feature=time_feature, backend=backend, device=device)
-    venv.seed(seed)
-    if seed is not None:
-        venv.action_space.seed(seed)
-    return VecMonitor(venv)
+    return make_any_vec_env(task_id, n_envs, seed=seed, env_kwargs=env_kwargs, n_threads=n_threads,
+                            time_feature=time_feature, backend=backend, device=device)
 
 
 def batched_vec_env_cls(
     env_fns: Sequence[Callable[[], gym.Env]],
     n_threads: int | None = None,
     time_feature: bool | None = None,
-    backend: str = "mujoco",
+    backend: str = DEFAULT_BACKEND,
     device: str | None = None,
 ) -> VecMonitor:
     """
@@ -446,10 +426,11 @@ def batched_vec_env_cls(
     :param n_threads: threads of MuJoCo's pool (``vec_env_kwargs=dict(n_threads=...)``); None for one per core
     :param time_feature: the remaining-time feature (see :class:`BatchedVecEnv`); None (default): exactly when
         the functions' envs are wrapped in ``TimeFeatureWrapper`` (``wrapper_class``, rl-zoo3's ``env_wrapper``)
-    :param backend: the physics backend, ``"mujoco"`` or ``"warp"`` (see :class:`BatchedVecEnv`)
-    :param device: the Warp device (see :class:`BatchedVecEnv`)
+    :param backend: the physics backend, a name of :data:`~dnc_envs.backends.BACKENDS` (see :class:`BatchedVecEnv`)
+    :param device: the backend's device (see :class:`BatchedVecEnv`)
     :return: the VecEnv
     """
+    check_slots(len(env_fns))
     env = env_fns[0]()
     monitor = unwrap_wrapper(env, Monitor)
     filename = monitor.results_writer.file_handler.name if monitor is not None and monitor.results_writer else None
@@ -465,24 +446,47 @@ def make_any_vec_env(
     env_kwargs: dict[str, Any] | None = None,
     n_threads: int | None = None,
     time_feature: bool = False,
+    backend: str = DEFAULT_BACKEND,
+    device: str | None = None,
 ) -> VecEnv:
     """
-    The VecEnv the project makes for an id: :func:`make_batched_vec_env` for its tasks, SB3's ``make_vec_env``
-    (a DummyVecEnv of monitored envs) for any other Gymnasium id.
+    The VecEnv the project makes for an id, always by SB3's ``make_vec_env``: for one of its tasks with the
+    batched VecEnv as ``vec_env_cls`` (:func:`batched_vec_env_cls`: one slot per env, under ``VecMonitor``),
+    for any other Gymnasium id ``make_vec_env``'s own DummyVecEnv of monitored envs. Only what is the tasks' own
+    (the threads, the physics backend and its device) is added here.
 
     :param env_id: a Gymnasium id or ``EnvSpec``
-    :param n_envs: number of environments
+    :param n_envs: number of environments (slots of the batched env)
     :param seed: environment ``k`` starts from ``seed + k``
     :param env_kwargs: keyword arguments for ``gymnasium.make``
-    :param n_threads: the batched env's threads (see :func:`make_batched_vec_env`)
-    :param time_feature: the remaining-time feature: the batched env's, or sb3-contrib's ``TimeFeatureWrapper``
-        around each env of the DummyVecEnv
+    :param n_threads: the batched env's threads (see :class:`BatchedVecEnv`); ignored for other ids, whose
+        envs step one after the other on the caller's thread
+    :param time_feature: the remaining-time feature: sb3-contrib's ``TimeFeatureWrapper`` around each env, whose
+        feature the batched env's slots then carry
+    :param backend: the batched env's physics (see :class:`BatchedVecEnv`); other ids step their own Gymnasium
+        envs, so only with the default backend
+    :param device: the backend's device where it takes one (see :func:`~dnc_envs.backends.check_backend`)
+    :return: the VecEnv
+    :raises ValueError: for options the id's VecEnv does not have, before anything is built
     """
-    if is_task(env_id):
-        return make_batched_vec_env(env_id, n_envs, seed=seed, n_threads=n_threads, env_kwargs=env_kwargs,
-                                    time_feature=time_feature)
-    return make_vec_env(env_id if isinstance(env_id, str) else partial(gym.make, env_id), n_envs=n_envs, seed=seed,
-                        env_kwargs=env_kwargs, wrapper_class=TimeFeatureWrapper if time_feature else None)
+    batched = is_task(env_id)
+    if batched:  # before the env is built or anything compiled
+        check_slots(n_envs)
+        check_backend(backend, device, n_threads)
+    elif backend != DEFAULT_BACKEND or device not in (None, "cpu"):
+        name = env_id.id if isinstance(env_id, EnvSpec) else env_id
+        asked = f"backend={backend!r}" if backend != DEFAULT_BACKEND else f"device={device!r}"
+        raise ValueError(f"{name} steps its own Gymnasium envs on the CPU: {asked} is an option of the project's "
+                         f"tasks ({', '.join(_task_ids())}) only")
+    if isinstance(env_id, EnvSpec):
+        # make_vec_env asks for rgb_array frames for ids only; the batched env renders slot 0 in them
+        env_id = partial(gym.make, env_id, **({"render_mode": "rgb_array"} if batched else {}))
+    return make_vec_env(
+        env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs,
+        wrapper_class=TimeFeatureWrapper if time_feature else None,
+        vec_env_cls=batched_vec_env_cls if batched else None,
+        vec_env_kwargs=dict(n_threads=n_threads, backend=backend, device=device) if batched else None,
+    )
 
 
 def is_task(env_id: str | EnvSpec) -> bool:

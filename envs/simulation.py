@@ -1,7 +1,8 @@
 """The physics a task runs on: the Gymnasium env's own ``MjData``, or MuJoCo's batch of simulations.
 
 A task (:mod:`dnc_envs.task`) never touches ``MjData``: it reads named arrays with a leading slot axis
-from a :class:`Simulation` and writes start states into it. Two simulations implement that contract:
+from a :class:`Simulation` and writes start states into it; the batched VecEnv renders a slot through
+:meth:`Simulation.slot_model_and_data`. Two simulations implement that contract:
 
 * :class:`DataSimulation`: one slot, the Gymnasium env's ``MjModel``/``MjData``, stepped with ``mj_step``
   (so the env keeps its ``model`` and ``data`` for rendering, ``set_state`` and inspection);
@@ -110,6 +111,17 @@ class Simulation(ABC):
     def _warning_counts(self) -> np.ndarray:
         """Number of bad-state warnings each slot has raised since its reset, (n,)."""
 
+    @abstractmethod
+    def slot_model_and_data(self, slot: int, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        """
+        Put one slot into a MuJoCo C ``model`` and ``data`` of the task (the Gymnasium env's, to render it): the
+        slot's own model fields (those :meth:`set_model_field` wrote) and its state, derived fields included.
+
+        :param slot: the slot
+        :param model: a model compiled from the task's (same sizes), whose per-slot fields are overwritten
+        :param data: a data of that model, overwritten with the slot's
+        """
+
     def _allocate_records(self, template: mujoco.MjData) -> dict[str, np.ndarray]:
         """One (n, frame_skip, ...) array per substep field, with ``template``'s shapes and dtypes."""
         fields = {name: np.asarray(getattr(template, name)) for name in self.readout.substep_fields}
@@ -155,6 +167,7 @@ class DataSimulation(Simulation):
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, readout: Readout) -> None:
         super().__init__(model, 1, readout)
         self.data = data
+        self._edited: set[str] = set()  # model fields set_model_field wrote: the slot's own
         self._warnings = data.warning.number[BAD_STATE_WARNINGS]  # a view into data's memory
         self._records = self._allocate_records(data)
 
@@ -180,6 +193,7 @@ class DataSimulation(Simulation):
 
     def set_model_field(self, slots: np.ndarray, name: str, index: np.ndarray, values: np.ndarray) -> None:
         getattr(self.model, name)[index] = values[0]  # the one slot
+        self._edited.add(name)
 
     def step(self, ctrl: np.ndarray) -> dict[str, np.ndarray]:
         m, d = self.model, self.data
@@ -197,6 +211,14 @@ class DataSimulation(Simulation):
 
     def _warning_counts(self) -> np.ndarray:
         return self._warnings.sum(keepdims=True)
+
+    def slot_model_and_data(self, slot: int, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        """The one slot is ``model`` and ``data`` themselves where they are this simulation's; else copied into them."""
+        if model is not self.model:
+            for name in self._edited:
+                getattr(model, name)[:] = getattr(self.model, name)
+        if data is not self.data:
+            mujoco.mj_copyData(data, self.model, self.data)
 
     def unstable(self) -> np.ndarray:
         # the same test on Python numbers: for one slot a fraction of the cost of the array operations
@@ -283,7 +305,7 @@ class BatchSimulation(Simulation):
 
     def slot_model_and_data(self, slot: int, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """
-        Copy one slot's model fields and whole ``MjData`` into ``model`` and ``data`` (for rendering).
+        Copy one slot's model fields (all of them) and whole ``MjData`` into ``model`` and ``data``.
 
         The batch keeps one ``MjData`` per slot, so ``data`` gets the slot's positions as its last step left
         them, as the Gymnasium env's own ``data`` holds them.

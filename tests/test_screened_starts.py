@@ -1,5 +1,6 @@
 """Starts screened before they are simulated: the tasks' previews, and the context restriction handing its test to
-the batched VecEnv (``condition_starts``) so that rejected starts cost array operations only.
+the batched VecEnv (``condition_starts``, the protocol ``ScreenedStarts``) so that rejected starts cost array
+operations only.
 
 What must hold: a preview's known entries are the simulated start's observation, exactly; a preview changes no
 episode; screening draws the same episodes as plain rejection sampling; what the screening cannot judge goes to
@@ -10,17 +11,22 @@ from __future__ import annotations
 
 import copy
 
+import gymnasium as gym
 import numpy as np
 import pytest
 from dnc_envs import TASKS, make_batched_vec_env
+from dnc_envs.batched import BatchedVecEnv
 from dnc_envs.task import Episodes, uniforms
 from gymnasium import spaces
+from stable_baselines3.common.vec_env import VecMonitor
 
 from sb3_dnc.dnc.contexts import (
     FunctionPartition,
     KMeansPartition,
+    ScreenedStarts,
     build_partition,
     restrict_to_contexts,
+    screened_starts,
     unrestricted,
 )
 
@@ -29,6 +35,27 @@ N_SLOTS = 8
 
 def batched(env_id: str, n: int = N_SLOTS, seed: int = 0, **kwargs):
     return make_batched_vec_env(env_id, n, seed=seed, n_threads=1, **kwargs)
+
+
+class Unscreened(BatchedVecEnv):
+    """The batched VecEnv with its screening withdrawn: no :class:`ScreenedStarts`, so a restriction of it
+    falls back to plain rounds of ``env_method("reset")``."""
+
+    condition_starts = None
+
+
+def unscreened(env_id: str, n: int = N_SLOTS, seed: int = 0):
+    """:func:`batched`'s VecEnv (the same episodes for the same seed) without screening."""
+    venv = VecMonitor(Unscreened(gym.make(env_id, render_mode="rgb_array"), n, n_threads=1))
+    venv.seed(seed)
+    return venv
+
+
+def test_the_batched_env_screens_starts_and_the_restriction_finds_it_below_its_wrappers():
+    screened, plain = batched("Catching-v0"), unscreened("Catching-v0")
+    assert isinstance(unrestricted(screened), ScreenedStarts) and not isinstance(unrestricted(plain), ScreenedStarts)
+    assert screened_starts(screened) is not None and screened_starts(plain) is None
+    assert screened_starts(screened).condition_starts.__func__ is BatchedVecEnv.condition_starts  # VecMonitor's venv
 
 
 @pytest.mark.parametrize("env_id", list(TASKS))
@@ -66,11 +93,10 @@ def test_a_preview_changes_no_episode(env_id):
     np.testing.assert_array_equal(raw._episodes.observe(), obs)  # Lobbing's goal offset is observed
 
 
-def restricted_pair(env_id: str, n: int = 16, **kwargs):
-    """The same restricted VecEnv twice, screened and not (its ``condition_starts`` hidden), with one partition."""
-    screened, plain = batched(env_id, n, seed=3, **kwargs), batched(env_id, n, seed=3, **kwargs)
+def restricted_pair(env_id: str, n: int = 16):
+    """The same restricted VecEnv twice, screened and not (:class:`Unscreened`), with one partition."""
+    screened, plain = batched(env_id, n, seed=3), unscreened(env_id, n, seed=3)
     partition = build_partition(None, screened, 4, n_samples=800, seed=0)
-    unrestricted(plain).condition_starts = None  # the restriction finds no screening: plain rounds
     contexts = np.arange(n) // (n // 4)
     return (restrict_to_contexts(screened, partition, contexts), restrict_to_contexts(plain, partition, contexts),
             partition, contexts)
@@ -79,9 +105,10 @@ def restricted_pair(env_id: str, n: int = 16, **kwargs):
 @pytest.mark.parametrize("env_id", ["AntPosition-v0", "Stairs-v0", "Picking-v0"])
 def test_screening_draws_the_episodes_of_plain_rejection_sampling(env_id):
     screened, plain, partition, contexts = restricted_pair(env_id)
-    calls = []
-    method = unrestricted(screened).env_method
+    calls, plain_calls = [], []
+    method, plain_method = unrestricted(screened).env_method, unrestricted(plain).env_method
     unrestricted(screened).env_method = lambda *a, **k: calls.append(a[0]) or method(*a, **k)
+    unrestricted(plain).env_method = lambda *a, **k: plain_calls.append(a[0]) or plain_method(*a, **k)
     actions = np.zeros((screened.num_envs, *screened.action_space.shape))
     for _ in range(4):
         a, b = screened.reset(), plain.reset()
@@ -89,6 +116,7 @@ def test_screening_draws_the_episodes_of_plain_rejection_sampling(env_id):
         np.testing.assert_array_equal(partition(a), contexts)
         np.testing.assert_array_equal(screened.step(actions)[0], plain.step(actions)[0])
     assert calls == []  # every rejected start was screened out before it was simulated
+    assert plain_calls and set(plain_calls) == {"reset"}  # the unscreened twin's rounds simulated them
 
 
 def test_screening_with_the_time_feature_sees_a_start_time_of_one():
