@@ -95,13 +95,16 @@ def test_there_is_no_import_circle_in_the_package():
 
 def test_the_built_in_learners_resolve_with_the_core_alone():
     """DnC's default learner is registered by the core itself: no registry of methods, zoo or task is imported."""
-    code = ("import sys\n"  # sb3_dnc as a bare package: its __init__ (the plugin layer) does not run
-            "sys.modules['sb3_dnc'] = type(sys)('sb3_dnc'); sys.modules['sb3_dnc'].__path__ = [%r]\n"
-            "from sb3_dnc.dnc import LOCAL_LEARNERS, DnC\n"
-            "assert sorted(LOCAL_LEARNERS) == ['a2c', 'ppo', 'trpo'], LOCAL_LEARNERS\n"
-            "assert DnC.default_local_learner in LOCAL_LEARNERS\n"
-            "loaded = {m.split('.')[0] for m in sys.modules}\n"
-            "print(sorted(loaded & %r), 'sb3_dnc.methods' in sys.modules)\n") % (str(PACKAGE), FORBIDDEN_IN_CORE)
+    code = "\n".join([
+        "import sys",  # sb3_dnc as a bare package: its __init__ (the plugin layer) does not run
+        "sys.modules['sb3_dnc'] = type(sys)('sb3_dnc')",
+        f"sys.modules['sb3_dnc'].__path__ = [{str(PACKAGE)!r}]",
+        "from sb3_dnc.dnc import LOCAL_LEARNERS, DnC",
+        "assert sorted(LOCAL_LEARNERS) == ['a2c', 'ppo', 'trpo'], LOCAL_LEARNERS",
+        "assert DnC.default_local_learner in LOCAL_LEARNERS",
+        "loaded = {m.split('.')[0] for m in sys.modules}",
+        f"print(sorted(loaded & {FORBIDDEN_IN_CORE!r}), 'sb3_dnc.methods' in sys.modules)",
+    ])
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[] False"
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import inspect
 import warnings
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -49,6 +49,21 @@ FIRST_DISTILLATION: dict[str, int | None] = {"paper": None, "authors": 1}
 BETWEEN_DISTILLATIONS: dict[str, tuple[int, bool]] = {"paper": (0, True), "authors": (1, False)}
 #: the keys of ``DnC(distillation_kwargs=...)`` the schedule takes; the others are the :class:`Distiller`'s
 SCHEDULE_KEYS = ("first_distillation", "between_distillations")
+#: Appendix A's distillation period, the largest ``distillation_period="auto"`` chooses
+PAPER_PERIOD = 100
+#: ``distillation_period="auto"`` distils about this many times in a run (never fewer than 3 where it has 3 iterations)
+AUTO_DISTILLATIONS = 10
+
+
+def auto_period(iterations: int) -> int:
+    """
+    The distillation period ``distillation_period="auto"`` gives a run: about a tenth of its iterations, at least 1
+    and at most the paper's 100, so that a run of 3 iterations or more distils and resets at least 3 times.
+
+    :param iterations: the iterations of the run
+    :return: R
+    """
+    return min(PAPER_PERIOD, max(1, iterations // AUTO_DISTILLATIONS))
 
 
 @dataclass(frozen=True)
@@ -73,7 +88,7 @@ class CentralSchedule:
             if getattr(self, name) not in table:
                 raise ValueError(f"Unknown {name} {getattr(self, name)!r}; expected one of {sorted(table)}")
         if not isinstance(self.period, int | np.integer) or self.period < 1:
-            raise ValueError(f"distillation_period must be an integer >= 1 iteration, got {self.period!r}")
+            raise ValueError(f"distillation_period must be an integer >= 1 iteration or 'auto', got {self.period!r}")
 
     def full_at(self, iteration: int) -> bool:
         """Whether the full distillation (and the reset, if the variant resets) is due after an iteration (from 1)."""
@@ -97,6 +112,38 @@ class CentralSchedule:
     def reset_log_std(self) -> bool:
         """Whether a reset copies the central log-std into the local policies."""
         return BETWEEN_DISTILLATIONS[self.between_distillations][1]
+
+    def after_iteration(self, iteration: int, distiller: Distiller, locals_: Sequence[ActorCriticPolicy],
+                        weights: np.ndarray, logger: Logger, rl_step: Callable[[], None] | None = None) -> bool:
+        """
+        Train the central policy after an iteration of the local updates, in the authors' order: the distillation
+        due (full, or the interim epochs on this iteration's states), the central policy's own RL step if any, then
+        the reset of the locals after a full distillation (they restart from the central policy its RL step improved).
+
+        :param iteration: the iterations done, this one included (1, 2, ...)
+        :param distiller: the distiller, this iteration's states already added
+        :param locals_: the local policies
+        :param weights: the contexts' weights rho
+        :param logger: where the distillation statistics go
+        :param rl_step: the central policy's RL step (None: none)
+        :return: whether a full distillation took place
+        """
+        full = self.full_at(iteration)
+        if full:
+            record_distillation(logger, distiller.distill(locals_, weights))
+        elif self.interim_epochs > 0:
+            record_distillation(logger, distiller.distill(locals_, weights, n_epochs=self.interim_epochs, n_recent=1))
+        if rl_step is not None:
+            rl_step()
+        if full:
+            self.reset(locals_, distiller.central)
+        return full
+
+    def reset(self, locals_: Sequence[ActorCriticPolicy], central: ActorCriticPolicy) -> None:
+        """Set the local actors to the central one, if the variant resets them (Algorithm 1: pi_i = pi_c)."""
+        if self.resets:
+            for local in locals_:
+                reset_actor(local, central, log_std=self.reset_log_std)
 
 
 def _state_independent_std(policy: ActorCriticPolicy) -> bool:

@@ -22,11 +22,18 @@ from sb3_dnc.dnc.central_rl import CentralRL, central_rl_overrides
 from sb3_dnc.dnc.context_logger import ContextLogger, record_episodes
 from sb3_dnc.dnc.contexts import ContextPartition, FeatureSpec, PartitionSpec, build_partition, restrict_to_contexts
 from sb3_dnc.dnc.diagnostics import record_divergences
-from sb3_dnc.dnc.distillation import CentralSchedule, Distiller, record_distillation, reset_actor, split_distillation_kwargs
+from sb3_dnc.dnc.distillation import (
+    CentralSchedule,
+    Distiller,
+    auto_period,
+    record_distillation,
+    reset_actor,
+    split_distillation_kwargs,
+)
 from sb3_dnc.dnc.ensemble import LocalEnsemble
 from sb3_dnc.dnc.hooks import default_budget
 from sb3_dnc.dnc.legacy import refuse_moved_arguments, upgrade_flat_layout
-from sb3_dnc.dnc.local_learner import LocalLearner, constructor_parameters, get_local_learner, local_learner_name
+from sb3_dnc.dnc.local_learner import LocalLearner, check_learner_kwargs, get_local_learner, local_learner_name
 from sb3_dnc.dnc.observations import index_observations
 from sb3_dnc.dnc.penalty import Iteration
 from sb3_dnc.dnc.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
@@ -67,7 +74,10 @@ class DnC(OnPolicyAlgorithm):
         (slots tied to contexts in consecutive blocks), possibly under VecNormalize
     :param n_contexts: number of contexts (local policies)
     :param penalty: the penalty coefficient alpha (>= 0)
-    :param distillation_period: R, iterations between distillations (and resets) of the local policies
+    :param distillation_period: R, iterations between distillations (and resets) of the local policies; "auto":
+        chosen by the first ``learn()`` from the iterations its budget takes, about a tenth of them (at least 1, at
+        most the paper's 100: at least 3 distillations), then kept by every later ``learn()`` and by ``save``/``load``
+        (``resolved_distillation_period`` holds the R in force)
     :param variant: "dnc", "centralized", "distral", "unconstrained" or "no_distillation" (paper, Section 5);
         None: the class's ``default_variant``
     :param penalty_form: the pairwise penalty's form: "paper" (Eq. 5) or "authors" (their ``kl_on_others``; with 4
@@ -123,7 +133,7 @@ class DnC(OnPolicyAlgorithm):
         env: GymEnv | str | None = None,
         n_contexts: int = 4,
         penalty: float = 0.1,
-        distillation_period: int = 100,
+        distillation_period: int | str = "auto",
         variant: str | None = None,
         penalty_form: str = "paper",
         local_learner: str | type[LocalLearner] | None = None,
@@ -152,6 +162,7 @@ class DnC(OnPolicyAlgorithm):
         self.n_contexts = n_contexts
         self.penalty = penalty
         self.distillation_period = distillation_period
+        self.resolved_distillation_period = None if distillation_period == "auto" else distillation_period
         self.variant = self.default_variant if variant is None else variant
         self.penalty_form = penalty_form
         self.local_learner = self.default_local_learner if local_learner is None else local_learner
@@ -193,16 +204,16 @@ class DnC(OnPolicyAlgorithm):
         if self.n_envs_per_context < 1:
             raise ValueError(f"n_envs_per_context must be >= 1, got {self.n_envs_per_context!r}")
         if self.n_partition_samples < self.n_contexts:
-            raise ValueError(f"n_partition_samples must be >= n_contexts ({self.n_contexts}), got {self.n_partition_samples!r}")
+            raise ValueError(f"n_partition_samples must be >= n_contexts ({self.n_contexts}), "
+                             f"got {self.n_partition_samples!r}")
         self.variant_settings.penalty_class(self.penalty_form)
-        self.central_schedule  # noqa: B018  (checks the period and the schedule's names)
+        # the period and the schedule's names (an "auto" period is checked as the 1 it could become)
+        period = self.resolved_distillation_period
+        CentralSchedule(self.variant_settings, 1 if period is None else period,
+                        **split_distillation_kwargs(self.distillation_kwargs)[0])
         learner_class = get_local_learner(self.local_learner)
-        central = central_rl_overrides(self.central_rl) or {}
-        for name, kwargs in (("local_kwargs", self.local_kwargs), ("central_rl", central)):
-            unknown = sorted(set(kwargs) - constructor_parameters(learner_class))
-            if unknown:
-                raise ValueError(f"{', '.join(unknown)} in {name}: not hyperparameters of the {learner_class.__name__} "
-                                 f"learner (local_learner={self.local_learner!r})")
+        check_learner_kwargs(learner_class, self.local_kwargs, "local_kwargs")
+        check_learner_kwargs(learner_class, central_rl_overrides(self.central_rl) or {}, "central_rl")
 
     @property
     def variant_settings(self) -> Variant:
@@ -212,7 +223,9 @@ class DnC(OnPolicyAlgorithm):
     @property
     def central_schedule(self) -> CentralSchedule:
         """When the central policy is distilled and the locals reset."""
-        return CentralSchedule(self.variant_settings, self.distillation_period,
+        if self.resolved_distillation_period is None:
+            raise RuntimeError("distillation_period='auto' is chosen when learn() starts the first run: call learn()")
+        return CentralSchedule(self.variant_settings, self.resolved_distillation_period,
                                **split_distillation_kwargs(self.distillation_kwargs)[0])
 
 
@@ -393,27 +406,20 @@ class DnC(OnPolicyAlgorithm):
             self._train_central(rollouts)
 
     def _train_central(self, rollouts: list[RolloutBufferSamples]) -> None:
-        """
-        Distil (fully when the schedule says, else its interim epochs), take the central policy's own RL step if
-        ``central_rl``, then reset the locals after a full distillation (the authors' order: the locals restart
-        from the central policy its RL step improved).
-        """
+        """The central policy's training after the local updates, as its schedule says (:class:`CentralSchedule`)."""
         for i, rollout in enumerate(rollouts):
             self.distiller.add(i, rollout.observations, rollout.actions)
-        schedule = self.central_schedule
-        full = schedule.full_at(self._n_updates)
-        if full:
-            self._distill_fully()
-        elif schedule.interim_epochs > 0:
-            record_distillation(self.logger, self.distiller.distill(list(self.local_policies), self.partition.weights,
-                                                             n_epochs=schedule.interim_epochs, n_recent=1))
-        if self.central_step is not None:
-            if not self.central_step.step(self.env, self._collect_central, self._current_progress_remaining):
-                self._stop_training = True
-            self._last_obs = self.env.reset()  # every slot starts anew in its context
-            self._last_episode_starts = np.ones((self.env.num_envs,), dtype=bool)
-        if full:
-            self._reset_locals()
+        rl_step = self._central_rl_step if self.central_step is not None else None
+        if self.central_schedule.after_iteration(self._n_updates, self.distiller, list(self.local_policies),
+                                                 self.partition.weights, self.logger, rl_step):
+            self._count_distillation()
+
+    def _central_rl_step(self) -> None:
+        """The central policy's own RL step (``central_rl``); afterwards every slot starts anew in its context."""
+        if not self.central_step.step(self.env, self._collect_central, self._current_progress_remaining):
+            self._stop_training = True
+        self._last_obs = self.env.reset()
+        self._last_episode_starts = np.ones((self.env.num_envs,), dtype=bool)
 
     def distill(self) -> dict[str, float]:
         """
@@ -422,28 +428,22 @@ class DnC(OnPolicyAlgorithm):
 
         :return: the distillation statistics (also logged)
         """
-        stats = self._distill_fully()
-        self._reset_locals()
-        return stats
-
-    def _distill_fully(self) -> dict[str, float]:
         stats = self.distiller.distill(list(self.local_policies), self.partition.weights)
-        self.n_distillations += 1
         record_distillation(self.logger, stats)
-        self.logger.record("distillation/count", self.n_distillations)
+        self._count_distillation()
+        self.central_schedule.reset(list(self.local_policies), self.policy)
         return stats
 
-    def _reset_locals(self) -> None:
-        """Set the local actors to the central one, if the variant resets them."""
-        schedule = self.central_schedule
-        if schedule.resets:
-            for local in self.local_policies:
-                reset_actor(local, self.policy, log_std=schedule.reset_log_std)
+    def _count_distillation(self) -> None:
+        self.n_distillations += 1
+        self.logger.record("distillation/count", self.n_distillations)
 
     def dump_logs(self, iteration: int = 0) -> None:
         for i, learner in enumerate(self.learners):
             record_episodes(self.logger, f"context_{i}", learner)
             self.logger.record(f"context_{i}/rho", float(self.partition.weights[i]))
+        if self.resolved_distillation_period is not None:
+            self.logger.record("distillation/period", self.resolved_distillation_period)
         if self.central_step is not None:
             # the central policy's stochastic return on the full task (what the authors' diagnostics log)
             record_episodes(self.logger, "central", self.central_step.learner)
@@ -460,12 +460,16 @@ class DnC(OnPolicyAlgorithm):
     ) -> SelfDnC:
         """
         Train, as SB3's ``learn``; ``total_timesteps=None`` takes the task's shipped budget (the lookup a plugin layer
-        installs, :func:`~sb3_dnc.dnc.hooks.register_default_budget`). A new run whose budget gives fewer than 3
-        full distillations warns, naming the period that would give 3.
+        installs, :func:`~sb3_dnc.dnc.hooks.register_default_budget`). The first run chooses an "auto" distillation
+        period from its budget; a new run whose given period distils fewer than 3 times warns, naming one that would
+        distil 3 times.
         """
         if total_timesteps is None:
             total_timesteps = default_budget(self)
-        self._warn_if_rarely_distilled(total_timesteps, reset_num_timesteps)
+        if self.resolved_distillation_period is None:  # "auto", before the first run
+            self.resolved_distillation_period = auto_period(-(-total_timesteps // self.samples_per_iteration))
+        else:
+            self._warn_if_rarely_distilled(total_timesteps, reset_num_timesteps)
         return super().learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)
 
     @property
@@ -488,16 +492,11 @@ class DnC(OnPolicyAlgorithm):
         iterations = -(-total_timesteps // self.samples_per_iteration)
         distillations = self.central_schedule.count(iterations)
         if distillations < MIN_DISTILLATIONS:
-            warnings.warn(
-                f"learn({total_timesteps}) runs {iterations} iterations of {self.samples_per_iteration} samples "
-                f"(n_steps={self.n_steps} x {self.n_contexts * self.n_envs_per_context} slots): with "
-                f"distillation_period={self.distillation_period} the local policies are distilled into the central "
-                f"policy and reset {distillations} time(s). Set distillation_period={max(1, iterations // MIN_DISTILLATIONS)}"
-                f" (or less) for at least {MIN_DISTILLATIONS}, or train longer",
-                UserWarning,
-                stacklevel=3,
-            )
-
+            warnings.warn(f"learn({total_timesteps}) runs {iterations} iterations of {self.samples_per_iteration} "
+                          f"samples: with distillation_period={self.resolved_distillation_period} the local policies are "
+                          f"distilled into the central policy and reset {distillations} time(s). Set distillation_period="
+                          f"{max(1, iterations // MIN_DISTILLATIONS)} (or less, or 'auto') for at least {MIN_DISTILLATIONS},"
+                          " or train longer", UserWarning, stacklevel=3)
 
     def local_ensemble(self) -> LocalEnsemble:
         """The oracle ensemble of the local policies (paper, Appendix D), with SB3's ``predict``."""

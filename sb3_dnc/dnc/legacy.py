@@ -71,3 +71,4 @@ def upgrade_flat_layout(attributes: dict[str, Any]) -> None:
         attributes.pop(name, None)
     attributes["local_kwargs"] = local_kwargs
     attributes["distillation_kwargs"] = distillation_kwargs
+    attributes["resolved_distillation_period"] = attributes["distillation_period"]  # the flat layout's R was an int

@@ -15,7 +15,7 @@ from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import RolloutBufferSamples
 
-from sb3_dnc.dnc.rollouts import bootstrap_truncated
+from sb3_dnc.dnc.observations import stack_observations
 
 # A penalty callback: the learner's current policy -> a differentiable scalar subtracted from its objective
 PenaltyCallback = Callable[[ActorCriticPolicy], th.Tensor]
@@ -163,7 +163,7 @@ class LocalLearner(OnPolicyAlgorithm):
                  gamma: float) -> None:
         """
         Record one step of the learner's slots in its buffer and episode statistics; the value of a time-limit
-        cut's terminal state is added to its reward (:func:`~sb3_dnc.dnc.rollouts.bootstrap_truncated`).
+        cut's terminal state is added to its reward (:func:`bootstrap_truncated`).
 
         :param observations: the observations the actions were taken in
         :param actions: the actions (as the policy sampled them)
@@ -255,3 +255,42 @@ def constructor_parameters(algorithm: type) -> set[str]:
         if not any(p.kind is p.VAR_KEYWORD for p in parameters):
             break
     return names - {"self", "env", "_init_setup_model"}
+
+
+def check_learner_kwargs(learner_class: type[LocalLearner], kwargs: dict[str, Any], where: str) -> None:
+    """
+    Refuse hyperparameters a learner's constructor does not take, naming where they were given.
+
+    :param learner_class: the learner class
+    :param kwargs: the hyperparameters
+    :param where: the argument that carried them (``local_kwargs``, ``central_rl``)
+    """
+    unknown = sorted(set(kwargs) - constructor_parameters(learner_class))
+    if unknown:
+        raise ValueError(f"{', '.join(unknown)} in {where}: not hyperparameters of the {learner_class.__name__} learner "
+                         f"(it takes {', '.join(sorted(constructor_parameters(learner_class) - {'policy'}))})")
+
+
+def bootstrap_truncated(policy: ActorCriticPolicy, gamma: float, rewards: np.ndarray, dones: np.ndarray,
+                        infos: list[dict[str, Any]]) -> np.ndarray:
+    """
+    The rewards with gamma * V(terminal state) added where a time limit cut the episode (as SB3 does), all cut
+    slots in one forward: with thousands of slots whose time limits fall on the same step, one forward per slot
+    would cost more than the step.
+
+    :param policy: the policy whose critic values the terminal states
+    :param gamma: the discount
+    :param rewards: the step's rewards of the policy's slots
+    :param dones: their dones
+    :param infos: their infos
+    """
+    rewards = rewards.copy()
+    cut = [idx for idx in np.flatnonzero(dones).tolist()
+           if infos[idx].get("terminal_observation") is not None and infos[idx].get("TimeLimit.truncated", False)]
+    if cut:
+        terminals = stack_observations([infos[idx]["terminal_observation"] for idx in cut])
+        with th.no_grad():
+            values = policy.predict_values(policy.obs_to_tensor(terminals)[0]).flatten()
+        # the value rounded to the rewards' dtype before the sum, as a Python scalar added to one entry is
+        rewards[cut] += (gamma * values.cpu().numpy().astype(np.float64)).astype(rewards.dtype)
+    return rewards

@@ -1,9 +1,12 @@
-"""Reference parameters and saved models of the pre-issue-29 layout (flat constructor arguments)."""
+"""Reference parameters and saved models of the flat-argument layout (runs at commit 16d1edf, whose DnC took them)."""
 import sys
+from pathlib import Path
+
 import numpy as np
 import torch as th
 from stable_baselines3.common.env_util import make_vec_env
-sys.path.insert(0, "/work/main")
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from sb3_dnc import DnC
 from sb3_dnc.methods import Distral
 from tests.point_env import PointGoalEnv
@@ -39,6 +42,6 @@ for name, (cls, kwargs) in CASES.items():
         for key, value in local.state_dict().items():
             arrays[f"{name}/local{i}/{key}"] = value.numpy()
     if name in ("trpo", "trpo_authors", "ppo"):
-        model.save(f"/work/main/tests/data/dnc_flat_layout_{name}.zip")
+        model.save(f"{Path(__file__).parent}/dnc_flat_layout_{name}.zip")
     print(name, model.num_timesteps, model.n_distillations)
-np.savez_compressed("/work/main/tests/data/reference_parameters.npz", **arrays)
+np.savez_compressed(Path(__file__).parent / "reference_parameters.npz", **arrays)
