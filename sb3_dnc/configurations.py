@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from sb3_dnc.dnc.dnc import central_rollout_steps
+from sb3_dnc.dnc.central_rl import central_rollout_steps
 from sb3_dnc.dnc.penalty import PairwiseKLPenalty
 from sb3_dnc.methods import method_parts
 

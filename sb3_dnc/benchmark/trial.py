@@ -32,9 +32,10 @@ from sb3_dnc.benchmark.budgets import (
 )
 from sb3_dnc.benchmark.peers import import_task_package
 from sb3_dnc.configurations import Configuration, get_configuration, merge_options
+from sb3_dnc.dnc.central_rl import central_rollout_steps
 from sb3_dnc.dnc.contexts import select_features
 from sb3_dnc.dnc.diagnostics import policy_divergences
-from sb3_dnc.dnc.dnc import PAPER_NET_ARCH, DnC, central_rollout_steps
+from sb3_dnc.dnc.dnc import PAPER_NET_ARCH, DnC
 from sb3_dnc.dnc.observations import index_observations, stack_observations
 from sb3_dnc.dnc.policies import MlpPolicy, MultiInputPolicy
 from sb3_dnc.methods import METHODS, arrange_kwargs, is_dnc, learner_of

@@ -17,6 +17,11 @@ from sb3_dnc.dnc.contexts import find_restriction
 from sb3_dnc.dnc.local_learner import LocalLearner
 
 
+def central_rollout_steps(n_steps: int, n_contexts: int) -> int:
+    """Default steps per slot of the central policy's own rollouts: one context's batch over every slot."""
+    return max(1, n_steps // n_contexts)
+
+
 class CentralRL:
     """
     After the local updates and the distillation of every iteration, the central policy collects its own

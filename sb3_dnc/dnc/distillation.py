@@ -51,6 +51,8 @@ BETWEEN_DISTILLATIONS: dict[str, tuple[int, bool]] = {"paper": (0, True), "autho
 SCHEDULE_KEYS = ("first_distillation", "between_distillations")
 #: Appendix A's distillation period, the largest ``distillation_period="auto"`` chooses
 PAPER_PERIOD = 100
+#: fewer full distillations than this in a run with a given period and ``learn()`` warns
+MIN_DISTILLATIONS = 3
 #: ``distillation_period="auto"`` distils about this many times in a run (never fewer than 3 where it has 3 iterations)
 AUTO_DISTILLATIONS = 10
 
@@ -112,6 +114,23 @@ class CentralSchedule:
     def reset_log_std(self) -> bool:
         """Whether a reset copies the central log-std into the local policies."""
         return BETWEEN_DISTILLATIONS[self.between_distillations][1]
+
+    def warn_if_rare(self, total_timesteps: int, samples_per_iteration: int) -> None:
+        """
+        Warn when a run gives fewer than :data:`MIN_DISTILLATIONS` full distillations (and resets), naming a period that
+        would give that many: the paper's R (100) assumes its budgets, a user's million samples may never reach one.
+
+        :param total_timesteps: the run's budget
+        :param samples_per_iteration: the samples of one iteration
+        """
+        iterations = -(-total_timesteps // samples_per_iteration)
+        distillations = self.count(iterations)
+        if distillations < MIN_DISTILLATIONS:
+            warnings.warn(f"learn({total_timesteps}) runs {iterations} iterations of {samples_per_iteration} samples: "
+                          f"with distillation_period={self.period} the local policies "
+                          f"are distilled into the central policy and reset {distillations} time(s). Set "
+                          f"distillation_period={max(1, iterations // MIN_DISTILLATIONS)} (or less, or 'auto') for at "
+                          f"least {MIN_DISTILLATIONS}, or train longer", UserWarning, stacklevel=4)
 
     def after_iteration(self, iteration: int, distiller: Distiller, locals_: Sequence[ActorCriticPolicy],
                         weights: np.ndarray, logger: Logger, rl_step: Callable[[], None] | None = None) -> bool:

@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Callable
 from typing import Any, ClassVar, TypeVar
 
-import gymnasium as gym
 import numpy as np
 import torch as th
 from gymnasium import spaces
@@ -18,7 +16,7 @@ from stable_baselines3.common.utils import obs_as_tensor
 from stable_baselines3.common.vec_env import VecEnv
 from torch import nn
 
-from sb3_dnc.dnc.central_rl import CentralRL, central_rl_overrides
+from sb3_dnc.dnc.central_rl import CentralRL, central_rl_overrides, central_rollout_steps
 from sb3_dnc.dnc.context_logger import ContextLogger, record_episodes
 from sb3_dnc.dnc.contexts import ContextPartition, FeatureSpec, PartitionSpec, build_partition, restrict_to_contexts
 from sb3_dnc.dnc.diagnostics import record_divergences
@@ -40,17 +38,11 @@ from sb3_dnc.dnc.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 from sb3_dnc.dnc.rollouts import env_actions, rollout_policy
 from sb3_dnc.dnc.stacked import RolloutOutputs, StackedCriticFit, forward_each
 from sb3_dnc.dnc.variants import DEFAULT_VARIANT, Variant, get_variant
-from sb3_dnc.dnc.vec_env_factory import make_env_vec_env
+from sb3_dnc.dnc.vec_env_factory import is_policy, make_env_vec_env
 
 SelfDnC = TypeVar("SelfDnC", bound="DnC")
 
 PAPER_NET_ARCH = [150, 100, 50]  # Appendix A: mean network with hidden layers 150, 100, 50
-#: fewer full distillations than this in one learn() call and DnC warns (see DnC.learn)
-MIN_DISTILLATIONS = 3
-def central_rollout_steps(n_steps: int, n_contexts: int) -> int:
-    """Default steps per slot of the central policy's own rollouts: one context's batch over every slot."""
-    return max(1, n_steps // n_contexts)
-
 
 class DnC(OnPolicyAlgorithm):
     """
@@ -157,7 +149,7 @@ class DnC(OnPolicyAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
-        if env is None and not _is_policy(policy, self.policy_aliases):
+        if env is None and not is_policy(policy, self.policy_aliases):
             policy, env = None, policy  # DnC(env): the policy follows the observation space
         self.n_contexts = n_contexts
         self.penalty = penalty
@@ -172,7 +164,7 @@ class DnC(OnPolicyAlgorithm):
         self.n_envs_per_context = n_envs_per_context
         self.n_partition_samples = n_partition_samples
         self._check_settings()
-        env = _make_context_env(env, n_contexts * n_envs_per_context, seed) if env is not None else None
+        env = make_env_vec_env(env, n_contexts * n_envs_per_context, seed) if env is not None else None
         if policy is None:
             policy = "MultiInputPolicy" if isinstance(env.observation_space, spaces.Dict) else "MlpPolicy"
         policy_kwargs = dict(policy_kwargs or {})
@@ -468,8 +460,8 @@ class DnC(OnPolicyAlgorithm):
             total_timesteps = default_budget(self)
         if self.resolved_distillation_period is None:  # "auto", before the first run
             self.resolved_distillation_period = auto_period(-(-total_timesteps // self.samples_per_iteration))
-        else:
-            self._warn_if_rarely_distilled(total_timesteps, reset_num_timesteps)
+        elif reset_num_timesteps and self.variant_settings.tunes_distillation_period:  # a continued run knows its plan
+            self.central_schedule.warn_if_rare(total_timesteps, self.samples_per_iteration)
         return super().learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)
 
     @property
@@ -484,24 +476,9 @@ class DnC(OnPolicyAlgorithm):
         central = self._central_learner_kwargs()
         return slots * (self.n_steps + (central["n_steps"] if central is not None else 0))
 
-    def _warn_if_rarely_distilled(self, total_timesteps: int, reset_num_timesteps: bool) -> None:
-        """Warn when a new run's budget gives fewer than ``MIN_DISTILLATIONS`` full distillations (and resets): the
-        paper's R (100) assumes its budgets, a user's million samples may never reach the first one."""
-        if not (self.variant_settings.tunes_distillation_period and reset_num_timesteps):  # a continued run's plan
-            return
-        iterations = -(-total_timesteps // self.samples_per_iteration)
-        distillations = self.central_schedule.count(iterations)
-        if distillations < MIN_DISTILLATIONS:
-            warnings.warn(f"learn({total_timesteps}) runs {iterations} iterations of {self.samples_per_iteration} "
-                          f"samples: with distillation_period={self.resolved_distillation_period} the local policies are "
-                          f"distilled into the central policy and reset {distillations} time(s). Set distillation_period="
-                          f"{max(1, iterations // MIN_DISTILLATIONS)} (or less, or 'auto') for at least {MIN_DISTILLATIONS},"
-                          " or train longer", UserWarning, stacklevel=3)
-
     def local_ensemble(self) -> LocalEnsemble:
         """The oracle ensemble of the local policies (paper, Appendix D), with SB3's ``predict``."""
         return LocalEnsemble(list(self.local_policies), self.partition, self.get_vec_normalize_env())
-
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "learners", "local_policies", "distiller", "central_step",
@@ -512,19 +489,3 @@ class DnC(OnPolicyAlgorithm):
         # the central policy's own optimizer only trains its critic, in its RL step
         central_optimizer = ["policy.optimizer"] if central_rl_overrides(self.central_rl) is not None else []
         return ["policy", "local_policies", "distiller.optimizer", *local_optimizers, *central_optimizer], []
-
-
-def _is_policy(policy: Any, aliases: dict[str, type[BasePolicy]]) -> bool:
-    return (isinstance(policy, str) and policy in aliases) or (isinstance(policy, type) and issubclass(policy, BasePolicy))
-
-
-def _make_context_env(env: GymEnv | str, n_envs: int, seed: int | None) -> GymEnv:
-    """
-    Make the VecEnv from an env id or an Env with a spec (:func:`~sb3_dnc.dnc.vec_env_factory.make_env_vec_env`:
-    the factory its task package registered, else a DummyVecEnv); other envs are used as given.
-    """
-    if isinstance(env, str):
-        return make_env_vec_env(env, n_envs, seed)
-    if isinstance(env, gym.Env) and env.spec is not None:
-        return make_env_vec_env(env.spec, n_envs, seed)
-    return env

@@ -9,10 +9,13 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable
 from functools import partial
+from typing import Any
 
 import gymnasium as gym
 from gymnasium.envs.registration import EnvSpec
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv
 from stable_baselines3.common.vec_env import VecEnv
 
 #: (the env's spec, the number of envs, the seed of the first) -> the VecEnv
@@ -32,17 +35,29 @@ def register_vec_env_factory(env_ids: Iterable[str], factory: VecEnvFactory) -> 
         _FACTORIES[env_id] = factory
 
 
-def make_env_vec_env(env: str | EnvSpec, n_envs: int, seed: int | None = None) -> VecEnv:
+def make_env_vec_env(env: GymEnv | str | EnvSpec, n_envs: int, seed: int | None = None) -> GymEnv:
     """
-    The VecEnv of an id or spec: its registered factory's, else SB3's ``make_vec_env`` (a DummyVecEnv).
+    The VecEnv of an id, a spec or an Env made from one: its registered factory's, else SB3's ``make_vec_env`` (a
+    DummyVecEnv); any other env (a VecEnv, an Env without a spec) is returned as given.
 
-    :param env: a Gymnasium id or ``EnvSpec`` (with its keyword arguments)
+    :param env: a Gymnasium id (``"module:Id"`` imports the module), ``EnvSpec`` or Env, or a VecEnv
     :param n_envs: number of environments
     :param seed: seed of the first environment (the others get seed + k)
     :return: the VecEnv
     """
-    env_id = env.split(":")[-1] if isinstance(env, str) else env.id  # "module:Id" imports the module in gym.make
+    if isinstance(env, gym.Env):
+        if env.spec is None:
+            return env
+        env = env.spec
+    if not isinstance(env, str | EnvSpec):
+        return env
+    env_id = env.split(":")[-1] if isinstance(env, str) else env.id
     factory = _FACTORIES.get(env_id)
     if factory is not None:
         return factory(gym.spec(env_id) if isinstance(env, str) else env, n_envs, seed)
     return make_vec_env(env if isinstance(env, str) else partial(gym.make, env), n_envs=n_envs, seed=seed)
+
+
+def is_policy(policy: Any, aliases: dict[str, type[BasePolicy]]) -> bool:
+    """Whether an algorithm's first argument names a policy (an alias or a class) rather than an env."""
+    return (isinstance(policy, str) and policy in aliases) or (isinstance(policy, type) and issubclass(policy, BasePolicy))
