@@ -28,7 +28,7 @@ from rl_zoo3.train import train as zoo_train
 from rl_zoo3.utils import StoreDict
 
 from sb3_dnc.dnc.local_learner import constructor_parameters
-from sb3_dnc.methods import METHODS
+from sb3_dnc.methods import METHODS, is_dnc, learner_of
 from sb3_dnc.shipped import ZOO_KEYS
 from sb3_dnc.zoo import command_line, hyperparams_path, project_experiment_manager, register
 
@@ -73,9 +73,11 @@ def unknown_hyperparameters(algo: str, hyperparams: dict[str, Any]) -> list[str]
     return sorted(set(hyperparams) - accepted)
 
 
-def _hint(name: str, accepted: list[str]) -> str:
+def _hint(name: str, accepted: list[str], algo: str) -> str:
     if name in FLAG_ARGUMENTS:
         return f"{name!r} (set it with {FLAG_ARGUMENTS[name]})"
+    if is_dnc(algo) and name in constructor_parameters(learner_of(algo).learner_class):
+        return f"{name!r} (a hyperparameter of the {learner_of(algo).name} learner: -params \"local_kwargs:dict({name}=...)\")"
     match = difflib.get_close_matches(name, accepted, n=1)
     return f"{name!r} (did you mean {match[0]!r}?)" if match else repr(name)
 
@@ -93,7 +95,7 @@ def _check_hyperparameters(parser: argparse.ArgumentParser, args: argparse.Names
     unknown = unknown_hyperparameters(args.algo, entry)
     if unknown:
         accepted = sorted((constructor_parameters(METHODS[args.algo]) - set(FLAG_ARGUMENTS)) | ZOO_KEYS)
-        hints = ", ".join(_hint(name, accepted) for name in unknown)
+        hints = ", ".join(_hint(name, accepted, args.algo) for name in unknown)
         parser.exit(2, f"train.py: error: unknown hyperparameter(s) for --algo {args.algo}: {hints} "
                        f"(from {config} or -params); accepted: {', '.join(accepted)}\n")
 

@@ -17,6 +17,7 @@ from typing import Any
 
 import dnc_envs  # noqa: F401  (registers Picking-v0, ... with Gymnasium)
 import rl_zoo3.train
+import yaml
 from dnc_envs.backends import DEFAULT_BACKEND, check_backend
 from dnc_envs.batched import batched_vec_env_cls, is_task
 from gymnasium import spaces
@@ -142,6 +143,35 @@ class ProjectExperimentManager(ExperimentManager):
             return super().objective(trial)
         finally:
             HYPERPARAMS_SAMPLER[self.algo] = sampler
+
+    def read_hyperparameters(self) -> tuple[dict[str, Any], dict[str, Any]]:
+        """
+        rl-zoo3's, with the ``local_kwargs`` of a stored trial (``--trial-id``) and of ``-params`` merged into the
+        entry's key by key, later ones winning (rl-zoo3 alone replaces the entry's whole: a tuned ``target_kl`` would
+        drop the file's ``n_critic_updates``).
+        """
+        self._file_local_kwargs = self._entry().get("local_kwargs") or {}
+        self._given_local_kwargs = (self.custom_hyperparams or {}).get("local_kwargs")
+        self._merge_given_local_kwargs(self._file_local_kwargs)
+        return super().read_hyperparameters()
+
+    def load_trial(self, storage: str, study_name: str, trial_id: int | None = None, convert: bool = True) -> dict[str, Any]:
+        params = super().load_trial(storage, study_name, trial_id, convert)
+        if convert and "local_kwargs" in params:
+            params = {**params, "local_kwargs": {**self._file_local_kwargs, **params["local_kwargs"]}}
+            self._merge_given_local_kwargs(params["local_kwargs"])
+        return params
+
+    def _merge_given_local_kwargs(self, under: dict[str, Any]) -> None:
+        if self._given_local_kwargs is not None:
+            self.custom_hyperparams = {**self.custom_hyperparams, "local_kwargs": {**under, **self._given_local_kwargs}}
+
+    def _entry(self) -> dict[str, Any]:
+        """The hyperparameter file's entry rl-zoo3 reads for the env (YAML files; {} for others)."""
+        if not str(self.config).endswith((".yml", ".yaml")):
+            return {}
+        entries = yaml.safe_load(Path(self.config).read_text()) or {}
+        return dict(entries.get(self.env_name.gym_id, entries.get("default")) or {})
 
     def _preprocess_hyperparams(self, hyperparams: dict[str, Any]) -> tuple[Any, ...]:
         options = hyperparams.pop("batched_env", False)

@@ -130,7 +130,7 @@ class CentralSchedule:
                           f"with distillation_period={self.period} the local policies "
                           f"are distilled into the central policy and reset {distillations} time(s). Set "
                           f"distillation_period={max(1, iterations // MIN_DISTILLATIONS)} (or less, or 'auto') for at "
-                          f"least {MIN_DISTILLATIONS}, or train longer", UserWarning, stacklevel=4)
+                          f"least {MIN_DISTILLATIONS}, or train longer", UserWarning, stacklevel=3)
 
     def after_iteration(self, iteration: int, distiller: Distiller, locals_: Sequence[ActorCriticPolicy],
                         weights: np.ndarray, logger: Logger, rl_step: Callable[[], None] | None = None) -> bool:
