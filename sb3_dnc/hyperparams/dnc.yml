@@ -1,13 +1,13 @@
 # DnC (Ghosh et al., ICLR 2018): pairwise KL penalty between local policies, periodic distillation and reset.
 # Values from the paper's Appendix A table: steps per local iteration B (per context), iterations,
-# distillation period R, TRPO step size D_KL (target_kl), policy (150, 100, 50), 4 contexts.
+# distillation period R, TRPO step size D_KL (local_kwargs' target_kl), policy (150, 100, 50), 4 contexts.
 # n_envs = n_contexts * k slots with k = 2, so n_steps * k = B; n_timesteps = contexts * B * iterations.
 # Not in the paper (chosen here, see docs/training.rst): penalty alpha (small sweep), critic minibatch and
 # epochs, gamma, gae_lambda, observation and reward normalization (VecNormalize, `normalize: true`).
-# target_kl is the paper's D_KL: the KL of the full action distribution, summed over the action dimensions
+# local_kwargs are the TRPO learner's own hyperparameters. target_kl is the paper's D_KL: the KL of the full action distribution, summed over the action dimensions
 # (rllab's TRPO), averaged over the states of a context; the local learners bound exactly that.
-# distillation_schedule: authors = the authors' code (dnc/algos/npo.py): one distillation epoch on the
-# iteration's states after every iteration, distillation_epochs (30) and the reset every R iterations; the
+# distillation_kwargs between_distillations: authors = the authors' code (dnc/algos/npo.py): one distillation
+# epoch on the iteration's states after every iteration, the full n_epochs (30) and the reset every R iterations; the
 # reset keeps each local log-std. Every iteration's central policy is thus distilled from that iteration's
 # local policies, which is what the paper's curves evaluate.
 # This file is the TRPO learner's (its entry in sb3_dnc.methods): the entries of the other variants and of the

@@ -6,7 +6,7 @@
 # SB3's defaults (RMSprop, learning rate 7e-4, entropy coefficient 0, value coefficient 0.5, gradient norm 0.5).
 # This file is the A2C learner's (its entry in sb3_dnc.methods): the other variants' entries and the a2c
 # baseline's are derived from it (sb3_dnc.shipped.derive_entry).
-# distillation_schedule: authors = the authors' code (dnc/algos/npo.py), as in dnc.yml.
+# distillation_kwargs between_distillations: authors = the authors' code (dnc/algos/npo.py), as in dnc.yml.
 # batched_env (the project's train.py): the task's slots are one VecEnv stepped by MuJoCo's threads.
 
 # B = 30000 per context, 1000 iterations, R = 100

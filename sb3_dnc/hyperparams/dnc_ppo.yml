@@ -6,8 +6,8 @@
 # (docs/training.rst, "PPO learners"): SB3's PPO defaults, rl-zoo3's entry for the MuJoCo tasks (learning rate
 # 3e-4, 10 epochs, clip range 0.2), with minibatches of 1000 states (B / 1000 = 30 or 50 per context and epoch;
 # the 64 of SB3's default would make 470-780). local_kwargs are the learner's own hyperparameters.
-# distillation_schedule: authors = the authors' code (dnc/algos/npo.py): one distillation epoch on the
-# iteration's states after every iteration, distillation_epochs (30) and the reset every R iterations; the
+# distillation_kwargs between_distillations: authors = the authors' code (dnc/algos/npo.py): one distillation
+# epoch on the iteration's states after every iteration, the full n_epochs (30) and the reset every R iterations; the
 # reset keeps each local log-std. Every iteration's central policy is thus distilled from that iteration's
 # local policies, which is what the paper's curves evaluate.
 # This file is the PPO learner's (its entry in sb3_dnc.methods): the entries of the other variants and of the

@@ -4,10 +4,10 @@
 #   python train.py --algo dnc --env Picking-v0 --conf-file sb3_dnc/hyperparams/authors/dnc.yml
 # What differs from dnc.yml, and why, is in docs/algorithm.rst ("The paper and the authors' code"):
 # central_rl (the central policy's own TRPO step on one context's batch from the unrestricted task every
-# iteration; n_timesteps keeps the paper's iterations, so it is 1.25 x dnc.yml's), reset_schedule (the first
-# full distillation and reset after iteration 1), penalty_form (their kl_on_others; the penalty is dnc.yml's
-# 0.1 in its units, 0.1 x 0.375), kl_direction (rllab's KL(old || new)), cg_max_steps and line_search_max_iter
-# (rllab's 10 and 15), gae_lambda 1, no VecNormalize, min_std 0.01, gamma 1 on Picking (the pick script), and
+# iteration; n_timesteps keeps the paper's iterations, so it is 1.25 x dnc.yml's), distillation_kwargs'
+# first_distillation (the first full distillation and reset after iteration 1), penalty_form (their kl_on_others;
+# the penalty is dnc.yml's 0.1 in its units, 0.1 x 0.375), local_kwargs' kl_direction (rllab's KL(old || new)),
+# cg_max_steps and line_search_max_iter (rllab's 10 and 15), gae_lambda 1, no VecNormalize, min_std 0.01, gamma 1 on Picking (the pick script), and
 # env_kwargs horizon (the episode's last step ends it: no value is bootstrapped after it).
 
 Picking-v0:
