@@ -66,24 +66,28 @@ def run(task: str, method: str, seed: int, budget: int) -> dict:
     return record
 
 
+def spread(values: list[float]) -> str:
+    """Mean ± sample sd (0 for one value)."""
+    values = np.asarray(values, dtype=float)
+    return f"{values.mean():8.2f} ± {values.std(ddof=1) if len(values) > 1 else 0.0:5.2f}"
+
+
 def report(lines: list[dict]) -> None:
     """Per task and method: mean ± sd over seeds of the untrained and trained returns and of their difference."""
     cells = defaultdict(list)
     for line in lines:
         cells[line["task"], line["method"]].append(line)
     print(f"{'task':<12} {'method':<8} {'seeds':>5} {'untrained':>16} {'trained':>16} {'gain':>16} {'R':>4} "
-          f"{'distil.':>7} {'ensemble':>16}")
+          f"{'distil.':>7} {'ensemble':>16} {'samples/s':>9}")
     for (task, method), runs in sorted(cells.items()):
-        def stat(key):
-            values = np.array([r[key] for r in runs], dtype=float)
-            return f"{values.mean():8.2f} ± {values.std(ddof=1) if len(values) > 1 else 0:5.2f}"
-        gains = [{"gain": r["trained"] - r["untrained"]} for r in runs]
-        gain = np.array([g["gain"] for g in gains])
         dnc = "period" in runs[0]
-        print(f"{task:<12} {method:<8} {len(runs):>5} {stat('untrained'):>16} {stat('trained'):>16} "
-              f"{gain.mean():8.2f} ± {gain.std(ddof=1) if len(gain) > 1 else 0:5.2f} "
-              f"{runs[0]['period'] if dnc else '':>4} {runs[0]['distillations'] if dnc else '':>7} "
-              f"{stat('ensemble') if dnc else '':>16}")
+        columns = [spread([r[key] for r in runs]) for key in ("untrained", "trained")]
+        columns.append(spread([r["trained"] - r["untrained"] for r in runs]))
+        extra = [str(runs[0]["period"]), str(runs[0]["distillations"]), spread([r["ensemble"] for r in runs])] \
+            if dnc else ["", "", ""]
+        rate = np.mean([r["samples"] / r["seconds"] for r in runs])
+        print(f"{task:<12} {method:<8} {len(runs):>5} {columns[0]:>16} {columns[1]:>16} {columns[2]:>16} "
+              f"{extra[0]:>4} {extra[1]:>7} {extra[2]:>16} {rate:>9.0f}")
 
 
 def main() -> None:

@@ -29,8 +29,8 @@ from rl_zoo3.utils import StoreDict
 
 from sb3_dnc.dnc.local_learner import constructor_parameters
 from sb3_dnc.methods import METHODS, is_dnc, learner_of
-from sb3_dnc.shipped import ZOO_KEYS
-from sb3_dnc.zoo import command_line, hyperparams_path, project_experiment_manager, register
+from sb3_dnc.shipped import ZOO_KEYS, hyperparams_file
+from sb3_dnc.zoo import command_line, project_experiment_manager, register
 
 # constructor arguments rl-zoo3 sets from its own flags (a hyperparameter of the same name would clash)
 FLAG_ARGUMENTS = {"seed": "--seed", "verbose": "--verbose", "device": "--device", "tensorboard_log": "--tensorboard-log"}
@@ -121,7 +121,7 @@ def with_project_defaults(argv: Sequence[str]) -> list[str]:
         return argv  # rl-zoo3's own algorithms and invalid names (argparse lists the choices)
     config = args.conf_file
     if config is None:
-        config = str(hyperparams_path(args.algo))
+        config = str(hyperparams_file(args.algo))
         argv += ["--conf-file", config]
     _check_hyperparameters(parser, args, config)
     return argv

@@ -29,7 +29,6 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from sb3_dnc.dnc.policies import MlpPolicy, MultiInputPolicy
 from sb3_dnc.hyperparams_opt import variant_sampler
 from sb3_dnc.methods import METHOD_PARTS, METHODS
-from sb3_dnc.shipped import hyperparams_file
 
 
 class AutoPolicy(ActorCriticPolicy):
@@ -50,18 +49,6 @@ class AutoPolicy(ActorCriticPolicy):
         policy_class = MultiInputPolicy if isinstance(observation_space, spaces.Dict) else MlpPolicy
         # an instance of another class: Python does not call AutoPolicy.__init__ on it again
         return policy_class(observation_space, *args, **kwargs)
-
-
-def hyperparams_path(algo: str) -> Path:
-    """
-    The project's hyperparameter file for a method.
-
-    :param algo: a key of :data:`sb3_dnc.methods.METHODS`
-    :return: the learner's shipped file, or the method's derived entries written out (:func:`sb3_dnc.shipped.hyperparams_file`)
-    """
-    if algo not in METHODS:
-        raise ValueError(f"No project hyperparameters for {algo!r}; expected one of {sorted(METHODS)}")
-    return hyperparams_file(algo)
 
 
 @contextmanager

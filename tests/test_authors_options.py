@@ -9,7 +9,7 @@ import torch as th
 
 from sb3_dnc import DnC
 from sb3_dnc.dnc.policies import actor_parameters
-from tests.test_dnc import FAST, full_gaussian_kl, point_env
+from tests.test_dnc import FAST, full_gaussian_kl, merged, point_env
 
 ITERATION = 4 * FAST["n_steps"]  # 4 slots, one per context
 
@@ -19,20 +19,21 @@ class CentralUpdates:
 
     def __init__(self, model: DnC) -> None:
         self.model, self.pairs = model, []
-        train = model.central_learner.train
+        learner = model.central_step.learner
+        train = learner.train
 
         def spy(*args, **kwargs):
             before = copy.deepcopy(model.policy)
             train(*args, **kwargs)
-            states = th.as_tensor(model.central_learner.rollout_buffer.observations.reshape(-1, 4))
+            states = th.as_tensor(learner.rollout_buffer.observations.reshape(-1, 4))
             self.pairs.append((before, copy.deepcopy(model.policy), states))
 
-        model.central_learner.train = spy
+        learner.train = spy
 
 
 def test_central_rl_steps_the_central_policy_every_iteration_within_the_step_size():
-    model = DnC("MlpPolicy", point_env(), central_rl=True, distillation_period=1000, target_kl=0.01, seed=0,
-                **{**FAST, "n_steps": 64})
+    model = DnC("MlpPolicy", point_env(), central_rl=True, distillation_period=1000, seed=0,
+                **merged(FAST, n_steps=64, local_kwargs=dict(target_kl=0.01)))
     updates = CentralUpdates(model)
     model.learn(3 * 4 * 64)
     assert len(updates.pairs) == model._n_updates == 3
@@ -50,10 +51,10 @@ def episode_start_states(buffer) -> np.ndarray:
 
 
 def test_central_rollouts_cover_the_whole_task_and_the_locals_restart_in_their_contexts():
-    model = DnC("MlpPolicy", point_env(), central_rl=True, central_n_steps=40, distillation_period=1000, seed=0,
-                **FAST)
+    model = DnC("MlpPolicy", point_env(), central_rl=dict(n_steps=40), distillation_period=1000, seed=0, **FAST)
     model.learn(2 * ITERATION)
-    starts = episode_start_states(model.central_learner.rollout_buffer)  # every slot's first state, later resets
+    assert model.central_step.learner.n_steps == 40
+    starts = episode_start_states(model.central_step.learner.rollout_buffer)  # every slot's first state, later resets
     assert len(starts) >= 8 and len(np.unique(model.partition(starts))) > 1  # goals of several contexts
     for context, learner in enumerate(model.learners):
         local_starts = episode_start_states(learner.rollout_buffer)
@@ -61,9 +62,9 @@ def test_central_rollouts_cover_the_whole_task_and_the_locals_restart_in_their_c
 
 
 def test_central_rl_with_ppo_learners_trains_the_central_policy_and_saves():
-    model = DnC("MlpPolicy", point_env(), local_algorithm="ppo", central_rl=True, distillation_period=1000,
-                local_kwargs=dict(n_epochs=2), seed=0, n_steps=32, batch_size=32, n_partition_samples=400,
-                distillation_epochs=2, distillation_batch_size=64)
+    model = DnC("MlpPolicy", point_env(), local_learner="ppo", central_rl=True, distillation_period=1000,
+                local_kwargs=dict(n_epochs=2, batch_size=32), seed=0, n_steps=32, n_partition_samples=400,
+                distillation_kwargs=dict(n_epochs=2, batch_size=64))
     central = [p.detach().clone() for p in actor_parameters(model.policy)]
     model.learn(ITERATION)
     assert any(not th.equal(a, b) for a, b in zip(central, actor_parameters(model.policy)))
@@ -74,7 +75,8 @@ def test_central_rl_model_saves_and_loads_its_central_optimizer(tmp_path):
     model.learn(ITERATION)
     model.save(tmp_path / "model.zip")
     loaded = DnC.load(tmp_path / "model.zip", env=point_env())
-    assert loaded.central_rl and loaded.central_learner.policy is loaded.policy
+    assert loaded.central_rl and loaded.central_step.policy is loaded.policy
+    assert loaded.central_step.learner.policy is loaded.policy
     for a, b in zip(model.policy.parameters(), loaded.policy.parameters()):
         assert th.equal(a, b)
     saved_state = model.policy.optimizer.state_dict()["state"]
@@ -85,8 +87,9 @@ def test_central_rl_model_saves_and_loads_its_central_optimizer(tmp_path):
 
 
 @pytest.mark.parametrize("schedule, resets", [("paper", {3, 6}), ("authors", {1, 4})])
-def test_reset_schedule_places_the_resets(schedule, resets):
-    model = DnC("MlpPolicy", point_env(), distillation_period=3, reset_schedule=schedule, seed=0, **FAST)
+def test_first_distillation_places_the_resets(schedule, resets):
+    model = DnC("MlpPolicy", point_env(), distillation_period=3, seed=0,
+                **merged(FAST, distillation_kwargs=dict(first_distillation=schedule)))
     seen = set()
     for done in range(1, 7):
         model.learn(ITERATION, reset_num_timesteps=False)
@@ -104,8 +107,9 @@ def test_reset_schedule_places_the_resets(schedule, resets):
     (dict(penalty_form="author"), r"Unknown penalty_form 'author'; expected one of \['authors', 'paper'\]"),
     (dict(penalty_form="authors", variant="centralized"), r"penalty_form='authors' is a form of the pairwise penalty"),
     (dict(penalty_form="authors", variant="unconstrained"), r"has no penalty"),
-    (dict(reset_schedule="first"), r"Unknown reset_schedule 'first'; expected one of \['authors', 'paper'\]"),
-    (dict(central_n_steps=0), r"central_n_steps must be >= 1"),
+    (dict(distillation_kwargs=dict(first_distillation="first")),
+     r"Unknown first_distillation 'first'; expected one of \['authors', 'paper'\]"),
+    (dict(central_rl=dict(n_steps=0)), r"central_rl n_steps must be >= 1"),
 ])
 def test_bad_authors_options_are_refused(kwargs, message):
     with pytest.raises(ValueError, match=message):

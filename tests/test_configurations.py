@@ -19,8 +19,10 @@ from sb3_dnc.benchmark.trial import (
     samples_per_iteration,
 )
 from sb3_dnc.configurations import get_configuration
+from sb3_dnc.dnc.local_learner import constructor_parameters, get_local_learner
 from sb3_dnc.dnc.penalty import KLOnOthersPenalty
 from sb3_dnc.dnc.variants import get_variant
+from sb3_dnc.methods import METHODS, is_dnc
 
 TASK = "Pendulum-v1"
 
@@ -34,32 +36,31 @@ def settings(method: str, configuration: str = "paper", step_size: float | None 
 
 def test_authors_configuration_gives_dnc_the_authors_options_and_every_policy_the_std_floor():
     dnc = build_model(settings("dnc", "authors"), None)
-    assert dnc.central_rl and dnc.reset_schedule == "authors" and dnc.penalty_form == "authors"
-    assert dnc.distillation_schedule == "authors" and dnc.policy.min_std == 0.01
-    assert all(learner.kl_direction == "old_new" for learner in [*dnc.learners, dnc.central_learner])
+    assert dnc.central_rl and dnc.central_schedule.first_distillation == "authors" and dnc.penalty_form == "authors"
+    assert dnc.central_schedule.between_distillations == "authors" and dnc.policy.min_std == 0.01
+    assert all(learner.kl_direction == "old_new" for learner in [*dnc.learners, dnc.central_step.learner])
     dnc_ppo = build_model(settings("dnc_ppo", "authors"), None)  # PPO learners have no trust region
-    assert dnc_ppo.central_rl and dnc_ppo.kl_direction is None
+    assert dnc_ppo.central_rl and not {"kl_direction", "cg_max_steps", "line_search_max_iter"} & set(dnc_ppo.local_kwargs)
     assert all(local.min_std == 0.01 for local in dnc.local_policies)
     centralized = build_model(settings("centralized_dnc", "authors"), None)
     assert centralized.central_rl and centralized.penalty_form == "paper"  # the form is the pairwise penalty's
     trpo = build_model(settings("trpo", "authors"), None)
     assert trpo.policy.min_std == 0.01
     # rllab's TRPO and GAE, no VecNormalize, for DnC's learners and the baseline alike
-    for learner in (trpo, dnc.learners[0], dnc.central_learner):
+    for learner in (trpo, dnc.learners[0], dnc.central_step.learner):
         assert (learner.cg_max_steps, learner.line_search_max_iter, learner.gae_lambda) == (10, 15, 1.0)
     assert trpo.get_vec_normalize_env() is None and dnc.get_vec_normalize_env() is None
     paper = build_model(settings("dnc"), None)
-    assert not paper.central_rl and paper.reset_schedule == "paper" and paper.policy.min_std is None
+    assert not paper.central_rl and paper.central_schedule.first_distillation == "paper"
+    assert paper.policy.min_std is None
     assert paper.get_vec_normalize_env() is not None and paper.learners[0].gae_lambda == 0.95
 
 
 def test_authors_configuration_gives_picking_the_pick_scripts_discount():
-    from sb3_dnc.methods import METHODS
-
     authors = get_configuration("authors")
-    assert authors.method_options(METHODS["dnc"], "Picking-v0")["gamma"] == 1.0
-    assert authors.method_options(METHODS["trpo"], "Picking-v0")["gamma"] == 1.0
-    assert "gamma" not in authors.method_options(METHODS["trpo"], "Lobbing-v0")
+    assert authors.method_options("dnc", "Picking-v0")["gamma"] == 1.0
+    assert authors.method_options("trpo", "Picking-v0")["gamma"] == 1.0
+    assert "gamma" not in authors.method_options("trpo", "Lobbing-v0")
 
 
 def test_a_central_rl_trial_counts_the_central_samples_in_its_iterations():
@@ -109,9 +110,22 @@ def test_the_sampled_actions_evaluation_is_reproducible_and_leaves_trainings_str
 
 def test_authors_configuration_names_only_options_that_exist():
     authors = get_configuration("authors")
-    assert authors.dnc_options(get_variant("dnc"))["penalty_form"] == "authors"
-    assert "central_rl" not in authors.dnc_options(get_variant("no_distillation"))  # its central is never trained
+    assert authors.method_options("dnc", "")["penalty_form"] == "authors"
+    assert "central_rl" not in authors.method_options("dnc_no_distillation", "")  # its central is never trained
     assert get_variant("dnc").penalty_class("authors") is KLOnOthersPenalty
+    # the learner's options reach DnC's TRPO learners in local_kwargs, the baseline as its own arguments
+    dnc = authors.method_options("dnc", "")
+    assert dnc["local_kwargs"] == dict(cg_max_steps=10, line_search_max_iter=15, kl_direction="old_new")
+    assert dnc["distillation_kwargs"] == dict(first_distillation="authors", between_distillations="authors")
+    trpo = authors.method_options("trpo", "")
+    assert (trpo["cg_max_steps"], trpo["line_search_max_iter"]) == (10, 15) and "kl_direction" not in trpo
+    assert "local_kwargs" not in authors.method_options("dnc_ppo", "")  # PPO learners take none of TRPO's
+    for method in METHODS:  # every option is a constructor argument, and every learner option the learner's
+        options = authors.method_options(method, "Picking-v0")
+        assert set(options) <= constructor_parameters(METHODS[method]), method
+        if is_dnc(method):
+            learner = get_local_learner(METHODS[method].default_local_learner)
+            assert set(options.get("local_kwargs", {})) <= constructor_parameters(learner), method
 
 
 def trials_frame(rows: list[tuple[str, float, float | None, float, float]]) -> pd.DataFrame:

@@ -20,7 +20,8 @@ the original keeps its own placement as it would on a GPU. A forgotten ``.to(dev
 host-made tensor that is recorded where it meets the model, as on CUDA. What it cannot tell apart is an explicit
 ``device="cpu"`` from the model's device, which are the same here.
 
-The mode runs on the calling thread only, so the models here fit their critics on it (``concurrent_critics=False``).
+The mode runs on the calling thread only, so the models here fit their critics on it
+(``model.critic_fit.concurrent = False``).
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ from torch.utils._pytree import tree_flatten
 from sb3_dnc import DnC
 from sb3_dnc.dnc.diagnostics import policy_divergences
 from tests.point_env import PointGoalEnv
+from tests.test_dnc import merged
 
 HOST_MADE = "_audit_host_made"
 MOVES = {th.Tensor.to, th.Tensor.cpu, th.Tensor.cuda, th.as_tensor}  # may return their input itself
@@ -144,13 +146,15 @@ def test_the_audit_records_what_would_fail_on_a_gpu(audit):
 
 
 CASES = {
-    "trpo_pairwise_central_rl": dict(distillation_period=1, central_rl=True, n_critic_updates=1, batch_size=32),
-    "ppo_pairwise_subsampled_nll": dict(local_algorithm="ppo", distillation_loss="nll", batch_size=32,
-                                        local_kwargs=dict(penalty_fraction=0.5, n_epochs=1)),
-    "ppo_authors_form_mean_loss": dict(local_algorithm="ppo", penalty_form="authors", distillation_loss="mean", batch_size=32,
-                                       distillation_schedule="authors", local_kwargs=dict(penalty_fraction=0.5, n_epochs=1)),
-    "a2c_centralized": dict(local_algorithm="a2c", variant="centralized", distillation_period=1),
-    "trpo_distral_discrete": dict(variant="distral", distillation_period=1, n_critic_updates=1,
+    "trpo_pairwise_central_rl": dict(distillation_period=1, central_rl=True,
+                                     local_kwargs=dict(n_critic_updates=1, batch_size=32)),
+    "ppo_pairwise_subsampled_nll": dict(local_learner="ppo", distillation_kwargs=dict(loss="nll"),
+                                        local_kwargs=dict(penalty_fraction=0.5, n_epochs=1, batch_size=32)),
+    "ppo_authors_form_mean_loss": dict(local_learner="ppo", penalty_form="authors",
+                                       distillation_kwargs=dict(loss="mean", between_distillations="authors"),
+                                       local_kwargs=dict(penalty_fraction=0.5, n_epochs=1, batch_size=32)),
+    "a2c_centralized": dict(local_learner="a2c", variant="centralized", distillation_period=1),
+    "trpo_distral_discrete": dict(variant="distral", distillation_period=1, local_kwargs=dict(n_critic_updates=1),
                                   env_kwargs=dict(discrete=True)),
 }
 
@@ -161,9 +165,10 @@ def test_dnc_iterations_keep_every_tensor_on_the_models_device(case, audit):
     """Rollouts, penalties, local updates, critic fits, distillations, predictions and diagnostics under the audit."""
     settings = dict(CASES[case])
     env = make_vec_env(PointGoalEnv, n_envs=4, seed=0, env_kwargs=settings.pop("env_kwargs", {"horizon": 8}))
-    model = DnC("MlpPolicy", env, n_steps=16, n_partition_samples=200,
-                distillation_epochs=1, distillation_batch_size=32, concurrent_critics=False, seed=0, device="cpu",
-                policy_kwargs=dict(net_arch=[16]), **settings)
+    model = DnC("MlpPolicy", env, n_steps=16, n_partition_samples=200, seed=0, device="cpu",
+                policy_kwargs=dict(net_arch=[16]),
+                **merged(dict(distillation_kwargs=dict(n_epochs=1, batch_size=32)), **settings))
+    model.critic_fit.concurrent = False
     observations = env.reset()
     with audit:
         model.learn(2 * model.samples_per_iteration)

@@ -15,11 +15,26 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNorm
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from sb3_dnc import DnC, shipped
+from sb3_dnc.dnc.distillation import CentralSchedule
 from sb3_dnc.dnc.policies import MlpPolicy, MultiInputPolicy, actor_parameters
 from sb3_dnc.methods import METHODS, CentralizedDnC, Distral, DnCNoDistillation, UnconstrainedDnC
 from tests.point_env import ConstantStartEnv, GoalFixedAfterResets, NaNInThirdQuadrantEnv, PointGoalEnv
 
-FAST = dict(n_steps=32, n_partition_samples=400, n_critic_updates=1, distillation_epochs=2, distillation_batch_size=64)
+FAST = dict(n_steps=32, n_partition_samples=400, local_kwargs=dict(n_critic_updates=1),
+            distillation_kwargs=dict(n_epochs=2, batch_size=64))
+#: the keys of DnC's arguments that hold one collaborator's settings (merged key by key by :func:`merged`)
+NESTED = ("local_kwargs", "distillation_kwargs")
+
+
+def merged(base, **overrides):
+    """``base`` with ``overrides``; ``local_kwargs`` and ``distillation_kwargs`` merge key by key (a None value drops
+    the key: the collaborator's default)."""
+    out = dict(base)
+    for key, value in overrides.items():
+        if key in NESTED:
+            value = {name: v for name, v in {**out.get(key, {}), **value}.items() if v is not None}
+        out[key] = value
+    return out
 
 
 def point_env(n_envs=4, seed=0, vec_env_cls=DummyVecEnv, env_class=PointGoalEnv, **env_kwargs):
@@ -105,7 +120,8 @@ def test_variant_classes_of_the_method_table():
 
 
 def test_distillation_lowers_kl_and_reset_keeps_critics():
-    model = DnC("MlpPolicy", point_env(), distillation_period=1000, **{**FAST, "distillation_epochs": 30}, seed=2)
+    model = DnC("MlpPolicy", point_env(), distillation_period=1000,
+                **merged(FAST, distillation_kwargs=dict(n_epochs=30)), seed=2)
     model.learn(3 * 4 * FAST["n_steps"])
     states = th.as_tensor(np.stack([PointGoalEnv().reset(seed=s)[0] for s in range(200)]))
 
@@ -262,7 +278,7 @@ def test_tensorboard_keys(tmp_path):
     [
         (dict(n_contexts=0), "n_contexts must be an integer >= 1"),
         (dict(penalty=-1.0), "penalty"),
-        (dict(distillation_period=0), "distillation_period must be >= 1"),
+        (dict(distillation_period=0), "distillation_period must be an integer >= 1"),
         (dict(n_contexts=3), "not a multiple of n_contexts=3"),
     ],
 )
@@ -374,7 +390,8 @@ def test_learn_without_a_budget_uses_the_tasks_shipped_budget(monkeypatch, tmp_p
     tiny = tmp_path / "dnc.yml"
     tiny.write_text(yaml.safe_dump({"Picking-v0": {"n_timesteps": 2 * 4 * 8}, "default": {"n_timesteps": 1}}))
     monkeypatch.setattr(shipped, "shipped_file", lambda name: tiny)
-    model = DnC("Picking-v0", n_steps=8, n_partition_samples=100, n_critic_updates=1, distillation_epochs=1, seed=0)
+    model = DnC("Picking-v0", n_steps=8, n_partition_samples=100, local_kwargs=dict(n_critic_updates=1),
+                distillation_kwargs=dict(n_epochs=1), seed=0)
     model.learn()
     assert model.num_timesteps == 2 * 4 * 8
 
@@ -428,8 +445,8 @@ class LocalsBeforeUpdate(BaseCallback):
 
 
 def test_target_kl_bounds_the_full_kl_of_each_local_step():
-    model = DnC("MlpPolicy", point_env(), target_kl=0.01, distillation_period=1000, n_steps=200,
-                n_partition_samples=400, n_critic_updates=1, seed=0)
+    model = DnC("MlpPolicy", point_env(), distillation_period=1000, n_steps=200, n_partition_samples=400,
+                local_kwargs=dict(target_kl=0.01, n_critic_updates=1), seed=0)
     before = LocalsBeforeUpdate()
     model.learn(4 * 200, callback=before)
     for context, (old, new) in enumerate(zip(before.copies[0], model.local_policies)):
@@ -439,15 +456,17 @@ def test_target_kl_bounds_the_full_kl_of_each_local_step():
 
 
 def test_authors_schedule_trains_the_central_policy_every_iteration_and_resets_every_r(monkeypatch):
-    model = DnC("MlpPolicy", point_env(), distillation_schedule="authors", distillation_period=3, **FAST, seed=0)
+    model = DnC("MlpPolicy", point_env(), distillation_period=3,
+                **merged(FAST, distillation_kwargs=dict(between_distillations="authors")), seed=0)
     log_std_before_reset = []
-    full_distill = model._distill_fully
+    after_iteration = CentralSchedule.after_iteration
 
-    def distill():  # the local log-stds as the local updates left them, just before the full distillation
-        log_std_before_reset.append([local.log_std.detach().clone() for local in model.local_policies])
-        return full_distill()
+    def recording(schedule, iteration, distiller, locals_, *args, **kwargs):
+        if schedule.full_at(iteration):  # the local log-stds as the local updates left them, before the full distillation
+            log_std_before_reset.append([local.log_std.detach().clone() for local in locals_])
+        return after_iteration(schedule, iteration, distiller, locals_, *args, **kwargs)
 
-    monkeypatch.setattr(model, "_distill_fully", distill)
+    monkeypatch.setattr(CentralSchedule, "after_iteration", recording)
     iteration = 4 * FAST["n_steps"]
     for done in range(1, 7):
         central = [p.detach().clone() for p in actor_parameters(model.policy)]
@@ -472,9 +491,35 @@ def test_paper_schedule_leaves_the_central_policy_between_distillations():
     assert all(th.equal(a, b) for a, b in zip(central, actor_parameters(model.policy)))
 
 
-def test_unknown_distillation_schedule_lists_the_valid_ones():
-    with pytest.raises(ValueError, match=r"Unknown distillation schedule 'author'; expected one of \['authors', 'paper'\]"):
-        DnC("MlpPolicy", point_env(), distillation_schedule="author")
+@pytest.mark.parametrize("key", ["between_distillations", "first_distillation"])
+def test_unknown_distillation_schedule_lists_the_valid_ones(key):
+    with pytest.raises(ValueError, match=rf"Unknown {key} 'author'; expected one of \['authors', 'paper'\]"):
+        DnC("MlpPolicy", point_env(), distillation_kwargs={key: "author"})
+
+
+def test_unknown_distillation_kwargs_list_the_accepted_ones():
+    with pytest.raises(ValueError, match=r"epochs in distillation_kwargs: expected some of .*between_distillations.*"
+                                         r"n_epochs"):
+        DnC("MlpPolicy", point_env(), **merged(FAST, distillation_kwargs=dict(epochs=3)))
+
+
+@pytest.mark.parametrize(
+    "kwargs, place",
+    [
+        (dict(target_kl=0.01), r"target_kl -> local_kwargs=\{'target_kl': \.\.\.\}"),
+        (dict(n_critic_updates=1), r"n_critic_updates -> local_kwargs=\{'n_critic_updates': \.\.\.\}"),
+        (dict(distillation_epochs=3), r"distillation_epochs -> distillation_kwargs=\{'n_epochs': \.\.\.\}"),
+        (dict(distillation_schedule="authors"),
+         r"distillation_schedule -> distillation_kwargs=\{'between_distillations': \.\.\.\}"),
+        (dict(reset_schedule="authors"), r"reset_schedule -> distillation_kwargs=\{'first_distillation': \.\.\.\}"),
+        (dict(local_algorithm="ppo"), r"local_algorithm -> local_learner"),
+        (dict(central_n_steps=4), r"central_n_steps -> central_rl=\{'n_steps': \.\.\.\}"),
+        (dict(concurrent_critics=False), r"concurrent_critics -> the attribute model\.critic_fit\.concurrent"),
+    ],
+)
+def test_an_argument_of_the_flat_layout_names_where_it_went(kwargs, place):
+    with pytest.raises(TypeError, match=rf"DnC no longer takes {next(iter(kwargs))} as its own argument\(s\): {place}"):
+        DnC("MlpPolicy", point_env(), **FAST, **kwargs)
 
 
 def test_a_budget_that_distils_rarely_warns_with_the_period_that_would_not():
@@ -482,7 +527,7 @@ def test_a_budget_that_distils_rarely_warns_with_the_period_that_would_not():
     iteration = 4 * FAST["n_steps"]  # 4 slots x 32 steps
     assert model.samples_per_iteration == iteration
     # 12 iterations at R = 100: no distillation; R = 4 would give 3
-    with pytest.warns(UserWarning, match=r"runs 12 iterations of 128 samples .* distillation_period=100 .* reset 0 "
+    with pytest.warns(UserWarning, match=r"runs 12 iterations of 128 samples.* distillation_period=100 .* reset 0 "
                                          r"time\(s\)\. Set distillation_period=4"):
         model.learn(12 * iteration)
     quiet = DnC("MlpPolicy", point_env(), distillation_period=4, **FAST, seed=0)

@@ -14,17 +14,18 @@ from sb3_dnc.dnc.penalized_a2c import PenalizedA2C
 from sb3_dnc.dnc.penalized_ppo import PenalizedPPO
 from sb3_dnc.dnc.penalized_trpo import PenalizedTRPO
 from tests.point_env import PointGoalEnv
-from tests.test_dnc import FAST, actors_equal, goal_quadrant, point_env
+from tests.test_dnc import FAST, actors_equal, goal_quadrant, merged, point_env
 from tests.test_learning import central_returns_before_and_after, mean_pairwise_kl
 
-PPO_FAST = dict(FAST, n_critic_updates=None, local_algorithm="ppo", batch_size=32, local_kwargs=dict(n_epochs=2))
-A2C_FAST = dict(FAST, n_critic_updates=None, local_algorithm="a2c")
+# FAST's n_critic_updates is TRPO's (None drops it); A2C takes no batch_size either
+PPO_FAST = merged(FAST, local_learner="ppo", local_kwargs=dict(n_critic_updates=None, batch_size=32, n_epochs=2))
+A2C_FAST = merged(FAST, local_learner="a2c", local_kwargs=dict(n_critic_updates=None))
 FAST_BY_LEARNER = {"ppo": PPO_FAST, "a2c": A2C_FAST}
 LEARNER_CLASSES = {"ppo": PenalizedPPO, "a2c": PenalizedA2C}
-SMALL = dict(n_steps=200, n_partition_samples=1000, local_algorithm="ppo", batch_size=50, learning_rate=1e-3,
-             local_kwargs=dict(n_epochs=10), policy_kwargs=dict(net_arch=[64, 64]), seed=0)
+SMALL = dict(n_steps=200, n_partition_samples=1000, local_learner="ppo", learning_rate=1e-3,
+             local_kwargs=dict(n_epochs=10, batch_size=50), policy_kwargs=dict(net_arch=[64, 64]), seed=0)
 # A2C: one RMSprop step per iteration on the whole batch, at a larger step than SB3's 7e-4 for this tiny task
-SMALL_A2C = dict(n_steps=200, n_partition_samples=1000, local_algorithm="a2c", learning_rate=3e-3,
+SMALL_A2C = dict(n_steps=200, n_partition_samples=1000, local_learner="a2c", learning_rate=3e-3,
                  policy_kwargs=dict(net_arch=[64, 64]), seed=0)
 SMALL_BY_LEARNER = {"ppo": SMALL, "a2c": SMALL_A2C}
 
@@ -48,8 +49,8 @@ def test_every_variant_with_gradient_learners(learner, variant, distillations, r
 
 def test_trpo_stays_the_default_learner():
     model = DnC("MlpPolicy", point_env(), **FAST)
-    assert model.local_algorithm == "trpo" and all(type(learner) is PenalizedTRPO for learner in model.learners)
-    assert DnC("MlpPolicy", point_env(), **{**PPO_FAST, "local_algorithm": PenalizedPPO}).learners[0].n_epochs == 2
+    assert model.local_learner == "trpo" and all(type(learner) is PenalizedTRPO for learner in model.learners)
+    assert DnC("MlpPolicy", point_env(), **{**PPO_FAST, "local_learner": PenalizedPPO}).learners[0].n_epochs == 2
 
 
 @pytest.mark.parametrize("learner, local_kwargs, read", [
@@ -59,12 +60,12 @@ def test_trpo_stays_the_default_learner():
                                                                                 local.max_grad_norm)),
 ])
 def test_save_load_restores_the_learners_and_learning_continues(tmp_path, learner, local_kwargs, read):
-    settings = {**FAST_BY_LEARNER[learner], "local_kwargs": local_kwargs}
+    settings = merged(FAST_BY_LEARNER[learner], local_kwargs=local_kwargs)
     model = DnC("MlpPolicy", point_env(), distillation_period=2, **settings, seed=0)
     model.learn(3 * 4 * FAST["n_steps"])
     model.save(tmp_path / "dnc")
     loaded = DnC.load(tmp_path / "dnc", env=point_env(seed=5))
-    assert loaded.local_algorithm == learner and loaded.local_kwargs == local_kwargs
+    assert loaded.local_learner == learner and loaded.local_kwargs == settings["local_kwargs"]
     for local in loaded.learners:
         assert type(local) is LEARNER_CLASSES[learner]
         assert read(local) == tuple(local_kwargs.values())
@@ -115,17 +116,22 @@ def test_dict_observations_and_discrete_actions(learner):
 @pytest.mark.parametrize(
     "kwargs, error, message",
     [
-        (dict(target_kl=0.01), ValueError, "target_kl: not hyperparameters of the PenalizedPPO learner"),
-        (dict(local_kwargs=dict(n_steps=64)), ValueError, "n_steps in local_kwargs: already set by DnC"),
-        (dict(local_algorithm="a3c"), ValueError,
-         r"Unknown local algorithm 'a3c'; expected one of \['a2c', 'ppo', 'trpo'\]"),
-        (dict(local_algorithm="a2c"), ValueError, "batch_size: not hyperparameters of the PenalizedA2C learner"),
-        (dict(local_kwargs=dict(n_epoch=3)), TypeError, "n_epoch"),
+        (dict(local_kwargs=dict(cg_damping=0.1)), ValueError,
+         "cg_damping in local_kwargs: not hyperparameters of the PenalizedPPO learner"),
+        (dict(target_kl=0.01), TypeError, r"target_kl -> local_kwargs=\{'target_kl': \.\.\.\}"),
+        (dict(local_kwargs=dict(n_steps=64)), ValueError,
+         "n_steps in local_kwargs: DnC's own argument.* set it for every learner"),
+        (dict(local_learner="a3c"), ValueError,
+         r"Unknown local learner 'a3c'; expected one of \['a2c', 'ppo', 'trpo'\]"),
+        (dict(local_learner="a2c"), ValueError,
+         r"batch_size, n_epochs in local_kwargs: not hyperparameters of the PenalizedA2C learner"),
+        (dict(local_kwargs=dict(n_epoch=3)), ValueError, "n_epoch in local_kwargs: not hyperparameters"),
+        (dict(central_rl=dict(n_epoch=3)), ValueError, "n_epoch in central_rl: not hyperparameters"),
     ],
 )
 def test_misplaced_learner_hyperparameters_are_refused(kwargs, error, message):
     with pytest.raises(error, match=message):
-        DnC("MlpPolicy", point_env(), **{**PPO_FAST, **kwargs})
+        DnC("MlpPolicy", point_env(), **merged(PPO_FAST, **kwargs))
 
 
 # PPO takes 10 epochs of minibatch steps per iteration, A2C one RMSprop step: A2C's locals move less either way

@@ -8,7 +8,7 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from sb3_dnc import DnC
 from tests.point_env import PointGoalEnv
 
-SMALL = dict(n_steps=200, n_partition_samples=1000, target_kl=0.05, n_critic_updates=5,
+SMALL = dict(n_steps=200, n_partition_samples=1000, local_kwargs=dict(target_kl=0.05, n_critic_updates=5),
              policy_kwargs=dict(net_arch=[64, 64]), seed=0)
 
 

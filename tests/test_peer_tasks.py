@@ -28,7 +28,7 @@ from sb3_dnc.benchmark.peers import (
     set_joint_qpos,
 )
 from sb3_dnc.benchmark.trial import (
-    DISTILLATION_SCHEDULE,
+    DISTILLATION_KWARGS,
     TrialSettings,
     build_model,
     check_context_features,
@@ -38,7 +38,7 @@ from sb3_dnc.benchmark.trial import (
 from sb3_dnc.dnc.contexts import select_features, unrestricted
 from sb3_dnc.dnc.policies import MlpPolicy, MultiInputPolicy, actor_parameters
 from sb3_dnc.dnc.variants import VARIANTS
-from sb3_dnc.methods import LEARNERS, PARTITIONED_VARIANT
+from sb3_dnc.methods import LEARNERS, PARTITIONED_VARIANT, arrange_kwargs
 from sb3_dnc.shipped import method_entries
 
 FETCH_TASKS = ["FetchPushDense-v4", "FetchPickAndPlaceDense-v4"]
@@ -290,15 +290,21 @@ def test_context_features_a_task_does_not_have_are_refused():
 @pytest.mark.parametrize("learner", [name for name, learner in LEARNERS.items() if learner.hyperparameters])
 def test_the_shipped_default_entry_is_the_cell_measured_on_the_peer_tasks(learner):
     # the default entry of every learner's file (any other env) is what the peer grids ran with that learner
-    entry = method_entries(LEARNERS[learner].method(VARIANTS[PARTITIONED_VARIANT]))["default"]
+    method = LEARNERS[learner].method(VARIANTS[PARTITIONED_VARIANT])
+    entry = method_entries(method)["default"]
     for task in PEER_TASKS:
         budget = get_budget("cpu", task)
         assert entry["n_contexts"] == REFERENCE_CONTEXTS
         assert entry["n_steps"] * (entry["n_envs"] // entry["n_contexts"]) == budget.steps_per_context
         assert entry["distillation_period"] == budget.distillation_period
         assert entry["n_partition_samples"] == budget.n_partition_samples
-        assert entry["distillation_schedule"] == DISTILLATION_SCHEDULE and entry["penalty"] == 0.1
-        for name, value in LEARNERS[learner].grid_settings(budget.target_kl).items():
-            assert entry[name] == value, name  # TRPO's step size D_KL; PPO's, A2C's learning rate and minibatch
+        assert entry["distillation_kwargs"] == DISTILLATION_KWARGS and entry["penalty"] == 0.1
+        # TRPO's step size D_KL; PPO's, A2C's learning rate and minibatch (the learner's own in local_kwargs)
+        for name, value in arrange_kwargs(method, LEARNERS[learner].grid_settings(budget.target_kl)).items():
+            if name == "local_kwargs":
+                for key, setting in value.items():
+                    assert entry["local_kwargs"][key] == setting, key
+            else:
+                assert entry[name] == value, name
         # a user's million samples distil 19 times, far from DnC's warning
         assert entry["n_timesteps"] // (REFERENCE_CONTEXTS * budget.steps_per_context) // budget.distillation_period >= 3

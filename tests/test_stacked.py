@@ -171,11 +171,12 @@ def test_critics_with_optimizers_at_different_steps_are_not_stacked():
     assert StackedCritics.build(policies) is None
 
 
-def _dnc_after_two_iterations(**kwargs):
+def _dnc_after_two_iterations(concurrent):
     from sb3_dnc import DnC
 
-    model = DnC("MlpPolicy", "Pendulum-v1", n_contexts=2, n_envs_per_context=1, n_steps=64, batch_size=16,
-                n_partition_samples=100, seed=3, policy_kwargs=dict(net_arch=[16]), **kwargs)
+    model = DnC("MlpPolicy", "Pendulum-v1", n_contexts=2, n_envs_per_context=1, n_steps=64,
+                local_kwargs=dict(batch_size=16), n_partition_samples=100, seed=3, policy_kwargs=dict(net_arch=[16]))
+    model.critic_fit.concurrent = concurrent
     model.learn(2 * 128)
     return model
 
@@ -191,8 +192,8 @@ def test_critics_fitted_beside_the_policy_updates_give_the_same_weights(monkeypa
         return fit(self, *args, **kwargs)
 
     monkeypatch.setattr(StackedCritics, "fit", recording_fit)
-    concurrent = _dnc_after_two_iterations(concurrent_critics=True)
-    sequential = _dnc_after_two_iterations(concurrent_critics=False)
+    concurrent = _dnc_after_two_iterations(concurrent=True)
+    sequential = _dnc_after_two_iterations(concurrent=False)
     assert threads == [False, False, True, True]  # two iterations on another thread, then two on the main one
     for ours, theirs in zip(concurrent.local_policies, sequential.local_policies):
         for (name, param), (_, value) in zip(ours.named_parameters(), theirs.named_parameters()):
@@ -213,8 +214,8 @@ def test_stacked_critics_use_the_learning_rate_the_schedule_gives_the_update(mon
         return critics
 
     monkeypatch.setattr(StackedCritics, "build", classmethod(recording_build))
-    model = DnC("MlpPolicy", "Pendulum-v1", n_contexts=2, n_envs_per_context=1, n_steps=64, batch_size=16,
-                n_partition_samples=100, seed=3, policy_kwargs=dict(net_arch=[16]),
+    model = DnC("MlpPolicy", "Pendulum-v1", n_contexts=2, n_envs_per_context=1, n_steps=64,
+                local_kwargs=dict(batch_size=16), n_partition_samples=100, seed=3, policy_kwargs=dict(net_arch=[16]),
                 learning_rate=lambda progress: 1e-2 * progress)
     model.learn(3 * 128)
     # updates after 128, 256 and 384 of 384 samples: progress remaining 2/3, 1/3 and 0 (SB3's definition)

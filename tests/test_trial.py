@@ -67,8 +67,10 @@ def test_every_method_takes_the_papers_step(task, tmp_path):
     loaded = type(trpo).load(tmp_path / "trpo", env=trpo.get_env())  # the saved value, not converted again
     assert loaded.target_kl == trpo.target_kl
     dnc = build_model(settings("dnc", task), None)
-    assert dnc.target_kl == trial.schedule.target_kl  # the local learners bound the summed KL themselves
-    assert dnc.distillation_schedule == "authors"
+    assert dnc.local_kwargs["target_kl"] == trial.schedule.target_kl  # the learners bound the summed KL themselves
+    assert all(learner.target_kl == trial.schedule.target_kl for learner in dnc.learners)
+    assert dnc.central_schedule.between_distillations == "authors"
+    assert dnc.critic_fit.concurrent is False  # one core per trial
 
 
 def test_a_trial_continued_from_its_checkpoint_starts_from_its_model_and_clock(tmp_path):

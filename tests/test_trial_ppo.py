@@ -18,7 +18,7 @@ def test_ppo_takes_the_baselines_total_batch_and_the_dnc_learners_its_minibatch(
     assert type(ppo) is PPO and ppo.n_steps * ppo.n_envs == total and ppo.n_envs == REFERENCE_CONTEXTS
     assert (ppo.learning_rate, ppo.batch_size, ppo.n_epochs, ppo.target_kl) == (3e-4, 64, 10, None)
     dnc = build_model(settings("dnc_ppo"), None)
-    assert dnc.target_kl is None
+    assert "target_kl" not in dnc.local_kwargs and dnc.local_kwargs["batch_size"] == 64
     assert sum(learner.n_steps * learner.n_envs for learner in dnc.learners) == total
     for learner in dnc.learners:
         assert type(learner) is PenalizedPPO

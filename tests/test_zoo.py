@@ -28,9 +28,10 @@ from sb3_dnc.dnc.policies import MlpPolicy, MultiInputPolicy
 from sb3_dnc.enjoy import has_display
 from sb3_dnc.enjoy import main as enjoy_main
 from sb3_dnc.hyperparams_opt import context_choices, sample_dnc_params
-from sb3_dnc.methods import METHODS, local_algorithm_of
+from sb3_dnc.methods import METHODS, learner_of
+from sb3_dnc.shipped import hyperparams_file
 from sb3_dnc.train import train, unknown_hyperparameters
-from sb3_dnc.zoo import AutoPolicy, hyperparams_path, register
+from sb3_dnc.zoo import AutoPolicy, register
 
 ROOT = Path(__file__).resolve().parents[1]
 TASKS = ("Picking-v0", "Lobbing-v0", "Catching-v0", "AntPosition-v0", "Stairs-v0")
@@ -42,8 +43,10 @@ APPENDIX_A = {
     "AntPosition-v0": (50000, 750, 50, 0.01),
     "Stairs-v0": (50000, 1000, 100, 0.02),
 }
-# a tiny budget: 8 slots x 50 steps per iteration, 4 iterations, distillation every 2
-TINY = ["n_steps:50", "n_partition_samples:100", "distillation_period:2", "batch_size:100", "n_critic_updates:1"]
+# a tiny budget: 8 slots x 50 steps per iteration, 4 iterations, distillation every 2 (the TRPO learner's critic
+# settings in local_kwargs, merged into the file's)
+TINY_LOCAL_KWARGS = "local_kwargs:dict(batch_size=100, n_critic_updates=1)"
+TINY = ["n_steps:50", "n_partition_samples:100", "distillation_period:2", TINY_LOCAL_KWARGS]
 DNC_KEYS = [
     "eval/mean_reward",
     "eval/success_rate",
@@ -105,7 +108,9 @@ def test_train_writes_model_and_tensorboard_keys(trained: Path) -> None:
     assert (trained / "logs/dnc/Picking-v0_1/Picking-v0.zip").is_file()
     assert (trained / "logs/dnc/Picking-v0_1/Picking-v0/vecnormalize.pkl").is_file()  # normalize: true
     config = yaml.load((trained / "logs/dnc/Picking-v0_1/Picking-v0/config.yml").read_text(), Loader=yaml.UnsafeLoader)
-    assert dict(config)["target_kl"] == 0.01  # the project's Picking-v0 entry was used without --conf-file
+    local_kwargs = dict(config)["local_kwargs"]
+    assert local_kwargs["target_kl"] == 0.01  # the project's Picking-v0 entry was used without --conf-file
+    assert (local_kwargs["batch_size"], local_kwargs["n_critic_updates"]) == (100, 1)  # -params merged into it
     (event_file,) = glob.glob(str(trained / "tb/Picking-v0/DnC_1/events.out.tfevents.*"))
     accumulator = EventAccumulator(event_file)
     accumulator.Reload()
@@ -172,7 +177,7 @@ def test_optimize_two_trials_with_journal_storage(tmp_path: Path) -> None:
         ["-m", "sb3_dnc.train", "--algo", "dnc", "--env", "Pendulum-v1", "-n", "800", "-optimize", "--n-trials", "2",
          "--n-evaluations", "1", "--eval-episodes", "1", "--no-optim-plots", "--seed", "0", "--num-threads", "1",
          "--storage", str(storage), "--study-name", "pendulum", "-f", "logs",
-         "-params", "n_steps:50", "n_partition_samples:100", "batch_size:100", "n_critic_updates:1"],
+         "-params", "n_steps:50", "n_partition_samples:100", TINY_LOCAL_KWARGS],
         cwd=tmp_path,
     )
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
@@ -200,9 +205,9 @@ def test_bad_hyperparameter_is_a_usage_error(capsys) -> None:
     assert "unknown hyperparameter(s) for --algo distral: 'penaltty' (did you mean 'penalty'?)" in err
 
 
-@pytest.mark.parametrize("algo", sorted(m for m in METHODS if local_algorithm_of(m) == "trpo"))  # PPO: test_zoo_ppo
+@pytest.mark.parametrize("algo", sorted(m for m in METHODS if learner_of(m).name == "trpo"))  # PPO: test_zoo_ppo
 def test_hyperparameter_files_follow_appendix_a(algo: str) -> None:
-    entries = yaml.safe_load(hyperparams_path(algo).read_text())
+    entries = yaml.safe_load(hyperparams_file(algo).read_text())
     assert set(entries) == {*TASKS, "default"}
     for env_id, entry in entries.items():
         assert not unknown_hyperparameters(algo, entry), (env_id, unknown_hyperparameters(algo, entry))
@@ -211,7 +216,8 @@ def test_hyperparameter_files_follow_appendix_a(algo: str) -> None:
         if env_id == "default":
             continue
         steps, iterations, period, step_size = APPENDIX_A[env_id]
-        assert entry["normalize"] is True and entry["target_kl"] == step_size
+        own = entry if algo == "trpo" else entry["local_kwargs"]  # a DnC method's learner takes it in local_kwargs
+        assert entry["normalize"] is True and own["target_kl"] == step_size
         assert entry["n_timesteps"] == 4 * steps * iterations
         if algo == "trpo":
             assert entry["n_steps"] * entry["n_envs"] == 4 * steps  # N times the per-context batch
@@ -235,7 +241,7 @@ def test_sampler_contexts_divide_n_envs() -> None:
         context_choices(3)
     trial = optuna.trial.FixedTrial({"target_kl": 0.02, "n_contexts": 8, "penalty": 0.003, "distillation_period": 25})
     params = sample_dnc_params(trial, n_actions=1, n_envs=8, additional_args={})
-    assert params == {"target_kl": 0.02, "n_contexts": 8, "penalty": 0.003, "distillation_period": 25}
+    assert params == {"local_kwargs": {"target_kl": 0.02}, "n_contexts": 8, "penalty": 0.003, "distillation_period": 25}
     DnC("MlpPolicy", make_vec_env("Pendulum-v1", n_envs=8), n_steps=8, n_partition_samples=16, **params)
 
 
@@ -279,7 +285,7 @@ def test_train_with_the_authors_file_trains_the_central_policy_by_rl(tmp_path: P
 
 @pytest.mark.parametrize("algo", sorted(METHODS))
 def test_every_methods_entries_are_its_constructors_and_cover_the_tasks(algo: str) -> None:
-    entries = yaml.safe_load(hyperparams_path(algo).read_text())
+    entries = yaml.safe_load(hyperparams_file(algo).read_text())
     assert set(entries) == {*TASKS, "default"}
     for env_id, entry in entries.items():
         assert not unknown_hyperparameters(algo, entry), (env_id, unknown_hyperparameters(algo, entry))
@@ -298,7 +304,7 @@ def test_train_a_learner_added_to_the_registry(tmp_path: Path) -> None:
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     (config,) = (tmp_path / "logs" / "distral_a2c").glob("Pendulum-v1_*/Pendulum-v1/config.yml")
     used = dict(yaml.unsafe_load(config.read_text()))
-    assert used["distillation_epochs"] == 1 and "distillation_period" not in used  # Distral's, derived
+    assert used["distillation_kwargs"]["n_epochs"] == 1 and "distillation_period" not in used  # Distral's, derived
     assert used["learning_rate"] == 7e-4  # the A2C learner's file
 
 

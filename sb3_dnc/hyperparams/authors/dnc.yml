@@ -110,7 +110,20 @@ Stairs-v0:
   penalty_form: authors
   env_kwargs: {horizon: 1000}
 
-default: {policy: sb3_dnc.zoo.AutoPolicy, n_envs: 8, n_timesteps: 1248000, normalize: false, n_contexts: 4, distillation_schedule: authors, penalty: 0.0375,
-  distillation_period: 8, n_partition_samples: 2000, n_steps: 800, target_kl: 0.02, n_critic_updates: 10, gamma: 0.99, gae_lambda: 1.0, policy_kwargs: 'dict(net_arch=dict(pi=[150,
-    100, 50], vf=[150, 100, 50]), log_std_init=0.0, min_std=0.01)', central_rl: true, reset_schedule: authors, penalty_form: authors, cg_max_steps: 10,
-  local_kwargs: {line_search_max_iter: 15, kl_direction: old_new}}
+default:
+  policy: sb3_dnc.zoo.AutoPolicy
+  n_envs: 8
+  n_timesteps: 1248000
+  normalize: false
+  n_contexts: 4
+  penalty: 0.0375
+  distillation_period: 8
+  n_partition_samples: 2000
+  n_steps: 800
+  local_kwargs: {target_kl: 0.02, n_critic_updates: 10, cg_max_steps: 10, line_search_max_iter: 15, kl_direction: old_new}
+  gamma: 0.99
+  gae_lambda: 1.0
+  policy_kwargs: dict(net_arch=dict(pi=[150, 100, 50], vf=[150, 100, 50]), log_std_init=0.0, min_std=0.01)
+  distillation_kwargs: {between_distillations: authors, first_distillation: authors}
+  central_rl: true
+  penalty_form: authors
