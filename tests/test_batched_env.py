@@ -280,7 +280,8 @@ def test_sb3_training_and_evaluation_are_the_same():
 
 
 def test_dnc_and_the_grid_make_the_batched_env_for_the_tasks():
-    model = DnC("Stairs-v0", n_steps=16, n_partition_samples=40, n_critic_updates=1, distillation_epochs=1, seed=0)
+    model = DnC("Stairs-v0", n_steps=16, n_partition_samples=40, local_kwargs=dict(n_critic_updates=1),
+                distillation_kwargs=dict(n_epochs=1), seed=0)
     assert isinstance(unrestricted(model.env), BatchedVecEnv) and model.env.num_envs == 4
     model.learn(64 * 4)
     assert len(model.ep_info_buffer) > 0  # VecMonitor's episode statistics reach SB3

@@ -173,8 +173,8 @@ def test_vec_env_contract():
 def test_dnc_trains_on_the_warp_backend():
     """DnC on a Warp VecEnv: the partition's samples, the context restriction, rollouts and VecMonitor."""
     venv = make_batched_vec_env("Stairs-v0", 4, seed=0, backend="warp", device="cpu")
-    model = DnC("MlpPolicy", venv, n_steps=16, n_partition_samples=40, n_critic_updates=1, distillation_period=1,
-                distillation_epochs=1, seed=0)
+    model = DnC("MlpPolicy", venv, n_steps=16, n_partition_samples=40, local_kwargs=dict(n_critic_updates=1),
+                distillation_period=1, distillation_kwargs=dict(n_epochs=1), seed=0)
     assert isinstance(unrestricted(model.env)._sim, WarpSimulation)
     model.learn(64 * 2)
     assert len(model.ep_info_buffer) > 0  # Stairs' random walker falls within about 20 steps
