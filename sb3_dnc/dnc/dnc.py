@@ -18,7 +18,14 @@ from torch import nn
 
 from sb3_dnc.dnc.central_rl import CentralRL, central_rl_overrides, central_rollout_steps
 from sb3_dnc.dnc.context_logger import ContextLogger, record_episodes
-from sb3_dnc.dnc.contexts import ContextPartition, FeatureSpec, PartitionSpec, build_partition, restrict_to_contexts
+from sb3_dnc.dnc.contexts import (
+    ContextPartition,
+    FeatureSpec,
+    PartitionSpec,
+    build_partition,
+    find_restriction,
+    restrict_to_contexts,
+)
 from sb3_dnc.dnc.diagnostics import record_divergences
 from sb3_dnc.dnc.distillation import (
     CentralSchedule,
@@ -183,8 +190,6 @@ class DnC(OnPolicyAlgorithm):
         self.n_distillations = 0
         self._stop_training = False
         if _init_setup_model:
-            if self.env is not None:
-                self._check_slots(self.env)
             self._setup_model()
 
     def _check_settings(self) -> None:
@@ -227,12 +232,8 @@ class DnC(OnPolicyAlgorithm):
         self.set_random_seed(self.seed)
         if not isinstance(self.observation_space, spaces.Box | spaces.Dict):
             raise ValueError(f"DnC supports Box and Dict observation spaces, got {self.observation_space}")
-        if self.env is not None:
-            if self.partition is None:
-                self.partition = build_partition(self.partition_spec, self.env, self.n_contexts, self.context_features,
-                                                 self.n_partition_samples, self.seed)
-            if self.env.num_envs % self.n_contexts == 0:  # else (a loaded model given an env to predict): no learning
-                self._restrict(self.env)
+        if self.env is not None and (self.partition is None or self.env.num_envs % self.n_contexts == 0):
+            self._restrict(self.env)  # a loaded model given an env that does not split over its contexts only predicts
         elif self.partition is None:
             raise ValueError("DnC needs an environment to partition its initial states (got env=None)")
         learner_class = get_local_learner(self.local_learner)
@@ -259,16 +260,15 @@ class DnC(OnPolicyAlgorithm):
         self.distiller = Distiller(self.policy, pool_std=self.central_step is None, **distiller_kwargs)
         self.rollout_buffer = None  # type: ignore[assignment]  # each learner holds its context's buffer
 
-    def _check_slots(self, env: VecEnv) -> None:
-        if env.num_envs % self.n_contexts != 0:
-            raise ValueError(
-                f"The VecEnv has n_envs={env.num_envs}, which is not a multiple of n_contexts={self.n_contexts}: "
-                "DnC ties an equal number of slots to every context"
-            )
-
     def _restrict(self, env: VecEnv) -> None:
-        """Tie the env's slots to the contexts, in consecutive blocks of ``n_envs_per_context``."""
-        self._check_slots(env)
+        """Tie the env's slots to the contexts in consecutive blocks of ``n_envs_per_context``, after partitioning its
+        initial states if the model has no partition yet."""
+        if env.num_envs % self.n_contexts != 0:
+            raise ValueError(f"The VecEnv has n_envs={env.num_envs}, which is not a multiple of n_contexts="
+                             f"{self.n_contexts}: DnC ties an equal number of slots to every context")
+        if self.partition is None:
+            self.partition = build_partition(self.partition_spec, env, self.n_contexts, self.context_features,
+                                             self.n_partition_samples, self.seed)
         self.n_envs_per_context = env.num_envs // self.n_contexts
         slot_contexts = np.arange(env.num_envs) // self.n_envs_per_context
         self.env = restrict_to_contexts(env, self.partition, slot_contexts, self.max_context_resets)
@@ -297,8 +297,8 @@ class DnC(OnPolicyAlgorithm):
 
     def _setup_learn(self, total_timesteps: int, callback: MaybeCallback = None, reset_num_timesteps: bool = True,
                      tb_log_name: str = "run", progress_bar: bool = False) -> tuple[int, BaseCallback]:
-        if self.env is not None:
-            self._check_slots(self.env)
+        if self.env is not None and find_restriction(self.env) is None:
+            self._restrict(self.env)  # a loaded model given an env to predict with: learning needs whole contexts
         total_timesteps, callback = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name,
                                                          progress_bar)
         self._callback = callback  # the central policy's rollouts (in train) call it too
