@@ -21,11 +21,20 @@ forward, the rest of the rollouts, the local TRPO updates, the critics fitted to
 the last line is that requirement's figure, batched against the baseline's DummyVecEnv path.
 
     python benchmarks/throughput.py --compare-batched --rounds 3
+
+``--physics-ratio`` measures what the speed issue asks (docs/benchmarks/throughput.rst): in one process, alternated
+per round, DnC's samples/s with TRPO, PPO and A2C learners (the shipped hyperparameters of the task, with
+``--n-steps`` per slot and PPO's 10 epochs of minibatches of 256) against the steps/s of its own batched VecEnv under
+random actions, and SB3's PPO at the same settings as the anchor; each DnC run's steady-state iterations (after a
+warm-up iteration) and where their time goes.
+
+    python benchmarks/throughput.py --physics-ratio --env AntPosition-v0 --n-envs 8 --n-steps 512 --threads 2
 """
 
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 import os
 import subprocess
@@ -133,20 +142,19 @@ def timed_dnc_run(args, seed: int, batched: bool) -> dict[str, Any]:
 
     env = (dnc_envs.make_batched_vec_env(args.env, args.n_envs, seed=seed, n_threads=args.threads) if batched
            else make_vec_env(args.env, n_envs=args.n_envs, seed=seed))
+    schedule = ({"distillation_kwargs": {"between_distillations": args.distillation_schedule}}
+                if "distillation_kwargs" in inspect.signature(DnC).parameters  # today's layout, or the flat one's
+                else {"distillation_schedule": args.distillation_schedule})
     model = DnC("MlpPolicy", env, n_contexts=4, n_steps=args.n_steps, penalty=args.penalty,
-                distillation_period=args.distillation_period,
-                distillation_kwargs=dict(between_distillations=args.distillation_schedule), policy_kwargs=NET, seed=seed)
+                distillation_period=args.distillation_period, policy_kwargs=NET, seed=seed, **schedule)
     watches = {part: Seconds() for part in PARTS}
     model.env.step = partial(watches["env steps"].add, model.env.step)
-    make_policy = model._rollout_policy
-
-    def timed_policy() -> Callable[..., Any]:
-        return partial(watches["policy forward"].add, make_policy())
-
-    model._rollout_policy = timed_policy
+    time_rollout_forward(model, watches["policy forward"])
     for learner in model.learners:
         learner.train = partial(watches["TRPO updates"].add, learner.train)
-    if hasattr(model, "_finish_critic_fit"):  # the wall the critics add after the policy updates
+    if hasattr(model, "critic_fit"):  # today's: the critics fitted together
+        model.critic_fit.fit = partial(watches["critics together"].add, model.critic_fit.fit)
+    elif hasattr(model, "_finish_critic_fit"):  # the wall the critics add after the policy updates
         model._finish_critic_fit = partial(watches["critics together"].add, model._finish_critic_fit)
     model.distiller.distill = partial(watches["distillation"].add, model.distiller.distill)
     rollouts = Seconds()
@@ -162,6 +170,18 @@ def timed_dnc_run(args, seed: int, batched: bool) -> dict[str, Any]:
         setattr(watches["other"], clock, getattr(learning, clock) - timed)
     return {"wall": samples / learning.wall, "cpu": samples / learning.cpu,
             "parts": {part: (watch.wall, watch.cpu) for part, watch in watches.items()}}
+
+
+def time_rollout_forward(model: DnC, watch: Seconds) -> None:
+    """Time the batched forward of DnC's rollouts: a module function today, a method in older revisions."""
+    if hasattr(model, "_rollout_policy"):
+        make_policy = model._rollout_policy
+        model._rollout_policy = lambda: partial(watch.add, make_policy())
+        return
+    import sb3_dnc.dnc.dnc as dnc_module
+
+    make_policy = dnc_module.rollout_policy
+    dnc_module.rollout_policy = lambda *args: partial(watch.add, make_policy(*args))
 
 
 def baseline_tree(revision: str, folder: str) -> str:
@@ -225,6 +245,133 @@ def compare_batched(args) -> None:
           f"target 1.6) {verdict}")
 
 
+#: the shipped hyperparameter file of each learner's DnC method
+SHIPPED_METHOD = {"trpo": "dnc", "ppo": "dnc_ppo", "a2c": "dnc_a2c"}
+#: whether a learner's critics were fitted on a second thread (their seconds overlap the local updates)
+CONCURRENT: dict[str, bool] = {}
+#: the parts of a DnC iteration --physics-ratio times, in print order
+ITERATION_PARTS = ("env step", "policy forward", "rollout, the rest", "local updates", "critic fit", "distillation",
+                   "other")
+
+
+def shipped_dnc(args, learner: str, seed: int) -> DnC:
+    """DnC on the task with the learner's shipped hyperparameters, ``--n-steps`` per slot and the batched VecEnv."""
+    import dnc_envs
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from sb3_dnc import shipped
+    from sb3_dnc.dnc.local_learner import constructor_parameters
+
+    entry = shipped.method_entries(SHIPPED_METHOD[learner])[args.env]
+    kwargs = {key: value for key, value in entry.items()
+              if key in constructor_parameters(DnC) and key not in ("policy", "policy_kwargs")}
+    kwargs["local_kwargs"] = dict(kwargs.get("local_kwargs", {}))
+    if learner == "ppo":
+        kwargs["local_kwargs"].update(n_epochs=10, batch_size=256)  # the issue's DnC-PPO set-up
+    env = dnc_envs.make_batched_vec_env(args.env, args.n_envs, seed=seed, n_threads=args.threads)
+    if entry.get("normalize"):
+        env = VecNormalize(env)
+    kwargs.update(local_learner=learner, n_steps=args.n_steps, policy_kwargs=dict(NET, log_std_init=0.0), seed=seed)
+    return DnC("MlpPolicy", env, **kwargs)
+
+
+def timed_iterations(model: DnC, iterations: int) -> tuple[float, dict[str, float]]:
+    """Samples per second of ``iterations`` more iterations, and the seconds of each part (wall-clock)."""
+    watches = {part: Seconds() for part in ITERATION_PARTS}
+    model.env.step = partial(watches["env step"].add, model.env.step)
+    time_rollout_forward(model, watches["policy forward"])
+    for learner in model.learners:
+        learner.train = partial(watches["local updates"].add, learner.train)
+    model.critic_fit.fit = partial(watches["critic fit"].add, model.critic_fit.fit)
+    model.distiller.distill = partial(watches["distillation"].add, model.distiller.distill)
+    rollouts = Seconds()
+    model.collect_rollouts = partial(rollouts.add, model.collect_rollouts)
+    samples = iterations * model.samples_per_iteration
+    learning = Seconds()
+    learning.add(model.learn, samples, reset_num_timesteps=False)
+    parts = {part: watch.wall for part, watch in watches.items()}
+    parts["rollout, the rest"] = rollouts.wall - parts["env step"] - parts["policy forward"]
+    # a critic fit on a second thread overlaps the local updates: its seconds are not the iteration's
+    serial = ("local updates", "distillation") + (() if model.critic_fit.runs_concurrently else ("critic fit",))
+    parts["other"] = learning.wall - rollouts.wall - sum(parts[p] for p in serial)
+    return samples / learning.wall, parts
+
+
+def random_action_rate(args, seed: int, steps: int) -> float:
+    """Steps per second of the task's batched VecEnv (same slots and threads) under uniform random actions."""
+    import dnc_envs
+
+    env = dnc_envs.make_batched_vec_env(args.env, args.n_envs, seed=seed, n_threads=args.threads)
+    env.reset()
+    rng = np.random.default_rng(seed)
+    low, high = env.action_space.low, env.action_space.high
+    actions = [rng.uniform(low, high, size=(args.n_envs, *low.shape)).astype(np.float32) for _ in range(64)]
+    start = time.perf_counter()
+    for step in range(steps // args.n_envs):
+        env.step(actions[step % len(actions)])
+    rate = (steps // args.n_envs) * args.n_envs / (time.perf_counter() - start)
+    env.close()
+    return rate
+
+
+def sb3_ppo_rate(args, seed: int, iterations: int) -> float:
+    """Samples per second of SB3's PPO at the anchor's settings (10 epochs, minibatch 256, the same network)."""
+    import dnc_envs
+    from stable_baselines3 import PPO
+
+    env = dnc_envs.make_batched_vec_env(args.env, args.n_envs, seed=seed, n_threads=args.threads)
+    model = PPO("MlpPolicy", env, n_steps=args.n_steps, batch_size=256, n_epochs=10, policy_kwargs=NET, seed=seed)
+    model.learn(args.n_steps * args.n_envs)  # warm-up
+    samples = iterations * args.n_steps * args.n_envs
+    start = time.perf_counter()
+    model.learn(samples, reset_num_timesteps=False)
+    rate = samples / (time.perf_counter() - start)
+    env.close()
+    return rate
+
+
+def physics_ratio(args) -> None:
+    """DnC (TRPO, PPO, A2C learners) and SB3's PPO against the env's random-action rate, alternated per round."""
+    learners = ("trpo", "ppo", "a2c")
+    print(f"{args.env}: {args.n_envs} slots, {args.threads} MuJoCo threads, {args.n_steps} steps per slot per iteration "
+          f"({args.n_steps * args.n_envs} samples), {args.iterations} timed iterations per run after 1 warm-up, "
+          f"{args.rounds} rounds; load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    ratios: dict[str, list[float]] = {name: [] for name in (*learners, "SB3 PPO")}
+    parts: dict[str, list[dict[str, float]]] = {name: [] for name in learners}
+    for round_ in range(args.rounds):
+        line = []
+        for name in (*learners, "SB3 PPO"):
+            steps = args.iterations * args.n_steps * args.n_envs
+            before = random_action_rate(args, round_, steps // 2)
+            if name == "SB3 PPO":
+                rate = sb3_ppo_rate(args, round_, args.iterations)
+            else:
+                model = shipped_dnc(args, name, round_)
+                model.learn(model.samples_per_iteration)  # warm-up: the first iteration, and the partition
+                rate, seconds = timed_iterations(model, args.iterations)
+                CONCURRENT[name] = model.critic_fit.runs_concurrently and model.critic_fit.deferred
+                parts[name].append({part: value / args.iterations for part, value in seconds.items()})
+                model.get_env().close()
+            env_rate = 0.5 * (before + random_action_rate(args, round_, steps // 2))  # the env's, around the run
+            ratios[name].append(rate / env_rate)
+            line.append(f"{name} {rate:.0f}/{env_rate:.0f} = {rate / env_rate:.2f}")
+        print(f"round {round_}: " + ", ".join(line), flush=True)
+    print("\nwhere a DnC iteration's time goes, median seconds (share; a critic fit on a second thread overlaps the "
+          "local updates and is no share):")
+    print(f"  {'':<20}" + "".join(f"{'DnC-' + name.upper():>18}" for name in learners))
+    for part in ITERATION_PARTS:
+        cells = []
+        for name in learners:
+            value = np.median([p[part] for p in parts[name]])
+            total = np.median([sum(v for k, v in p.items() if k != "critic fit" or not CONCURRENT[name]) for p in parts[name]])
+            cells.append(f"{value:.3f} ({100 * value / total:.0f}%)")
+        print(f"  {part:<20}" + "".join(f"{cell:>18}" for cell in cells))
+    print("\nDnC's (or SB3 PPO's) samples/s over its env's random-action steps/s, median of rounds "
+          "(requirement: TRPO >= 0.5, PPO >= 0.3):")
+    for name, values in ratios.items():
+        print(f"  {name:<8} {np.median(values):.3f}  (rounds: {', '.join(f'{v:.3f}' for v in values)})")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="Ant-v5")
@@ -239,6 +386,8 @@ def main() -> None:
                         help="DnC: the baseline revision's DummyVecEnv path against today's batched env")
     parser.add_argument("--baseline", default=BASELINE, help="--compare-batched: the revision to compare with")
     parser.add_argument("--threads", type=int, default=2, help="--compare-batched: threads of the batched env")
+    parser.add_argument("--physics-ratio", action="store_true",
+                        help="DnC with each learner (and SB3's PPO) against its batched env's random-action rate")
     parser.add_argument("--worker", choices=["dummy", "batched"], help=argparse.SUPPRESS)
     parser.add_argument("--seed", type=int, default=0, help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -247,6 +396,11 @@ def main() -> None:
 
     if args.worker is not None:
         print(json.dumps(timed_dnc_run(args, args.seed, batched=args.worker == "batched")))
+        return
+    if args.physics_ratio:
+        if args.env == "Ant-v5":
+            args.env = "AntPosition-v0"  # the requirement's task
+        physics_ratio(args)
         return
     if args.compare_batched:
         if args.env == "Ant-v5":
