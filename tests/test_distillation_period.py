@@ -63,16 +63,18 @@ def test_an_explicit_period_is_never_changed_and_still_warns():
     assert model.distillation_period == 5 and model.resolved_distillation_period == 5 and model.n_distillations == 0
 
 
-def test_the_resolved_period_is_saved_and_kept_by_later_runs(tmp_path):
+def test_a_new_run_chooses_again_a_continued_run_and_a_loaded_model_keep(tmp_path):
     model = DnC("MlpPolicy", point_env(), seed=0, **SMALL)
     model.learn(10 * 128)  # R = 1
-    model.learn(40 * 128, reset_num_timesteps=False)  # a continued run keeps it (40 more would give 4)
+    model.learn(40 * 128, reset_num_timesteps=False)  # a continued run keeps it (40 iterations alone would give 4)
     assert model.resolved_distillation_period == 1 and model.n_distillations == 50
     model.save(tmp_path / "auto")
     loaded = DnC.load(tmp_path / "auto", env=point_env(seed=1))
     assert loaded.distillation_period == "auto" and loaded.resolved_distillation_period == 1
-    loaded.learn(40 * 128)  # a new run of a trained model keeps its R too
+    loaded.learn(40 * 128)  # a loaded model's first run keeps its R
     assert loaded.resolved_distillation_period == 1 and loaded.n_distillations == 90
+    loaded.learn(40 * 128)  # a new run of it chooses again: 40 iterations give 4
+    assert loaded.resolved_distillation_period == 4 and loaded.n_distillations == 100
 
 
 def test_the_period_is_logged(tmp_path):

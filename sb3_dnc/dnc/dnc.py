@@ -74,9 +74,10 @@ class DnC(OnPolicyAlgorithm):
     :param n_contexts: number of contexts (local policies)
     :param penalty: the penalty coefficient alpha (>= 0)
     :param distillation_period: R, iterations between distillations (and resets) of the local policies; "auto":
-        chosen by the first ``learn()`` from the iterations its budget takes, about a tenth of them (at least 1, at
-        most the paper's 100: at least 3 distillations), then kept by every later ``learn()`` and by ``save``/``load``
-        (``resolved_distillation_period`` holds the R in force)
+        chosen by each ``learn()`` that starts a new run, from the iterations its budget takes, about a tenth of them
+        (at least 1, at most the paper's 100: at least 3 distillations); a continued run
+        (``reset_num_timesteps=False``) and the first ``learn()`` of a loaded model keep it
+        (``resolved_distillation_period`` holds the R in force, saved with the model)
     :param variant: "dnc", "centralized", "distral", "unconstrained" or "no_distillation" (paper, Section 5);
         None: the class's ``default_variant``
     :param penalty_form: the pairwise penalty's form: "paper" (Eq. 5) or "authors" (their ``kl_on_others``; with 4
@@ -189,6 +190,7 @@ class DnC(OnPolicyAlgorithm):
         self.partition: ContextPartition | None = None
         self.n_distillations = 0
         self._stop_training = False
+        self._loaded_period = False
         if _init_setup_model:
             self._setup_model()
 
@@ -228,6 +230,7 @@ class DnC(OnPolicyAlgorithm):
 
     def _setup_model(self) -> None:
         upgrade_flat_layout(self.__dict__)  # a model saved with the flat arguments
+        self._loaded_period = self.resolved_distillation_period is not None  # a loaded model's first learn keeps it
         self._setup_lr_schedule()
         self.set_random_seed(self.seed)
         if not isinstance(self.observation_space, spaces.Box | spaces.Dict):
@@ -452,16 +455,18 @@ class DnC(OnPolicyAlgorithm):
     ) -> SelfDnC:
         """
         Train, as SB3's ``learn``; ``total_timesteps=None`` takes the task's shipped budget (the lookup a plugin layer
-        installs, :func:`~sb3_dnc.dnc.hooks.register_default_budget`). The first run chooses an "auto" distillation
-        period from its budget; a new run whose given period distils fewer than 3 times warns, naming one that would
-        distil 3 times.
+        installs, :func:`~sb3_dnc.dnc.hooks.register_default_budget`). A new run chooses an "auto" distillation period
+        from its budget (a loaded model's first run keeps it); a new run whose given period distils fewer than 3 times
+        warns, naming one that would distil 3 times.
         """
         if total_timesteps is None:
             total_timesteps = default_budget(self)
-        if self.resolved_distillation_period is None:  # "auto", before the first run
+        if self.distillation_period == "auto" and (self.resolved_distillation_period is None or
+                                                   (reset_num_timesteps and not self._loaded_period)):
             self.resolved_distillation_period = auto_period(-(-total_timesteps // self.samples_per_iteration))
         elif reset_num_timesteps and self.variant_settings.tunes_distillation_period:  # a continued run knows its plan
             self.central_schedule.warn_if_rare(total_timesteps, self.samples_per_iteration)
+        self._loaded_period = False
         return super().learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)
 
     @property
@@ -482,7 +487,7 @@ class DnC(OnPolicyAlgorithm):
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "learners", "local_policies", "distiller", "central_step",
-                "critic_fit", "_callback"]
+                "critic_fit", "_callback", "_stop_training", "_loaded_period"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         local_optimizers = [f"local_policies.{i}.optimizer" for i in range(self.n_contexts)]
