@@ -126,11 +126,12 @@ class CentralSchedule:
         iterations = -(-total_timesteps // samples_per_iteration)
         distillations = self.count(iterations)
         if distillations < MIN_DISTILLATIONS:
+            remedy = (f"Set distillation_period={iterations // MIN_DISTILLATIONS} (or less, or 'auto') for at least "
+                      f"{MIN_DISTILLATIONS}, or train longer" if iterations >= MIN_DISTILLATIONS
+                      else f"Train for at least {MIN_DISTILLATIONS} iterations")
             warnings.warn(f"learn({total_timesteps}) runs {iterations} iterations of {samples_per_iteration} samples: "
-                          f"with distillation_period={self.period} the local policies "
-                          f"are distilled into the central policy and reset {distillations} time(s). Set "
-                          f"distillation_period={max(1, iterations // MIN_DISTILLATIONS)} (or less, or 'auto') for at "
-                          f"least {MIN_DISTILLATIONS}, or train longer", UserWarning, stacklevel=3)
+                          f"with distillation_period={self.period} the local policies are distilled into the central "
+                          f"policy and reset {distillations} time(s). {remedy}", UserWarning, stacklevel=3)
 
     def after_iteration(self, iteration: int, distiller: Distiller, locals_: Sequence[ActorCriticPolicy],
                         weights: np.ndarray, logger: Logger, rl_step: Callable[[], None] | None = None) -> bool:

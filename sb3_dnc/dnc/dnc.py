@@ -223,14 +223,14 @@ class DnC(OnPolicyAlgorithm):
     def central_schedule(self) -> CentralSchedule:
         """When the central policy is distilled and the locals reset."""
         if self.resolved_distillation_period is None:
-            raise RuntimeError("distillation_period='auto' is chosen when learn() starts the first run: call learn()")
+            raise RuntimeError("distillation_period='auto' is chosen when learn() starts a run: call learn() first")
         return CentralSchedule(self.variant_settings, self.resolved_distillation_period,
                                **split_distillation_kwargs(self.distillation_kwargs)[0])
 
-
     def _setup_model(self) -> None:
         upgrade_flat_layout(self.__dict__)  # a model saved with the flat arguments
-        self._loaded_period = self.resolved_distillation_period is not None  # a loaded model's first learn keeps it
+        # a loaded model's first learn keeps its "auto" period (at construction none is chosen yet)
+        self._loaded_period = self.resolved_distillation_period is not None
         self._setup_lr_schedule()
         self.set_random_seed(self.seed)
         if not isinstance(self.observation_space, spaces.Box | spaces.Dict):
@@ -314,7 +314,6 @@ class DnC(OnPolicyAlgorithm):
             self.central_step.set_logger(self.logger, clear_episodes=reset_num_timesteps)
         return total_timesteps, callback
 
-
     def _context_slices(self) -> list[slice]:
         k = self.n_envs_per_context
         return [slice(i * k, (i + 1) * k) for i in range(self.n_contexts)]
@@ -381,7 +380,6 @@ class DnC(OnPolicyAlgorithm):
         callback = getattr(self, "_callback", None) or self._init_callback(None)
         return self._rollout(self.env, callback, [learner], [slice(None)],
                              lambda obs: forward_each([learner.policy], [obs]), learner.n_steps)
-
 
     def train(self) -> None:
         """Update the local policies one after another, then train the central policy as the schedule says."""
