@@ -42,6 +42,7 @@ import sys
 import tarfile
 import tempfile
 import time
+import warnings
 from collections.abc import Callable
 from functools import partial
 from pathlib import Path
@@ -254,7 +255,7 @@ ITERATION_PARTS = ("env step", "policy forward", "rollout, the rest", "local upd
                    "other")
 
 
-def shipped_dnc(args, learner: str, seed: int) -> DnC:
+def shipped_dnc(args, learner: str, seed: int, fisher_sub_sampling_factor: int = 1) -> DnC:
     """DnC on the task with the learner's shipped hyperparameters, ``--n-steps`` per slot and the batched VecEnv."""
     import dnc_envs
     from stable_baselines3.common.vec_env import VecNormalize
@@ -268,6 +269,8 @@ def shipped_dnc(args, learner: str, seed: int) -> DnC:
     kwargs["local_kwargs"] = dict(kwargs.get("local_kwargs", {}))
     if learner == "ppo":
         kwargs["local_kwargs"].update(n_epochs=10, batch_size=256)  # the issue's DnC-PPO set-up
+    if fisher_sub_sampling_factor != 1:
+        kwargs["local_kwargs"]["fisher_sub_sampling_factor"] = fisher_sub_sampling_factor
     env = dnc_envs.make_batched_vec_env(args.env, args.n_envs, seed=seed, n_threads=args.threads)
     if entry.get("normalize"):
         env = VecNormalize(env)
@@ -332,23 +335,31 @@ def sb3_ppo_rate(args, seed: int, iterations: int) -> float:
 
 def physics_ratio(args) -> None:
     """DnC (TRPO, PPO, A2C learners) and SB3's PPO against the env's random-action rate, alternated per round."""
-    learners = ("trpo", "ppo", "a2c")
+    learners = [(learner, threads, factor) for learner in args.learners for threads in args.update_threads
+                for factor in (args.fisher_factors if learner == "trpo" else [1])]
+    names = {case: case[0] + (f"/{case[1] or 'all'}" if len(args.update_threads) > 1 else "")
+             + (f"/F{case[2]}" if case[0] == "trpo" and len(args.fisher_factors) > 1 else "") for case in learners}
     print(f"{args.env}: {args.n_envs} slots, {args.threads} MuJoCo threads, {args.n_steps} steps per slot per iteration "
           f"({args.n_steps * args.n_envs} samples), {args.iterations} timed iterations per run after 1 warm-up, "
-          f"{args.rounds} rounds; load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
-    ratios: dict[str, list[float]] = {name: [] for name in (*learners, "SB3 PPO")}
-    parts: dict[str, list[dict[str, float]]] = {name: [] for name in learners}
+          f"{args.rounds} rounds, torch threads in the updates {args.update_threads} (0: every usable CPU); "
+          f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    ratios: dict[str, list[float]] = {name: [] for name in (*names.values(), "SB3 PPO")}
+    parts: dict[str, list[dict[str, float]]] = {name: [] for name in names.values()}
     for round_ in range(args.rounds):
         line = []
-        for name in (*learners, "SB3 PPO"):
+        for case in (*learners, "SB3 PPO"):
+            name = names.get(case, case)
             steps = args.iterations * args.n_steps * args.n_envs
             before = random_action_rate(args, round_, steps // 2)
-            if name == "SB3 PPO":
+            if case == "SB3 PPO":
                 rate = sb3_ppo_rate(args, round_, args.iterations)
             else:
-                model = shipped_dnc(args, name, round_)
-                model.learn(model.samples_per_iteration)  # warm-up: the first iteration, and the partition
-                rate, seconds = timed_iterations(model, args.iterations)
+                model = shipped_dnc(args, case[0], round_, fisher_sub_sampling_factor=case[2])
+                model.update_threads = case[1] or None
+                with warnings.catch_warnings():  # the shipped R does not distil in a benchmark's few iterations
+                    warnings.simplefilter("ignore", UserWarning)
+                    model.learn(model.samples_per_iteration)  # warm-up: the first iteration, and the partition
+                    rate, seconds = timed_iterations(model, args.iterations)
                 CONCURRENT[name] = model.critic_fit.runs_concurrently and model.critic_fit.deferred
                 parts[name].append({part: value / args.iterations for part, value in seconds.items()})
                 model.get_env().close()
@@ -358,10 +369,10 @@ def physics_ratio(args) -> None:
         print(f"round {round_}: " + ", ".join(line), flush=True)
     print("\nwhere a DnC iteration's time goes, median seconds (share; a critic fit on a second thread overlaps the "
           "local updates and is no share):")
-    print(f"  {'':<20}" + "".join(f"{'DnC-' + name.upper():>18}" for name in learners))
+    print(f"  {'':<20}" + "".join(f"{'DnC-' + name.upper():>18}" for name in parts))
     for part in ITERATION_PARTS:
         cells = []
-        for name in learners:
+        for name in parts:
             value = np.median([p[part] for p in parts[name]])
             total = np.median([sum(v for k, v in p.items() if k != "critic fit" or not CONCURRENT[name]) for p in parts[name]])
             cells.append(f"{value:.3f} ({100 * value / total:.0f}%)")
@@ -369,7 +380,7 @@ def physics_ratio(args) -> None:
     print("\nDnC's (or SB3 PPO's) samples/s over its env's random-action steps/s, median of rounds "
           "(requirement: TRPO >= 0.5, PPO >= 0.3):")
     for name, values in ratios.items():
-        print(f"  {name:<8} {np.median(values):.3f}  (rounds: {', '.join(f'{v:.3f}' for v in values)})")
+        print(f"  {name:<10} {np.median(values):.3f}  (rounds: {', '.join(f'{v:.3f}' for v in values)})")
 
 
 def main() -> None:
@@ -386,6 +397,12 @@ def main() -> None:
                         help="DnC: the baseline revision's DummyVecEnv path against today's batched env")
     parser.add_argument("--baseline", default=BASELINE, help="--compare-batched: the revision to compare with")
     parser.add_argument("--threads", type=int, default=2, help="--compare-batched: threads of the batched env")
+    parser.add_argument("--learners", nargs="+", default=["trpo", "ppo", "a2c"], choices=list(SHIPPED_METHOD),
+                        help="--physics-ratio: DnC's learners to measure")
+    parser.add_argument("--update-threads", nargs="+", type=int, default=[0],
+                        help="--physics-ratio: torch threads of DnC's updates, each measured (0: every usable CPU)")
+    parser.add_argument("--fisher-factors", nargs="+", type=int, default=[1],
+                        help="--physics-ratio: the TRPO learners' fisher_sub_sampling_factor, each measured")
     parser.add_argument("--physics-ratio", action="store_true",
                         help="DnC with each learner (and SB3's PPO) against its batched env's random-action rate")
     parser.add_argument("--worker", choices=["dummy", "batched"], help=argparse.SUPPRESS)

@@ -22,7 +22,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_dnc.dnc.distillation import SCHEDULE_KEYS
 from sb3_dnc.dnc.dnc import DnC
 from sb3_dnc.dnc.hooks import register_default_budget
-from sb3_dnc.dnc.local_learner import constructor_parameters
+from sb3_dnc.dnc.local_learner import constructor_parameters, local_learner_name
 from sb3_dnc.methods import METHODS, method_name, method_parts
 
 # Distral distils every iteration, one epoch each time, as the authors' code did (30 would cost it about 1.7
@@ -134,7 +134,7 @@ def shipped_budget(model: DnC) -> int:
     :param model: a DnC model with an env
     :return: the budget in environment steps
     """
-    return shipped_timesteps(method_name(model.variant, model.local_learner_name), task_id(model.env))
+    return shipped_timesteps(method_name(model.variant, local_learner_name(model.local_learner)), task_id(model.env))
 
 
 register_default_budget(shipped_budget)

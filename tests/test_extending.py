@@ -83,7 +83,7 @@ def test_an_unregistered_learner_class_works_without_methods():
     env = make_vec_env(PointGoalEnv, n_envs=2, seed=0)
     model = DnC("MlpPolicy", env, n_contexts=2, local_learner=ToyA2C, n_steps=8, n_partition_samples=50,
                 policy_kwargs=dict(net_arch=[8]), seed=0)
-    assert model.local_learner_name is None
+    assert local_learner.local_learner_name(model.local_learner) is None and local_learner.local_learner_name("a2c") == "a2c"
     with pytest.raises(ValueError, match="has no methods"):
         model.learn()  # no shipped budget for a learner without methods
     assert np.isfinite(model.predict(env.reset())[0]).all()

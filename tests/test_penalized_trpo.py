@@ -257,3 +257,40 @@ def test_logged_std_is_the_floored_std():
     assert learner.logger.name_to_value["train/is_line_search_success"] == 1.0
     assert learner.logger.name_to_value["train/std"] == pytest.approx(0.5)
     np.testing.assert_allclose(learner.policy.log_std.detach().numpy(), np.log([0.1, 0.2]), rtol=1e-6)
+
+
+def fisher_products(learner, batch, vector):
+    """The Fisher-vector product the learner's conjugate gradient uses on a batch (its subsample's KL)."""
+    kl = learner._fisher_kl(batch) if learner.fisher_sub_sampling_factor > 1 else learner.objective(batch).kl
+    params, _, kl_grad, _ = learner._compute_actor_grad(kl, learner.objective(batch).value)
+    return learner.hessian_vector_product(params, kl_grad, vector)
+
+
+@pytest.mark.parametrize("kl_direction", ["new_old", "old_new"])
+def test_the_fisher_on_every_kth_state_is_the_fisher_of_those_states(kl_direction):
+    """On a batch whose states repeat in runs of k, every k-th state has the whole batch's Fisher matrix."""
+    k = 4
+    full, sub = make_learner(kl_direction=kl_direction), make_learner(kl_direction=kl_direction)
+    sub.fisher_sub_sampling_factor = k  # the same initial policy and rollout
+    batch = whole_batch(full)
+    repeated = copy.copy(batch)
+    repeated.observations = batch.observations[:32].repeat_interleave(k, dim=0)  # 32 states, each k times in a run
+    with th.no_grad():
+        repeated.old_distribution = copy.copy(full.policy.get_distribution(repeated.observations))
+    vector = th.randn_like(actor_vector(full))
+    expected = fisher_products(full, repeated, vector)
+    got = fisher_products(sub, repeated, vector)
+    assert th.allclose(got, expected, rtol=1e-5, atol=1e-6)
+    # on the collected batch (no repeats) the subsample's products differ, and the update still takes a step
+    assert not th.allclose(fisher_products(sub, batch, vector), fisher_products(full, batch, vector), rtol=1e-3)
+    before = actor_vector(sub)
+    sub.train()
+    assert not th.equal(actor_vector(sub), before)
+
+
+@pytest.mark.parametrize("factor", [0, 2.5, True, "5"])
+def test_bad_fisher_sub_sampling_factors_are_refused(factor):
+    env = make_vec_env(PointGoalEnv, n_envs=N_ENVS)
+    with pytest.raises(ValueError, match="fisher_sub_sampling_factor must be an integer >= 1"):
+        PenalizedTRPO.for_context("MlpPolicy", env.observation_space, env.action_space, N_ENVS,
+                                  fisher_sub_sampling_factor=factor, **HYPERPARAMETERS)

@@ -442,9 +442,11 @@ def load_checkpoint(settings: TrialSettings, folder: str, tensorboard_log: str |
 
 
 def on_one_core(model: BaseAlgorithm) -> BaseAlgorithm:
-    """A trial's model on its one core: a DnC model fits its critics on the updates' thread (the same weights)."""
+    """A trial's model on its one core: a DnC model fits its critics on the updates' thread (the same weights) and
+    updates with one torch thread."""
     if isinstance(model, DnC):
         model.critic_fit.concurrent = False
+        model.update_threads = 1
     return model
 
 

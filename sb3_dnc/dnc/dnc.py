@@ -38,12 +38,13 @@ from sb3_dnc.dnc.distillation import (
 from sb3_dnc.dnc.ensemble import LocalEnsemble
 from sb3_dnc.dnc.hooks import default_budget
 from sb3_dnc.dnc.legacy import refuse_moved_arguments, upgrade_flat_layout
-from sb3_dnc.dnc.local_learner import LocalLearner, check_learner_kwargs, get_local_learner, local_learner_name
+from sb3_dnc.dnc.local_learner import LocalLearner, check_learner_kwargs, get_local_learner
 from sb3_dnc.dnc.observations import index_observations
 from sb3_dnc.dnc.penalty import Iteration
 from sb3_dnc.dnc.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 from sb3_dnc.dnc.rollouts import env_actions, rollout_policy
 from sb3_dnc.dnc.stacked import RolloutOutputs, StackedCriticFit, forward_each
+from sb3_dnc.dnc.threads import torch_threads, usable_cpus
 from sb3_dnc.dnc.variants import DEFAULT_VARIANT, Variant, get_variant
 from sb3_dnc.dnc.vec_env_factory import is_policy, make_env_vec_env
 
@@ -191,6 +192,8 @@ class DnC(OnPolicyAlgorithm):
         self.n_distillations = 0
         self._stop_training = False
         self._loaded_period = False
+        #: torch's threads for the updates (None: every usable CPU; the rollouts keep torch's own setting)
+        self.update_threads: int | None = None
         if _init_setup_model:
             self._setup_model()
 
@@ -319,12 +322,8 @@ class DnC(OnPolicyAlgorithm):
         return [slice(i * k, (i + 1) * k) for i in range(self.n_contexts)]
 
     def collect_rollouts(self, env: VecEnv, callback: BaseCallback, rollout_buffer: Any, n_rollout_steps: int) -> bool:
-        """
-        One pass over the VecEnv per step fills every context's buffer: each block of slots acts with its
-        context's local policy, all contexts in one batched forward.
-
-        ``rollout_buffer`` is unused: each learner holds the buffer of its context.
-        """
+        """One pass over the VecEnv per step fills every context's buffer (each learner holds its own; ``rollout_buffer``
+        is unused): each block of slots acts with its context's local policy, all contexts in one batched forward."""
         if self._stop_training:  # a callback asked to stop during the central policy's rollouts
             return False
         slices = self._context_slices()
@@ -378,11 +377,18 @@ class DnC(OnPolicyAlgorithm):
         self._last_obs = self.env.reset()
         self._last_episode_starts = np.ones((self.env.num_envs,), dtype=bool)
         callback = getattr(self, "_callback", None) or self._init_callback(None)
-        return self._rollout(self.env, callback, [learner], [slice(None)],
-                             lambda obs: forward_each([learner.policy], [obs]), learner.n_steps)
+        with torch_threads(self._rollout_threads):  # beside the simulator's threads, as the locals' rollouts
+            return self._rollout(self.env, callback, [learner], [slice(None)],
+                                 lambda obs: forward_each([learner.policy], [obs]), learner.n_steps)
 
     def train(self) -> None:
-        """Update the local policies one after another, then train the central policy as the schedule says."""
+        """Update the local policies one after another, then train the central policy as the schedule says, with torch's
+        threads at ``update_threads`` (None: every usable CPU) while the env is idle."""
+        self._rollout_threads = th.get_num_threads()  # the central policy's rollouts, if any, step with these
+        with torch_threads(self.update_threads or usable_cpus()):
+            self._update()
+
+    def _update(self) -> None:
         variant = self.variant_settings
         rollouts = [next(learner.rollout_buffer.get(batch_size=None)) for learner in self.learners]
         states = [rollout.observations for rollout in rollouts]
@@ -468,11 +474,6 @@ class DnC(OnPolicyAlgorithm):
         return super().learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)
 
     @property
-    def local_learner_name(self) -> str | None:
-        """The registered name of the local learner (None: an unregistered class)."""
-        return local_learner_name(self.local_learner)
-
-    @property
     def samples_per_iteration(self) -> int:
         """Environment steps of one iteration: every context's batch, and the central policy's own rollouts."""
         slots = self.n_contexts * self.n_envs_per_context
@@ -485,7 +486,7 @@ class DnC(OnPolicyAlgorithm):
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "learners", "local_policies", "distiller", "central_step",
-                "critic_fit", "_callback", "_stop_training", "_loaded_period"]
+                "critic_fit", "_callback", "_stop_training", "_loaded_period", "_rollout_threads"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         local_optimizers = [f"local_policies.{i}.optimizer" for i in range(self.n_contexts)]

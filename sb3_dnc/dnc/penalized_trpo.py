@@ -22,7 +22,7 @@ from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
 from sb3_dnc.dnc.local_learner import LocalLearner, PenaltyCallback, register_local_learner
 from sb3_dnc.dnc.observations import index_observations
-from sb3_dnc.dnc.penalty import mean_kl
+from sb3_dnc.dnc.penalty import distribution_rows, mean_kl
 from sb3_dnc.dnc.policies import actor_parameters, gaussian_log_std
 
 # the directions of the trust-region KL: KL(new || old) as sb3-contrib's TRPO, KL(old || new) as rllab's
@@ -108,6 +108,9 @@ class PenalizedTRPO(LocalLearner, TRPO):
 
     :param args: the positional arguments of :class:`sb3_contrib.TRPO` (policy, env)
     :param kl_direction: "new_old" (KL(pi || pi_old), the default) or "old_new" (KL(pi_old || pi))
+    :param fisher_sub_sampling_factor: the Fisher-vector products of the conjugate gradient on every k-th state of
+        the batch (OpenAI Baselines' TRPO uses 5); 1, the default, is the paper's and sb3-contrib's: all of them.
+        The gradient, the line search and its KL test keep every state
     :param kwargs: the keyword arguments of :class:`sb3_contrib.TRPO`
     """
 
@@ -128,11 +131,17 @@ class PenalizedTRPO(LocalLearner, TRPO):
         """``target_kl`` (the paper's D_KL) in sb3-contrib's per-dimension convention, which its CG step uses."""
         return per_dimension(self.target_kl, self.action_space)
 
-    def __init__(self, *args: Any, kl_direction: str = "new_old", **kwargs: Any) -> None:
+    def __init__(self, *args: Any, kl_direction: str = "new_old", fisher_sub_sampling_factor: int = 1,
+                 **kwargs: Any) -> None:
         if kl_direction not in KL_DIRECTIONS:
             raise ValueError(f"Unknown kl_direction {kl_direction!r}; expected \"new_old\" (KL(new || old), as "
                              "sb3-contrib's TRPO) or \"old_new\" (KL(old || new), as rllab's TRPO)")
+        if isinstance(fisher_sub_sampling_factor, bool) or not isinstance(fisher_sub_sampling_factor, int) \
+                or fisher_sub_sampling_factor < 1:
+            raise ValueError(f"fisher_sub_sampling_factor must be an integer >= 1 (every k-th state for the "
+                             f"Fisher-vector products), got {fisher_sub_sampling_factor!r}")
         self.kl_direction = kl_direction
+        self.fisher_sub_sampling_factor = fisher_sub_sampling_factor
         super().__init__(*args, **kwargs)
 
     def objective(self, batch: ActorBatch, penalty: PenaltyCallback | None = None) -> Objective:
@@ -149,6 +158,12 @@ class PenalizedTRPO(LocalLearner, TRPO):
         kl = self.trust_region_kl(distribution, batch.old_distribution)  # the CG's Fisher and the line search's test
         value = penalty(self.policy) if penalty is not None else th.zeros_like(surrogate)
         return Objective(surrogate - value, surrogate, value, kl)
+
+    def _fisher_kl(self, batch: ActorBatch) -> th.Tensor:
+        """The trust-region KL on every ``fisher_sub_sampling_factor``-th state: its Hessian is the products' Fisher."""
+        rows = slice(None, None, self.fisher_sub_sampling_factor)
+        distribution = copy.copy(self.policy.get_distribution(index_observations(batch.observations, rows)))
+        return self.trust_region_kl(distribution, distribution_rows(batch.old_distribution.distribution, rows))
 
     def trust_region_kl(self, distribution: Distribution, old_distribution: Distribution) -> th.Tensor:
         """
@@ -194,7 +209,8 @@ class PenalizedTRPO(LocalLearner, TRPO):
         self.policy.optimizer.zero_grad()
         # sb3-contrib's scale: the KL averaged over action dimensions too, and the step size with it
         dims = averaged_action_dims(self.action_space)
-        params, objective_grad, kl_grad, _ = self._compute_actor_grad(start.kl / dims, start.value)
+        fisher_kl = start.kl if self.fisher_sub_sampling_factor == 1 else self._fisher_kl(batch)
+        params, objective_grad, kl_grad, _ = self._compute_actor_grad(fisher_kl / dims, start.value)
         fisher_product = partial(self.hessian_vector_product, params, kl_grad)
         direction = conjugate_gradient_solver(fisher_product, objective_grad, max_iter=self.cg_max_steps)
         curvature = th.dot(direction, fisher_product(direction, retain_graph=False))

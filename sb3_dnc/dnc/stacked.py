@@ -10,7 +10,6 @@ from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from typing import TYPE_CHECKING
 
-import joblib
 import torch as th
 from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.distributions import CategoricalDistribution, DiagGaussianDistribution
@@ -19,6 +18,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs
 from torch import nn
 
 from sb3_dnc.dnc.policies import gaussian_log_std
+from sb3_dnc.dnc.threads import usable_cpus
 
 if TYPE_CHECKING:
     from sb3_dnc.dnc.local_learner import LocalLearner
@@ -280,7 +280,7 @@ class StackedCriticFit:
 
     :param learners: the local learners, one per context
     :param concurrent: fit beside the policy updates (None: when this process may use more than one CPU,
-        ``joblib.cpu_count()``); the weights are the same either way
+        ``usable_cpus()``); the weights are the same either way
     """
 
     def __init__(self, learners: Sequence[LocalLearner], concurrent: bool | None = None) -> None:
@@ -294,7 +294,7 @@ class StackedCriticFit:
     @property
     def runs_concurrently(self) -> bool:
         """Whether the fit runs on a second thread."""
-        return self.concurrent if self.concurrent is not None else joblib.cpu_count() > 1
+        return self.concurrent if self.concurrent is not None else usable_cpus() > 1
 
     @contextmanager
     def beside(self, progress_remaining: float) -> Iterator[None]:
