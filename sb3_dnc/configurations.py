@@ -8,7 +8,7 @@ files for ``train.py``. Every row is explained in ``docs/algorithm.rst`` ("The p
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 from sb3_dnc.dnc.central_rl import central_rollout_steps
@@ -107,6 +107,24 @@ CONFIGURATIONS: dict[str, Configuration] = {
         horizon_termination=True,
     ),
 }
+
+
+def single_options(base: Configuration, other: Configuration) -> dict[str, Configuration]:
+    """
+    ``other``'s options one at a time on ``base``: per field of :class:`Configuration` where the two differ, the
+    configuration ``"<other>_<field>"`` that is ``base`` with that field alone taken from ``other`` (the ablation of
+    which option of a reading of the experiment changes the outcome).
+
+    :param base: the configuration the options are turned on in
+    :param other: the configuration whose options are turned on one at a time
+    :return: the configurations by name
+    """
+    names = [field.name for field in fields(Configuration) if field.name != "name"]
+    return {f"{other.name}_{name}": replace(base, name=f"{other.name}_{name}", **{name: getattr(other, name)})
+            for name in names if getattr(other, name) != getattr(base, name)}
+
+
+CONFIGURATIONS.update(single_options(CONFIGURATIONS["paper"], CONFIGURATIONS["authors"]))
 
 
 def get_configuration(name: str) -> Configuration:

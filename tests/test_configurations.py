@@ -217,3 +217,22 @@ def test_the_report_can_select_on_the_mean_actions_return():
     assert mean[mean["best"]]["penalty"].tolist() == [0.1] and mean.attrs["selection"] == "final_return"
     with pytest.raises(ValueError, match=r"Unknown select_on 'median'; expected one of \['sampled', 'mean'\]"):
         summarize(trials, select_on="median")
+
+
+def test_the_authors_options_one_at_a_time():
+    """Each single-option configuration is the paper's with one field of the authors'; together they are the authors'."""
+    from dataclasses import fields, replace
+
+    from sb3_dnc.configurations import CONFIGURATIONS
+
+    paper, authors = CONFIGURATIONS["paper"], CONFIGURATIONS["authors"]
+    singles = {name: c for name, c in CONFIGURATIONS.items() if name.startswith("authors_")}
+    names = [f.name for f in fields(paper) if f.name != "name"]
+    differing = [n for n in names if getattr(paper, n) != getattr(authors, n)]
+    assert sorted(singles) == sorted(f"authors_{n}" for n in differing) and len(differing) >= 8
+    combined = paper
+    for name, single in singles.items():
+        changed = [n for n in names if getattr(single, n) != getattr(paper, n)]
+        assert changed == [name.removeprefix("authors_")]
+        combined = replace(combined, **{changed[0]: getattr(single, changed[0])})
+    assert replace(combined, name="authors") == authors
