@@ -15,6 +15,8 @@ from sb3_dnc.dnc.central_rl import central_rollout_steps
 from sb3_dnc.dnc.penalty import PairwiseKLPenalty
 from sb3_dnc.methods import method_parts
 
+#: the wrapper rl-zoo3 puts around each env for ``time_feature`` (``env_wrapper``)
+TIME_FEATURE_WRAPPER = "sb3_contrib.common.wrappers.TimeFeatureWrapper"
 #: the keys of a DnC entry whose values are one collaborator's settings: options merge into them key by key
 NESTED = ("local_kwargs", "distillation_kwargs")
 
@@ -53,6 +55,9 @@ class Configuration:
     :param normalize: VecNormalize on the training envs (None: as the grid says)
     :param horizon_termination: the project's tasks end every episode at their time limit as a termination
         (their ``horizon`` option: rllab's paths, no value bootstrapped after the last step)
+    :param time_feature: the project's tasks' observations carry the remaining time (sb3-contrib's
+        ``TimeFeatureWrapper``; the batched VecEnv's ``time_feature``), so that the critics can value the time left,
+        as rllab's ``LinearFeatureBaseline`` with its time features could
     """
 
     name: str
@@ -66,6 +71,7 @@ class Configuration:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     normalize: bool | None = None
     horizon_termination: bool = False
+    time_feature: bool = False
 
     def method_options(self, method: str, task: str) -> dict[str, Any]:
         """
@@ -105,6 +111,7 @@ CONFIGURATIONS: dict[str, Configuration] = {
         policy_kwargs=dict(min_std=0.01),
         normalize=False,
         horizon_termination=True,
+        time_feature=True,
     ),
 }
 
@@ -156,6 +163,8 @@ def hyperparameter_entry(configuration: Configuration, method: str, entry: dict[
         out["normalize"] = configuration.normalize
     if task is not None and configuration.horizon_termination:
         out["env_kwargs"] = {**entry.get("env_kwargs", {}), **configuration.env_kwargs, "horizon": max_episode_steps}
+    if task is not None and configuration.time_feature:  # rl-zoo3 wraps each env; the batched env carries it on
+        out["env_wrapper"] = TIME_FEATURE_WRAPPER
     if out.get("central_rl"):
         n_contexts, n_steps, n_envs = entry["n_contexts"], entry["n_steps"], entry["n_envs"]
         iterations = entry["n_timesteps"] // (n_envs * n_steps)

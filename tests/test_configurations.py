@@ -236,3 +236,26 @@ def test_the_authors_options_one_at_a_time():
         assert changed == [name.removeprefix("authors_")]
         combined = replace(combined, **{changed[0]: getattr(single, changed[0])})
     assert replace(combined, name="authors") == authors
+
+
+def test_the_authors_configuration_gives_the_critics_the_time_left():
+    """rllab's baseline saw the time step; under `authors` the tasks' observations carry the remaining time."""
+    from sb3_dnc.benchmark.trial import TrialSettings, make_eval_env, make_train_env
+
+    cell = {"method": "dnc", "penalty": 0.1, "n_contexts": 4, "partition": None, "evaluate": "central",
+            "partition_name": "kmeans4"}
+    sizes = {}
+    for name in ("paper", "authors"):
+        settings = TrialSettings.from_config({"cell": cell, "task": "Catching-v0", "seed": 0, "budget": "smoke",
+                                              "configuration": name})
+        train, evaluation = make_train_env(settings), make_eval_env(settings)
+        sizes[name] = (train.observation_space.shape[0], evaluation.observation_space.shape[0])
+        first = train.reset()
+        if name == "authors":  # the feature is 1 at the start and falls by 1 / the time limit per step
+            assert np.allclose(first[:, -1], 1.0)
+            after = train.step(np.zeros((train.num_envs, *train.action_space.shape), np.float32))[0]
+            limit = 50  # the smoke budget's episode cap
+            assert np.allclose(after[:, -1], 1.0 - 1.0 / limit)
+        train.close()
+        evaluation.close()
+    assert sizes["authors"] == (sizes["paper"][0] + 1, sizes["paper"][1] + 1)

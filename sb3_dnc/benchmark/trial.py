@@ -196,7 +196,8 @@ def make_env(spec: TaskSpec, n_envs: int, seed: int, schedule: Budget, configura
     # one thread: Tune gives every trial one core
     return make_any_vec_env(spec.env_id, n_envs=n_envs, seed=seed, env_kwargs=task_env_kwargs(spec, schedule, configuration),
                             n_threads=1 if physics.threaded else None, backend=backend,
-                            device=physics.device_for(device))
+                            device=physics.device_for(device),
+                            time_feature=configuration.time_feature and spec.env_id in PAPER_TASKS)
 
 
 def task_env_kwargs(spec: TaskSpec, schedule: Budget, configuration: Configuration) -> dict[str, Any]:

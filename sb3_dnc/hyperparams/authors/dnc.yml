@@ -8,7 +8,8 @@
 # first_distillation (the first full distillation and reset after iteration 1), penalty_form (their kl_on_others;
 # the penalty is dnc.yml's 0.1 in its units, 0.1 x 0.375), local_kwargs' kl_direction (rllab's KL(old || new)),
 # cg_max_steps and line_search_max_iter (rllab's 10 and 15), gae_lambda 1, no VecNormalize, min_std 0.01, gamma 1 on Picking (the pick script), and
-# env_kwargs horizon (the episode's last step ends it: no value is bootstrapped after it).
+# env_kwargs horizon (the episode's last step ends it: no value is bootstrapped after it), and env_wrapper
+# TimeFeatureWrapper (the critics see the time left, as rllab's baseline's time features).
 
 Picking-v0:
   policy: MlpPolicy
@@ -29,6 +30,7 @@ Picking-v0:
   central_rl: true
   penalty_form: authors
   env_kwargs: {horizon: 50}
+  env_wrapper: sb3_contrib.common.wrappers.TimeFeatureWrapper
 
 Lobbing-v0:
   policy: MlpPolicy
@@ -49,6 +51,7 @@ Lobbing-v0:
   central_rl: true
   penalty_form: authors
   env_kwargs: {horizon: 50}
+  env_wrapper: sb3_contrib.common.wrappers.TimeFeatureWrapper
 
 Catching-v0:
   policy: MlpPolicy
@@ -69,6 +72,7 @@ Catching-v0:
   central_rl: true
   penalty_form: authors
   env_kwargs: {horizon: 100}
+  env_wrapper: sb3_contrib.common.wrappers.TimeFeatureWrapper
 
 AntPosition-v0:
   policy: MlpPolicy
@@ -89,6 +93,7 @@ AntPosition-v0:
   central_rl: true
   penalty_form: authors
   env_kwargs: {horizon: 200}
+  env_wrapper: sb3_contrib.common.wrappers.TimeFeatureWrapper
 
 Stairs-v0:
   policy: MlpPolicy
@@ -109,6 +114,7 @@ Stairs-v0:
   central_rl: true
   penalty_form: authors
   env_kwargs: {horizon: 1000}
+  env_wrapper: sb3_contrib.common.wrappers.TimeFeatureWrapper
 
 default:
   policy: sb3_dnc.zoo.AutoPolicy
