@@ -23,7 +23,7 @@ from collections.abc import Sequence
 
 from dnc_envs.backends import BACKENDS, DEFAULT_BACKEND
 
-from sb3_dnc.benchmark.budgets import BUDGETS, NAMED_TASKS, PAPER_TASKS, PEER_TASKS, feature_spec, get_budget
+from sb3_dnc.benchmark.budgets import BUDGETS, DEFAULT_BUDGETS, NAMED_TASKS, PAPER_TASKS, PEER_TASKS, feature_spec, get_budget
 from sb3_dnc.benchmark.grid import (
     ABLATIONS,
     DEFAULT_PARTITION,
@@ -43,6 +43,7 @@ BUDGET_PURPOSE = {
     "smoke": "seconds per trial, for tests",
     "cpu": "one task x 5 methods x 3 seeds within 2 hours on 2 cores",
     "paper": "the paper's Appendix A",
+    "long": "millions of samples, where ants may reach their goals (stated per task)",
 }
 SUBCOMMANDS = f"""subcommands:
   {PROG} [run] ...         run or resume a grid (the options above; "run" may be left out)
@@ -69,6 +70,10 @@ def budget_help() -> str:
     """One line per budget: what it is for and the samples per trial of the paper's tasks and of the peer tasks."""
     lines = ["budgets (--budget):"]
     for name in BUDGETS:
+        if name not in DEFAULT_BUDGETS and name != "smoke":  # stated per task
+            tasks = ", ".join(f"{task} {budget.total_samples:,}" for task, budget in BUDGETS[name].items())
+            lines.append(f"  {name:6} {BUDGET_PURPOSE[name]}; samples per trial: {tasks}")
+            continue
         paper = _span({get_budget(name, task).total_samples for task in PAPER_TASKS})
         peers = _span({get_budget(name, task).total_samples for task in PEER_TASKS})
         lines.append(f"  {name:6} {BUDGET_PURPOSE[name]}; {paper} samples per trial (peer tasks: {peers})")

@@ -41,6 +41,9 @@ class Budget:
     :param n_eval_episodes: episodes per evaluation, on the full task distribution
     :param n_partition_samples: initial states sampled to fit the k-means partition
     :param max_episode_steps: cap on the episode length (None: the task's own time limit)
+    :param learner_settings: per learner name, what the budget gives every method of that learner (its DnC methods in
+        ``local_kwargs`` where the setting is the learner's own, its baseline as arguments), over the learner's grid
+        settings (:class:`sb3_dnc.methods.LearnerEntry`)
     """
 
     steps_per_context: int
@@ -51,6 +54,7 @@ class Budget:
     n_eval_episodes: int
     n_partition_samples: int = 10_000
     max_episode_steps: int | None = None
+    learner_settings: dict[str, dict[str, Any]] = field(default_factory=dict, hash=False)
 
     @property
     def samples_per_iteration(self) -> int:
@@ -171,7 +175,18 @@ CPU: dict[str, Budget] = {
 
 SMOKE_DEFAULT = Budget(64, 4, 2, 0.02, eval_every=2, n_eval_episodes=2, n_partition_samples=200, max_episode_steps=50)
 
-BUDGETS: dict[str, dict[str, Budget]] = {"paper": PAPER, "cpu": CPU, "smoke": {}}
+# The long runs (issue "agents that reach their goals"): PPO-family learners need far fewer samples than TRPO on
+# locomotion, so a few million per trial is where ants may start reaching goals. AntPosition-v0: 8 slots x 512 steps
+# (B = 1,024 per context, 4,096 per iteration), 1,250 iterations = 5,120,000 samples, R = 30 (41 distillations),
+# an evaluation every 60 iterations (4.7% of the budget; 22 with iteration 0), 20 episodes each. PPO and DnC-PPO
+# both take SB3's PPO defaults but the minibatch: 10 epochs of minibatches of 256, GAE lambda 0.95, learning rate 3e-4.
+LONG_PPO = dict(learning_rate=3e-4, n_epochs=10, batch_size=256, gae_lambda=0.95)
+LONG: dict[str, Budget] = {
+    "AntPosition-v0": Budget(1024, 1250, 30, 0.01, eval_every=60, n_eval_episodes=20, n_partition_samples=2000,
+                             learner_settings={"ppo": LONG_PPO}),
+}
+
+BUDGETS: dict[str, dict[str, Budget]] = {"paper": PAPER, "cpu": CPU, "long": LONG, "smoke": {}}
 
 # Budgets for tasks outside the paper (any Gymnasium id): the Lobbing schedule scaled like the named budget.
 DEFAULT_BUDGETS: dict[str, Budget] = {
@@ -211,6 +226,8 @@ def get_budget(budget: str, task: str) -> Budget:
         return table[task]
     if spec.budget_key in table:
         return table[spec.budget_key]
+    if budget not in DEFAULT_BUDGETS:
+        raise ValueError(f"The {budget} budget is stated for {', '.join(table)} only, not {task}")
     return DEFAULT_BUDGETS[budget]
 
 

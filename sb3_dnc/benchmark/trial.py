@@ -355,7 +355,8 @@ def build_model(settings: TrialSettings, tensorboard_log: str | None) -> BaseAlg
     """
     schedule = settings.schedule
     total = schedule.samples_per_iteration
-    steps = learner_of(settings.method).grid_settings(schedule.target_kl)
+    learner = learner_of(settings.method)
+    steps = {**learner.grid_settings(schedule.target_kl), **schedule.learner_settings.get(learner.name, {})}
     common = dict(seed=settings.seed, tensorboard_log=tensorboard_log, device=settings.device)
     options = settings.options
     env = make_train_env(settings)

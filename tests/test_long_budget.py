@@ -1,0 +1,37 @@
+"""The long budget of the long runs: millions of samples, at least 10 distillations, an evaluation at least every 5%
+of the budget, and the same PPO settings for PPO and DnC-PPO."""
+
+import pytest
+
+from sb3_dnc.benchmark.budgets import LONG, get_budget
+from sb3_dnc.benchmark.trial import TrialSettings, build_model
+
+
+def test_antpositions_long_budget_meets_the_issues_numbers():
+    budget = get_budget("long", "AntPosition-v0")
+    assert budget.total_samples == 4 * 1024 * 1250 >= 5_000_000
+    assert budget.iterations // budget.distillation_period >= 10
+    assert budget.eval_every <= 0.05 * budget.iterations
+
+
+def settings(method: str) -> TrialSettings:
+    cell = {"method": method, "penalty": 0.1, "n_contexts": 4, "partition": None, "evaluate": "central",
+            "partition_name": "kmeans4"}
+    return TrialSettings.from_config({"cell": cell, "task": "AntPosition-v0", "seed": 0, "budget": "long"})
+
+
+def test_ppo_and_dnc_ppo_get_the_same_stated_settings():
+    ppo, dnc_ppo = build_model(settings("ppo"), None), build_model(settings("dnc_ppo"), None)
+    stated = LONG["AntPosition-v0"].learner_settings["ppo"]
+    for model in (ppo, *dnc_ppo.learners):
+        assert (model.n_epochs, model.batch_size, model.gae_lambda) == (stated["n_epochs"], stated["batch_size"],
+                                                                         stated["gae_lambda"])
+        assert model.learning_rate == stated["learning_rate"]
+    assert ppo.n_steps * ppo.n_envs == dnc_ppo.samples_per_iteration == 4096  # the same samples per iteration
+    ppo.get_env().close()
+    dnc_ppo.get_env().close()
+
+
+def test_a_task_without_a_long_budget_is_refused():
+    with pytest.raises(ValueError, match="The long budget is stated for AntPosition-v0 only, not Lobbing-v0"):
+        get_budget("long", "Lobbing-v0")
