@@ -327,6 +327,10 @@ def test_help_explains_options_budgets_and_subcommands():
     assert "(default: [0.01, 0.1, 1.0])" in flat and "(default: cpu)" in flat and "(default: [0, 1, 2, 3, 4])" in flat
     assert "report OUT" in flat and "plot FOLDER" in flat
     for name, table in BUDGETS.items():
+        if name == "long":  # stated per task: each task's samples per trial
+            for task, budget in table.items():
+                assert f"{task} {REFERENCE_CONTEXTS * budget.steps_per_context * budget.iterations:,}" in flat
+            continue
         budgets = [table.get(task, SMOKE_DEFAULT) for task in PAPER_TASKS]
         samples = sorted({REFERENCE_CONTEXTS * b.steps_per_context * b.iterations for b in budgets})
         span = f"{samples[0]:,}" if len(samples) == 1 else f"{samples[0]:,} to {samples[-1]:,}"
