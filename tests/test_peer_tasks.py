@@ -308,3 +308,38 @@ def test_the_shipped_default_entry_is_the_cell_measured_on_the_peer_tasks(learne
                 assert entry[name] == value, name
         # a user's million samples distil 19 times, far from DnC's warning
         assert entry["n_timesteps"] // (REFERENCE_CONTEXTS * budget.steps_per_context) // budget.distillation_period >= 3
+
+
+# ---------------------------------------------------------------------------------------------------- AntMaze
+
+ANT_MAZE = "AntMaze_Open_Diverse_GRDense-v5"
+
+
+def test_ant_maze_contexts_are_the_ants_start_and_the_goal():
+    require_robotics()
+    trial = settings("dnc_ppo", ANT_MAZE)
+    assert trial.features == ("achieved_goal", "desired_goal")
+    space = gym.make(ANT_MAZE).observation_space
+    starts, goals = [], []
+    for observation, env in initial_states(ANT_MAZE, range(20)):
+        batch = {key: value[None] for key, value in observation.items()}
+        selected = select_features(batch, space, list(trial.features))[0]
+        np.testing.assert_allclose(selected[:2], env.ant_env.data.qpos[:2])  # the torso's x and y
+        np.testing.assert_allclose(selected[2:], env.goal)
+        starts.append(selected[:2])
+        goals.append(selected[2:])
+    # both random over the arena (metres apart from episode to episode)
+    assert np.std(starts, axis=0).min() > 1.0 and np.std(goals, axis=0).min() > 1.0
+
+
+def test_ant_maze_builds_dnc_ppo_and_its_long_budget_is_the_issues():
+    require_robotics()
+    trial = settings("dnc_ppo", ANT_MAZE)
+    model = build_model(trial, None)
+    assert isinstance(model.policy, MultiInputPolicy)
+    one_iteration_learns(model, trial)
+    metrics = evaluate(model, make_eval_env(trial), trial)
+    assert metrics["eval_metric"] in (0.0, 0.5, 1.0)  # info["success"] at the last step of 2 smoke episodes
+    long = get_budget("long", ANT_MAZE)
+    assert long.total_samples >= 2_000_000 and long.iterations // long.distillation_period >= 10
+    assert long.eval_every <= 0.05 * long.iterations

@@ -118,6 +118,9 @@ PEER_TASKS: dict[str, TaskSpec] = {
     # the point's start and the goal, in two different cells of the U: which way round the wall is the context's
     "PointMaze_UMazeDense-v3": TaskSpec("PointMaze_UMazeDense-v3", context_features=START_AND_GOAL,
                                         package=ROBOTICS_MODULE),
+    # AntPosition's structure written elsewhere: the ant's start and the goal anywhere in an open arena
+    "AntMaze_Open_Diverse_GRDense-v5": TaskSpec("AntMaze_Open_Diverse_GRDense-v5", context_features=START_AND_GOAL,
+                                                package=ROBOTICS_MODULE),
 }
 
 # The task metric that Section 5 discusses besides the return, as the env reports it in the last step's info.
@@ -132,6 +135,8 @@ TASK_METRICS: dict[str, str] = {
     "Reacher-v5": "reward_dist",
     # PointMaze's info["success"]: within 0.45 m of the goal at the last step (it must reach the goal and stay)
     "PointMaze_UMazeDense-v3": "success",
+    # AntMaze's info["success"]: the torso within 0.45 m of the goal at the last step
+    "AntMaze_Open_Diverse_GRDense-v5": "success",
 }
 
 PAPER: dict[str, Budget] = {
@@ -171,6 +176,9 @@ CPU: dict[str, Budget] = {
     # 300-step episodes (an iteration holds 5 1/3 per context: the time limit's truncations are bootstrapped);
     # 42 start and goal cell pairs, so 40 evaluation episodes
     "PointMaze_UMazeDense-v3": Budget(1600, 48, 8, 0.02, eval_every=4, n_eval_episodes=40, n_partition_samples=2000),
+    # 700-step episodes; starts and goals anywhere in the arena, so 40 evaluation episodes
+    "AntMaze_Open_Diverse_GRDense-v5": Budget(1600, 48, 8, 0.02, eval_every=4, n_eval_episodes=40,
+                                              n_partition_samples=2000),
 }
 
 SMOKE_DEFAULT = Budget(64, 4, 2, 0.02, eval_every=2, n_eval_episodes=2, n_partition_samples=200, max_episode_steps=50)
@@ -184,6 +192,10 @@ LONG_PPO = dict(learning_rate=3e-4, n_epochs=10, batch_size=256, gae_lambda=0.95
 LONG: dict[str, Budget] = {
     "AntPosition-v0": Budget(1024, 1250, 30, 0.01, eval_every=60, n_eval_episodes=20, n_partition_samples=2000,
                              learner_settings={"ppo": LONG_PPO}),
+    # the peer with AntPosition's structure: 500 iterations of the same batch = 2,048,000 samples, R = 20 (25
+    # distillations), an evaluation every 25 iterations (5%) of 40 episodes of 700 steps
+    "AntMaze_Open_Diverse_GRDense-v5": Budget(1024, 500, 20, 0.02, eval_every=25, n_eval_episodes=40,
+                                              n_partition_samples=2000, learner_settings={"ppo": LONG_PPO}),
 }
 
 BUDGETS: dict[str, dict[str, Budget]] = {"paper": PAPER, "cpu": CPU, "long": LONG, "smoke": {}}
