@@ -33,5 +33,5 @@ def test_ppo_and_dnc_ppo_get_the_same_stated_settings():
 
 
 def test_a_task_without_a_long_budget_is_refused():
-    with pytest.raises(ValueError, match="The long budget is stated for AntPosition-v0 only, not Lobbing-v0"):
+    with pytest.raises(ValueError, match=r"The long budget is stated for AntPosition-v0, .* only, not Lobbing-v0"):
         get_budget("long", "Lobbing-v0")
