@@ -248,8 +248,6 @@ def compare_batched(args) -> None:
 
 #: the shipped hyperparameter file of each learner's DnC method
 SHIPPED_METHOD = {"trpo": "dnc", "ppo": "dnc_ppo", "a2c": "dnc_a2c"}
-#: whether a learner's critics were fitted on a second thread (their seconds overlap the local updates)
-CONCURRENT: dict[str, bool] = {}
 #: the parts of a DnC iteration --physics-ratio times, in print order
 ITERATION_PARTS = ("env step", "policy forward", "rollout, the rest", "local updates", "critic fit", "distillation",
                    "other")
@@ -345,6 +343,7 @@ def physics_ratio(args) -> None:
           f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     ratios: dict[str, list[float]] = {name: [] for name in (*names.values(), "SB3 PPO")}
     parts: dict[str, list[dict[str, float]]] = {name: [] for name in names.values()}
+    overlapped: dict[str, bool] = {}  # critics fitted on a second thread: their seconds overlap the local updates
     for round_ in range(args.rounds):
         line = []
         for case in (*learners, "SB3 PPO"):
@@ -360,7 +359,7 @@ def physics_ratio(args) -> None:
                     warnings.simplefilter("ignore", UserWarning)
                     model.learn(model.samples_per_iteration)  # warm-up: the first iteration, and the partition
                     rate, seconds = timed_iterations(model, args.iterations)
-                CONCURRENT[name] = model.critic_fit.runs_concurrently and model.critic_fit.deferred
+                overlapped[name] = model.critic_fit.runs_concurrently and model.critic_fit.deferred
                 parts[name].append({part: value / args.iterations for part, value in seconds.items()})
                 model.get_env().close()
             env_rate = 0.5 * (before + random_action_rate(args, round_, steps // 2))  # the env's, around the run
@@ -374,7 +373,8 @@ def physics_ratio(args) -> None:
         cells = []
         for name in parts:
             value = np.median([p[part] for p in parts[name]])
-            total = np.median([sum(v for k, v in p.items() if k != "critic fit" or not CONCURRENT[name]) for p in parts[name]])
+            total = np.median([sum(v for k, v in p.items() if k != "critic fit" or not overlapped[name])
+                               for p in parts[name]])
             cells.append(f"{value:.3f} ({100 * value / total:.0f}%)")
         print(f"  {part:<20}" + "".join(f"{cell:>18}" for cell in cells))
     print("\nDnC's (or SB3 PPO's) samples/s over its env's random-action steps/s, median of rounds "

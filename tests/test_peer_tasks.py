@@ -228,13 +228,19 @@ def test_point_maze_contexts_are_the_points_start_and_the_goal():
     assert len(pairs) > 20  # of the 42 ordered pairs of distinct free cells, most appear in 60 episodes
 
 
-def test_point_maze_builds_dnc_and_reports_its_success_flag():
+def goal_task_metrics(method: str, task: str) -> dict[str, float]:
+    """A gymnasium-robotics goal task's DnC trial at the smoke budget: it builds the Dict policy, learns an iteration,
+    and its evaluation's metrics."""
     require_robotics()
-    dnc_trial = settings("dnc", MAZE)
-    dnc = build_model(dnc_trial, None)
-    assert isinstance(dnc.policy, MultiInputPolicy)
-    one_iteration_learns(dnc, dnc_trial)
-    metrics = evaluate(dnc, make_eval_env(dnc_trial), dnc_trial)
+    trial = settings(method, task)
+    model = build_model(trial, None)
+    assert isinstance(model.policy, MultiInputPolicy)
+    one_iteration_learns(model, trial)
+    return evaluate(model, make_eval_env(trial), trial)
+
+
+def test_point_maze_builds_dnc_and_reports_its_success_flag():
+    metrics = goal_task_metrics("dnc", MAZE)
     # the metric is info["success"] at the last step: 2 smoke episodes of at most 50 steps, from a start in
     # another cell than the goal's, so a rate of 0, 0.5 or 1; PointMaze has no is_success
     assert metrics["eval_metric"] in (0.0, 0.5, 1.0)
@@ -333,12 +339,7 @@ def test_ant_maze_contexts_are_the_ants_start_and_the_goal():
 
 
 def test_ant_maze_builds_dnc_ppo_and_its_long_budget_is_the_issues():
-    require_robotics()
-    trial = settings("dnc_ppo", ANT_MAZE)
-    model = build_model(trial, None)
-    assert isinstance(model.policy, MultiInputPolicy)
-    one_iteration_learns(model, trial)
-    metrics = evaluate(model, make_eval_env(trial), trial)
+    metrics = goal_task_metrics("dnc_ppo", ANT_MAZE)
     assert metrics["eval_metric"] in (0.0, 0.5, 1.0)  # info["success"] at the last step of 2 smoke episodes
     long = get_budget("long", ANT_MAZE)
     assert long.total_samples >= 2_000_000 and long.iterations // long.distillation_period >= 10
