@@ -37,7 +37,7 @@ def test_a_backend_or_device_the_grid_cannot_run_is_refused_before_any_trial(spe
 def test_a_cuda_grid_asks_tune_for_one_gpu_per_trial():
     assert GridSpec(tasks=[TASK], device="cuda").resources == {"cpu": 1, "gpu": 1}
     assert GridSpec(tasks=[TASK]).resources == {"cpu": 1}
-    space = param_space(GridSpec(tasks=[TASK], backend="warp", device="cuda"))
+    space = param_space(GridSpec(tasks=[TASK], backend="warp", device="cuda"), "store", 60)
     assert (space["backend"], space["device"]) == ("warp", "cuda")
 
 

@@ -437,22 +437,22 @@ def test_a_resumed_trial_counts_its_time_on_from_the_checkpoint(tmp_path):
     assert second["cpu_time_s"] > first["cpu_time_s"]
 
 
-def test_every_checkpoint_carries_the_clock_it_reported(grid):
-    from sb3_dnc.benchmark.trial import CHECKPOINT_CLOCK
+def test_every_trial_stores_the_rows_and_clock_it_reported(grid):
+    from sb3_dnc.benchmark.resume import TrialStore
 
     finished = 0
     for trial in sorted(os.listdir(os.path.join(grid["out"], "grid"))):
         folder = os.path.join(grid["out"], "grid", trial)
-        checkpoints = sorted(name for name in os.listdir(folder) if name.startswith("checkpoint_")) \
-            if os.path.isdir(folder) else []
-        if not checkpoints:
+        if not os.path.isfile(os.path.join(folder, "progress.csv")) or os.path.getsize(
+                os.path.join(folder, "progress.csv")) == 0:
             continue  # the failing trials never report
         progress = pd.read_csv(os.path.join(folder, "progress.csv"))
-        with open(os.path.join(folder, checkpoints[-1], CHECKPOINT_CLOCK)) as handle:
-            clock = json.load(handle)
-        # the last report's times are the ones its checkpoint continues from, and they only grow
-        assert clock["wall_time_s"] == pytest.approx(progress["wall_time_s"].iloc[-1])
-        assert clock["cpu_time_s"] == pytest.approx(progress["cpu_time_s"].iloc[-1])
+        key = trial.rsplit("_", 2)[0]  # the trial's name less Tune's id
+        state = TrialStore(os.path.join(grid["out"], "resume"), key).state()
+        # the store's rows are the ones Tune recorded, with the times a continued trial counts on from
+        assert state.finished and [row["iteration"] for row in state.rows] == progress["iteration"].tolist()
+        assert [row["wall_time_s"] for row in state.rows] == pytest.approx(progress["wall_time_s"].tolist())
+        assert [row["cpu_time_s"] for row in state.rows] == pytest.approx(progress["cpu_time_s"].tolist())
         assert progress["wall_time_s"].is_monotonic_increasing and progress["cpu_time_s"].is_monotonic_increasing
         finished += 1
     assert finished == 4  # trpo and dnc at penalty 0.1, seeds 0 and 1

@@ -80,7 +80,7 @@ def test_step_sizes_sweep_the_trpo_baseline_only():
                     configuration="authors")
     grid = cells(spec)
     assert sorted((c["method"], c["step_size"]) for c in grid) == [("dnc", None), ("trpo", 0.005), ("trpo", 0.02)]
-    assert param_space(spec)["configuration"] == "authors"
+    assert param_space(spec, "store", 60)["configuration"] == "authors"
     trial = settings("trpo", step_size=0.005)
     assert trial.schedule.target_kl == 0.005
     assert build_model(trial, None).target_kl == pytest.approx(0.005)  # Pendulum: |A| = 1

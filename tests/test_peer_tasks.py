@@ -275,7 +275,7 @@ def test_context_features_from_the_command_line():
     spec = GridSpec(tasks=["Pusher-v5"], methods=["dnc"], seeds=[0], budget="smoke",
                     context_features={"Pusher-v5": [17, 18, 20]})
     spec.validate()
-    assert param_space(spec)["context_features"] == {"Pusher-v5": [17, 18, 20]}
+    assert param_space(spec, "store", 60)["context_features"] == {"Pusher-v5": [17, 18, 20]}
     assert settings("dnc", "Pusher-v5", [17, 18, 20]).features == (17, 18, 20)
 
 

@@ -5,6 +5,11 @@ Run (or resume) a grid::
     python -m sb3_dnc.benchmark --tasks Lobbing-v0 --methods trpo dnc --penalties 0.01 0.1 --seeds 0 1 2 \\
         --budget cpu --out runs/lobbing
 
+Keep its resume state in the repository (benchmarks/resume/lobbing), so that the same command continues it on another
+machine, e.g. a fresh clone::
+
+    python -m sb3_dnc.benchmark ... --out runs/lobbing --resume
+
 Write its report (Markdown tables, PNG curves, CSV)::
 
     python -m sb3_dnc.benchmark report runs/lobbing [runs/lobbing_sweep ...] [--to docs/benchmarks/lobbing]
@@ -26,14 +31,17 @@ from dnc_envs.backends import BACKENDS, DEFAULT_BACKEND
 from sb3_dnc.benchmark.budgets import BUDGETS, DEFAULT_BUDGETS, NAMED_TASKS, PAPER_TASKS, PEER_TASKS, feature_spec, get_budget
 from sb3_dnc.benchmark.grid import (
     ABLATIONS,
+    CHECKPOINT_EVERY_S,
     DEFAULT_PARTITION,
     PARTITIONS,
     TABLE1_METHODS,
     GridSpec,
     experiment_dir,
     run_grid,
+    store_folder,
 )
 from sb3_dnc.benchmark.report import SELECT_ON, plot_report, write_report
+from sb3_dnc.benchmark.resume import REPOSITORY_STORE, remove_store
 from sb3_dnc.configurations import CONFIGURATIONS
 from sb3_dnc.methods import METHODS
 
@@ -159,6 +167,17 @@ def run_parser() -> argparse.ArgumentParser:
                              "per iteration)")
     parser.add_argument("--no-normalize", action="store_true", help="train without VecNormalize")
     parser.add_argument("--out", required=True, help="experiment folder (Tune's storage_path); rerun to resume")
+    parser.add_argument("--resume", nargs="?", const="", default=None, metavar="STORE",
+                        help="keep the trials' checkpoints in STORE (default: "
+                             f"{REPOSITORY_STORE}/<the name of --out>, run from the repository root) instead of "
+                             "OUT/resume, so that the same command with --resume continues the grid on another "
+                             "machine, e.g. a fresh clone (docs/benchmarks/grid.rst); the store is removed once the "
+                             "grid is done and its report written")
+    parser.add_argument("--checkpoint-minutes", type=float, default=CHECKPOINT_EVERY_S / 60,
+                        help="the most minutes of a trial's time between two of its checkpoints (it also writes one "
+                             "at every evaluation; 0: after every iteration)")
+    parser.add_argument("--report-to", default=None, metavar="FOLDER",
+                        help="folder of the report written after the run (default: OUT/report)")
     parser.add_argument("--address", default=None, help="attach to this Ray cluster instead of starting a local Ray")
     parser.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray (all when not given)")
     parser.add_argument("--ray-temp-dir", default=None, help="temporary folder of the local Ray")
@@ -251,12 +270,32 @@ def main(argv: Sequence[str] | None = None) -> int:
     from sb3_dnc.benchmark.grid import init_ray
     from sb3_dnc.benchmark.progress import trial_count  # imports Ray: only for a run
 
+    if args.checkpoint_minutes < 0:
+        parser.error(f"--checkpoint-minutes must be >= 0 (0: after every iteration), got {args.checkpoint_minutes:g}")
+    store = store_folder(args.out, resume_store(args.resume, args.out))
     init_ray(args.address, args.num_cpus, args.ray_temp_dir, verbose=args.verbose)
-    results = run_grid(spec, args.out, restart_errored=args.restart_errored, verbose=args.verbose)
+    try:
+        results = run_grid(spec, args.out, restart_errored=args.restart_errored, verbose=args.verbose, store=store,
+                           checkpoint_every_s=60 * args.checkpoint_minutes)
+    except ValueError as error:  # e.g. a store that holds another grid
+        parser.error(str(error))
     print(f"{trial_count(len(results))}: {results.num_terminated} finished, {results.num_errors} failed")
     if not args.no_report:
-        _print_report(write_report(args.out))
+        _print_report(write_report(args.out, args.report_to))
+        if results.num_terminated == len(results) and results.num_errors == 0:
+            remove_store(store)
+            print(f"The grid is done: its resume state {store} is removed (the results are in the report)")
     return 0
+
+
+def resume_store(resume: str | None, out: str) -> str | None:
+    """
+    The store of ``--resume``: its folder, or the repository's one for the grid named after ``--out`` (None: no
+    ``--resume``, the grid keeps its store in ``--out``).
+    """
+    if resume is None:
+        return None
+    return resume or os.path.join(REPOSITORY_STORE, os.path.basename(os.path.normpath(out)))
 
 
 if __name__ == "__main__":

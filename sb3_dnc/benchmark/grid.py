@@ -11,12 +11,14 @@ from typing import Any
 from dnc_envs.backends import DEFAULT_BACKEND
 
 from sb3_dnc.benchmark.budgets import BUDGETS, feature_spec
+from sb3_dnc.benchmark.resume import check_store_spec
 from sb3_dnc.benchmark.trial import (
     TrialSettings,
     check_context_features,
     check_placement,
     check_worlds,
     run_trial,
+    trial_key,
     trial_resources,
 )
 from sb3_dnc.configurations import get_configuration
@@ -33,6 +35,8 @@ from sb3_dnc.methods import (
 
 EXPERIMENT_NAME = "grid"  # Tune's experiment folder under --out; fixed so that a rerun finds and resumes it
 SPEC_FILE = "grid_spec.json"
+#: a trial writes a checkpoint at least this often (seconds of its time), besides one at every evaluation
+CHECKPOINT_EVERY_S = 20 * 60
 TABLE1_METHODS = table1_methods()
 # Appendix C: k-means with 2, 4, 8 contexts and the manual 2 x 2 grid ("grid4").
 PARTITIONS: dict[str, tuple[int, str | None]] = {
@@ -175,8 +179,14 @@ def cells(spec: GridSpec) -> list[dict[str, Any]]:
     return out
 
 
-def param_space(spec: GridSpec) -> dict[str, Any]:
-    """Tune's param_space: a grid search over cells x tasks x seeds; budget and switches are constants."""
+def param_space(spec: GridSpec, store: str, checkpoint_every_s: float) -> dict[str, Any]:
+    """
+    Tune's param_space: a grid search over cells x tasks x seeds; budget, switches and the resume store are constants.
+
+    :param spec: the grid
+    :param store: the grid's resume store (:mod:`sb3_dnc.benchmark.resume`)
+    :param checkpoint_every_s: the most seconds of a trial's time between two of its checkpoints
+    """
     from ray import tune
 
     return {
@@ -184,6 +194,8 @@ def param_space(spec: GridSpec) -> dict[str, Any]:
         "task": tune.grid_search(list(spec.tasks)),
         "seed": tune.grid_search(list(spec.seeds)),
         **param_space_constants(spec),
+        "resume_dir": store,
+        "checkpoint_every_s": checkpoint_every_s,
     }
 
 
@@ -233,9 +245,23 @@ def trial_samples(config: dict[str, Any]) -> int:
     return TrialSettings.from_config(config).total_samples
 
 
-def run_grid(spec: GridSpec, out: str, restart_errored: bool = False, verbose: bool = False):
+def store_folder(out: str, resume: str | None = None) -> str:
+    """
+    The resume store of a grid (absolute): ``resume`` where given (``--resume``), else ``OUT/resume``.
+
+    :param out: the grid's folder
+    :param resume: the store's folder, e.g. one in the repository (:data:`~sb3_dnc.benchmark.resume.REPOSITORY_STORE`)
+    """
+    return os.path.abspath(resume if resume is not None else os.path.join(out, "resume"))
+
+
+def run_grid(spec: GridSpec, out: str, restart_errored: bool = False, verbose: bool = False,
+             store: str | None = None, checkpoint_every_s: float = CHECKPOINT_EVERY_S):
     """
     Run the grid with Tune, or resume it if ``out`` already holds it (finished trials are not redone).
+
+    Every trial continues from its latest checkpoint in the grid's resume store, so a grid whose store is kept (e.g.
+    in the repository, ``--resume``) continues on another machine with a new ``out``.
 
     Prints one line per evaluation and per failed trial (:class:`~sb3_dnc.benchmark.progress.GridProgress`).
 
@@ -243,6 +269,9 @@ def run_grid(spec: GridSpec, out: str, restart_errored: bool = False, verbose: b
     :param out: folder of the experiment (Tune's storage_path)
     :param restart_errored: on resume, rerun failed trials from scratch (default: keep them recorded as failed)
     :param verbose: also print Tune's status tables and log lines
+    :param store: the grid's resume store (:func:`store_folder`; None: ``OUT/resume``)
+    :param checkpoint_every_s: the most seconds of a trial's time between two of its checkpoints (it also writes one
+        at every evaluation)
     :return: Tune's ResultGrid
     """
     from ray import tune
@@ -250,6 +279,10 @@ def run_grid(spec: GridSpec, out: str, restart_errored: bool = False, verbose: b
     from sb3_dnc.benchmark.progress import GridProgress, QuietReporter, tune_output
 
     spec.validate()
+    if checkpoint_every_s < 0:
+        raise ValueError(f"checkpoint_every_s must be >= 0 (0: after every iteration), got {checkpoint_every_s!r}")
+    store = store_folder(out, store)
+    check_store_spec(store, asdict(spec))
     path = experiment_dir(out)
     trainable = tune.with_resources(run_trial, spec.resources)
     print(f"TensorBoard: tensorboard --logdir {path}  (trial T logs to {path}/T/tensorboard)", flush=True)
@@ -268,31 +301,22 @@ def run_grid(spec: GridSpec, out: str, restart_errored: bool = False, verbose: b
             storage_path=os.path.abspath(out),
             # A crashing trial is recorded as failed (no retries) and the others go on.
             failure_config=tune.FailureConfig(max_failures=0, fail_fast=False),
-            # Only the latest checkpoint is needed: it is where an interrupted trial continues from.
+            # a Tune checkpoint records only how many rows a trial reported; the model's are in the store
             checkpoint_config=tune.CheckpointConfig(num_to_keep=1),
             callbacks=[GridProgress(trial_samples)],
             progress_reporter=QuietReporter(),
             verbose=1,
         )
         tune_config = tune.TuneConfig(trial_name_creator=trial_name, trial_dirname_creator=trial_name)
-        tuner = tune.Tuner(trainable, param_space=param_space(spec), run_config=run_config, tune_config=tune_config)
+        tuner = tune.Tuner(trainable, param_space=param_space(spec, store, checkpoint_every_s), run_config=run_config,
+                           tune_config=tune_config)
     with tune_output(verbose):
         return tuner.fit()
 
 
 def trial_name(trial) -> str:
-    """A short, readable trial name (Tune's default spells the whole config): method_task_penalty_seed_id."""
-    config = trial.config
-    cell = config["cell"]
-    parts = [cell["method"], cell["partition_name"], cell["evaluate"], config["task"], f"p{cell['penalty']:g}"]
-    if cell.get("step_size") is not None:
-        parts.append(f"kl{cell['step_size']:g}")
-    if config.get("configuration", "paper") != "paper":
-        parts.append(config["configuration"])
-    if config.get("backend", DEFAULT_BACKEND) != DEFAULT_BACKEND:
-        parts.append(config["backend"])
-    parts += [f"s{config['seed']}", trial.trial_id]
-    return "_".join(str(part) for part in parts)
+    """A short, readable trial name (Tune's default spells the whole config): the trial's key and Tune's id."""
+    return f"{trial_key(trial.config)}_{trial.trial_id}"
 
 
 def _check_same_grid(spec: GridSpec, out: str) -> None:

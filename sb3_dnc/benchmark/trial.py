@@ -31,6 +31,7 @@ from sb3_dnc.benchmark.budgets import (
     with_overrides,
 )
 from sb3_dnc.benchmark.peers import import_task_package
+from sb3_dnc.benchmark.resume import TrialState, TrialStore
 from sb3_dnc.configurations import Configuration, get_configuration, merge_options
 from sb3_dnc.dnc.central_rl import central_rollout_steps
 from sb3_dnc.dnc.contexts import select_features
@@ -49,6 +50,7 @@ MARKER_FILE = "invocations.txt"  # one line per start of the trainable in a tria
 CHECKPOINT_MODEL = "model.zip"
 CHECKPOINT_VECNORMALIZE = "vecnormalize.pkl"
 CHECKPOINT_CLOCK = "clock.json"
+REPORTED_FILE = "reported.json"  # a Tune checkpoint's one file: the rows the trial has reported
 #: the devices a trial's model may run on (torch's names)
 TORCH_DEVICES = re.compile(r"cpu|cuda(:\d+)?")
 # the central policy as the authors trained it: also one distillation epoch every iteration (never R iterations stale)
@@ -424,23 +426,35 @@ def save_checkpoint(model: BaseAlgorithm, folder: str) -> None:
         model.get_vec_normalize_env().save(os.path.join(folder, CHECKPOINT_VECNORMALIZE))
 
 
-def load_checkpoint(settings: TrialSettings, folder: str, tensorboard_log: str | None) -> BaseAlgorithm:
+def load_checkpoint(settings: TrialSettings, folder: str, tensorboard_log: str | None,
+                    iteration: int = 0) -> BaseAlgorithm:
     """
     The model of a checkpoint from :func:`save_checkpoint`, with a fresh training env under the saved statistics.
+
+    The continued run draws from seeds of its own (:func:`resume_seed`), so that two resumes from one checkpoint
+    train alike; its episodes start anew (those in flight at the checkpoint are not stored).
 
     :param settings: the trial
     :param folder: the checkpoint's folder
     :param tensorboard_log: TensorBoard folder of the continued run
+    :param iteration: the iterations the checkpoint had done (seeds the continued run)
     :return: the model, ready to continue learning
     """
-    env = make_env(settings.spec, n_train_envs(settings), settings.seed + 1, settings.schedule, settings.options,
+    seed = resume_seed(settings, iteration)
+    env = make_env(settings.spec, n_train_envs(settings), seed, settings.schedule, settings.options,
                    settings.backend, settings.device)
     stats = os.path.join(folder, CHECKPOINT_VECNORMALIZE)
     if os.path.exists(stats):
         env = VecNormalize.load(stats, env)
     model = METHODS[settings.method].load(os.path.join(folder, CHECKPOINT_MODEL), env=env, device=settings.device)
+    model.set_random_seed(seed)
     model.tensorboard_log = tensorboard_log
     return on_one_core(model)
+
+
+def resume_seed(settings: TrialSettings, iteration: int) -> int:
+    """The seed of a trial continued from its checkpoint at ``iteration``: one stream per trial seed and iteration."""
+    return int(np.random.SeedSequence([settings.seed, iteration]).generate_state(1)[0] % 2**31)
 
 
 def on_one_core(model: BaseAlgorithm) -> BaseAlgorithm:
@@ -452,19 +466,20 @@ def on_one_core(model: BaseAlgorithm) -> BaseAlgorithm:
     return model
 
 
-def start_trial(settings: TrialSettings, folder: str | None,
-                tensorboard_log: str | None) -> tuple[BaseAlgorithm, TrialClock]:
+def start_trial(settings: TrialSettings, folder: str | None, tensorboard_log: str | None,
+                iteration: int = 0) -> tuple[BaseAlgorithm, TrialClock]:
     """
     The model and clock a trial's process starts from: new ones, or those of the checkpoint it continues.
 
     :param settings: the trial
     :param folder: the checkpoint's folder (None: a new trial)
     :param tensorboard_log: TensorBoard folder of the run
+    :param iteration: the iterations the checkpoint had done
     :return: the model and the trial's clock
     """
     if folder is None:
         return build_model(settings, tensorboard_log), TrialClock()
-    return load_checkpoint(settings, folder, tensorboard_log), TrialClock.resume(folder)
+    return load_checkpoint(settings, folder, tensorboard_log, iteration), TrialClock.resume(folder)
 
 
 def _maybe_normalize(env: VecEnv, normalize: bool) -> VecEnv:
@@ -572,11 +587,16 @@ def play(agent: Any, eval_env: VecEnv, settings: TrialSettings,
 
 def run_trial(config: dict[str, Any]) -> None:
     """
-    The Tune trainable: train with evaluations every ``eval_every`` iterations, reported with ``tune.report``
-    together with a checkpoint, from which an interrupted trial continues when the grid is resumed.
+    The Tune trainable: train with evaluations every ``eval_every`` iterations, each reported with ``tune.report``.
 
-    :param config: ``task``, ``seed``, ``budget``, ``normalize``, ``overrides`` and ``cell`` (method, penalty,
-        n_contexts, partition, evaluate)
+    The trial's checkpoints go to its folder of the grid's resume store (:mod:`sb3_dnc.benchmark.resume`): one at
+    every evaluation and one whenever ``checkpoint_every_s`` seconds of the trial's time have passed since the last,
+    and the trial continues from the latest. Where Tune did not record some of the store's rows (a fresh clone's
+    grid, or a process killed between a checkpoint and its report) they are reported again first, so Tune's results
+    hold every evaluation once.
+
+    :param config: ``task``, ``seed``, ``budget``, ``normalize``, ``overrides``, ``cell`` (method, penalty,
+        n_contexts, partition, evaluate), ``resume_dir`` (the grid's store) and ``checkpoint_every_s``
     """
     from ray import tune
 
@@ -584,26 +604,119 @@ def run_trial(config: dict[str, Any]) -> None:
     settings = TrialSettings.from_config(config)
     trial_dir = tune.get_context().get_trial_dir()
     _mark_invocation(trial_dir)
-    schedule = settings.schedule
-    tensorboard_log = os.path.join(trial_dir, "tensorboard")
-    checkpoint = tune.get_checkpoint()
-    if checkpoint is None:
-        model, clock = start_trial(settings, None, tensorboard_log)
-    else:
-        with checkpoint.as_directory() as folder:
-            model, clock = start_trial(settings, folder, tensorboard_log)
+    store = TrialStore(config["resume_dir"], trial_key(config))
+    state = store.state()
+    for index in range(reported_rows(tune.get_checkpoint()), len(state.rows)):
+        _tune_report(state.rows[index], index + 1)
+    if state.finished:
+        return
+    model, clock = start_trial(settings, store.latest(), os.path.join(trial_dir, "tensorboard"),
+                               state.iteration)
     eval_env = make_eval_env(settings)
-    report = _reporter(model, eval_env, settings, clock)
-    if checkpoint is None:
-        report(0)
-    for iteration in evaluation_points(schedule):
-        done = model_iterations(model, settings)
-        if iteration > done:
-            model.learn((iteration - done) * samples_per_iteration(settings), reset_num_timesteps=False,
-                        tb_log_name=settings.method)
-            report(iteration)
+    checkpoints = Checkpoints(store, model, settings, clock, state, float(config.get("checkpoint_every_s", 1200)))
+    if not state.rows:
+        checkpoints.evaluate(eval_env, 0)
+    for iteration in evaluation_points(settings.schedule):
+        if iteration > model_iterations(model, settings):
+            checkpoints.learn_until(iteration)
+            checkpoints.evaluate(eval_env, iteration)
     eval_env.close()
     model.get_env().close()
+
+
+class Checkpoints:
+    """
+    A trial's training between evaluations, in chunks of whole iterations so that a checkpoint is written at least
+    every ``every_s`` seconds of the trial's time, and its evaluations with their checkpoints and reports.
+
+    Learning in chunks gives the same parameters as one ``learn`` call (``reset_num_timesteps=False``).
+
+    :param store: the trial's folder of the resume store
+    :param model: the trial's model
+    :param settings: the trial
+    :param clock: the trial's clock
+    :param state: the trial's progress so far (its rows are extended in place)
+    :param every_s: the most seconds of the trial's time between two checkpoints (0: after every iteration)
+    """
+
+    def __init__(self, store: TrialStore, model: BaseAlgorithm, settings: TrialSettings, clock: TrialClock,
+                 state: TrialState, every_s: float) -> None:
+        self.store, self.model, self.settings, self.clock, self.state = store, model, settings, clock, state
+        self.every_s = every_s
+        self.last_saved = clock.reading()["wall_time_s"]
+        self.seconds_per_iteration: float | None = None
+
+    def learn_until(self, iteration: int) -> None:
+        """Train to ``iteration``, writing a checkpoint whenever ``every_s`` seconds have passed since the last."""
+        while (done := model_iterations(self.model, self.settings)) < iteration:
+            chunk = self._chunk(iteration - done)
+            started = time.perf_counter()
+            self.model.learn(chunk * samples_per_iteration(self.settings), reset_num_timesteps=False,
+                             tb_log_name=self.settings.method)
+            self.seconds_per_iteration = (time.perf_counter() - started) / chunk
+            now = self.clock.reading()["wall_time_s"]
+            if now - self.last_saved >= self.every_s and model_iterations(self.model, self.settings) < iteration:
+                self.save(self.clock.reading())
+
+    def _chunk(self, remaining: int) -> int:
+        """Iterations to learn before the next look at the clock: half a checkpoint period's worth (1 at first)."""
+        if self.seconds_per_iteration is None or self.every_s <= 0:
+            return 1
+        return int(min(remaining, max(1, 0.5 * self.every_s // max(self.seconds_per_iteration, 1e-9))))
+
+    def evaluate(self, eval_env: VecEnv, iteration: int) -> None:
+        """Evaluate, write the checkpoint with the new row, then report the row to Tune."""
+        metrics = evaluate(self.model, eval_env, self.settings)
+        # CPU time measures the cost per sample even on a machine shared with other jobs.
+        reading = self.clock.reading()
+        metrics.update(iteration=iteration, timesteps=int(self.model.num_timesteps), **reading)
+        self.state.rows.append(metrics)
+        self.state.finished = iteration >= self.settings.schedule.iterations
+        self.save(reading)
+        _tune_report(metrics, len(self.state.rows))
+
+    def save(self, reading: dict[str, float]) -> None:
+        """Write the trial's checkpoint (rows only once it is finished)."""
+        self.state.iteration = model_iterations(self.model, self.settings)
+
+        def write_model(folder: str) -> None:
+            save_checkpoint(self.model, folder)
+            TrialClock.save(reading, folder)
+
+        self.store.save(self.state, None if self.state.finished else write_model)
+        self.last_saved = reading["wall_time_s"]
+
+
+def reported_rows(checkpoint: Any) -> int:
+    """The rows a Tune trial has reported, from its latest Tune checkpoint (0: none)."""
+    if checkpoint is None:
+        return 0
+    with checkpoint.as_directory() as folder, open(os.path.join(folder, REPORTED_FILE)) as handle:
+        return int(json.load(handle)["rows"])
+
+
+def _tune_report(metrics: dict[str, Any], rows: int) -> None:
+    """Report a row with a Tune checkpoint that records how many rows the trial has reported."""
+    from ray import tune
+
+    with tempfile.TemporaryDirectory() as folder:
+        with open(os.path.join(folder, REPORTED_FILE), "w") as handle:
+            json.dump({"rows": rows}, handle)
+        tune.report(metrics, checkpoint=tune.Checkpoint.from_directory(folder))
+
+
+def trial_key(config: dict[str, Any]) -> str:
+    """A trial's name on every machine (its folder of a resume store): method_partition_evaluate_task_penalty_seed."""
+    cell = config["cell"]
+    parts = [cell["method"], cell["partition_name"], cell["evaluate"], config["task"], f"p{cell['penalty']:g}"]
+    if cell.get("step_size") is not None:
+        parts.append(f"kl{cell['step_size']:g}")
+    if config.get("configuration", "paper") != "paper":
+        parts.append(config["configuration"])
+    if config.get("backend", DEFAULT_BACKEND) != DEFAULT_BACKEND:
+        parts.append(config["backend"])
+    parts.append(f"s{config['seed']}")
+    return "_".join(str(part) for part in parts)
 
 
 def evaluation_points(schedule: Budget) -> list[int]:
@@ -615,22 +728,6 @@ def evaluation_points(schedule: Budget) -> list[int]:
 def model_iterations(model: BaseAlgorithm, settings: TrialSettings) -> int:
     """Iterations done so far, from the timestep counter and the trial's samples per iteration."""
     return model.num_timesteps // samples_per_iteration(settings)
-
-
-def _reporter(model: BaseAlgorithm, eval_env: VecEnv, settings: TrialSettings, clock: TrialClock):
-    from ray import tune
-
-    def report(iteration: int) -> None:
-        metrics = evaluate(model, eval_env, settings)
-        # CPU time measures the cost per sample even on a machine shared with other jobs.
-        reading = clock.reading()
-        metrics.update(iteration=iteration, timesteps=int(model.num_timesteps), **reading)
-        with tempfile.TemporaryDirectory() as folder:
-            save_checkpoint(model, folder)
-            TrialClock.save(reading, folder)
-            tune.report(metrics, checkpoint=tune.Checkpoint.from_directory(folder))
-
-    return report
 
 
 def _mark_invocation(trial_dir: str) -> None:

@@ -1,0 +1,135 @@
+"""What a grid needs to continue on another machine: per trial its latest checkpoint and the rows it reported.
+
+A store is one folder per grid (``--resume`` keeps it in the repository, :data:`REPOSITORY_STORE`)::
+
+    STORE/grid_spec.json            the grid; a resume with other arguments is refused
+    STORE/<trial key>/LATEST        the name of the trial's latest complete checkpoint
+    STORE/<trial key>/<checkpoint>/ model.zip, vecnormalize.pkl, clock.json and state.json (iteration, rows)
+
+A checkpoint is written into a folder of its own and becomes the latest when ``LATEST`` is replaced (``os.replace``,
+atomic on POSIX); only then is the previous one deleted. A process killed during a write leaves ``LATEST`` naming
+the previous checkpoint, and the next write deletes the half-written folder. A finished trial keeps its rows only.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+#: the repository folder of the unfinished grids' stores (``--resume``), one subfolder per grid
+REPOSITORY_STORE = os.path.join("benchmarks", "resume")
+LATEST = "LATEST"
+STATE = "state.json"
+STORE_SPEC = "grid_spec.json"
+
+
+@dataclass
+class TrialState:
+    """
+    A trial's progress as a checkpoint records it.
+
+    :param iteration: the policy iterations done
+    :param rows: every metrics row the trial has reported, in order
+    :param finished: the trial ran its whole budget (the checkpoint then holds no model)
+    """
+
+    iteration: int = 0
+    rows: list[dict[str, Any]] = field(default_factory=list)
+    finished: bool = False
+
+
+class TrialStore:
+    """
+    The checkpoints of one trial in a store: the latest complete one and nothing older.
+
+    :param root: the grid's store folder
+    :param key: the trial's key (the same on every machine: method, task, penalty, seed, ...)
+    """
+
+    def __init__(self, root: str, key: str) -> None:
+        self.folder = os.path.join(root, key)
+
+    def latest(self) -> str | None:
+        """The folder of the latest complete checkpoint (None: none yet)."""
+        pointer = os.path.join(self.folder, LATEST)
+        if not os.path.isfile(pointer):
+            return None
+        with open(pointer) as handle:
+            return os.path.join(self.folder, handle.read().strip())
+
+    def state(self) -> TrialState:
+        """The trial's progress at its latest checkpoint (a fresh trial's without one)."""
+        folder = self.latest()
+        if folder is None:
+            return TrialState()
+        with open(os.path.join(folder, STATE)) as handle:
+            return TrialState(**json.load(handle))
+
+    def save(self, state: TrialState, write_model: Callable[[str], None] | None) -> None:
+        """
+        Write a checkpoint and make it the latest, then delete the older one and any half-written folder.
+
+        :param state: the trial's progress
+        :param write_model: writes the model's files into the folder it is given (None: no model, as for a finished
+            trial)
+        """
+        os.makedirs(self.folder, exist_ok=True)
+        name = f"iteration_{state.iteration:06d}" + ("_finished" if state.finished else "")
+        previous = self.latest()
+        target = os.path.join(self.folder, name)
+        if previous is not None and os.path.abspath(previous) == os.path.abspath(target):
+            name += "_again"  # the same iteration written twice (a time checkpoint at an evaluation)
+            target = os.path.join(self.folder, name)
+        shutil.rmtree(target, ignore_errors=True)
+        os.makedirs(target)
+        if write_model is not None:
+            write_model(target)
+        _write_json(os.path.join(target, STATE), state.__dict__)
+        _write_text(os.path.join(self.folder, LATEST), name)
+        for entry in os.listdir(self.folder):
+            path = os.path.join(self.folder, entry)
+            if entry != name and os.path.isdir(path):
+                shutil.rmtree(path)
+
+
+def check_store_spec(root: str, spec: dict[str, Any]) -> None:
+    """
+    Record the grid in a new store, or refuse a store that holds another grid.
+
+    :param root: the grid's store folder
+    :param spec: the grid's arguments (``dataclasses.asdict`` of its ``GridSpec``)
+    """
+    path = os.path.join(root, STORE_SPEC)
+    spec = json.loads(json.dumps(spec))
+    if os.path.isfile(path):
+        with open(path) as handle:
+            stored = json.load(handle)
+        if stored != spec:
+            raise ValueError(f"The resume state in {root} is another grid's ({stored}); run that grid's command, or "
+                             "give this one a store of its own")
+        return
+    os.makedirs(root, exist_ok=True)
+    _write_json(path, spec)
+
+
+def remove_store(root: str) -> None:
+    """Delete a finished grid's store (its results are in the grid's report)."""
+    shutil.rmtree(root, ignore_errors=True)
+
+
+def _write_json(path: str, value: Any) -> None:
+    _write_text(path, json.dumps(value, indent=1))
+
+
+def _write_text(path: str, text: str) -> None:
+    """Write a file so that a reader sees the old or the new content, never a part (write, flush, rename)."""
+    temporary = f"{path}.tmp"
+    with open(temporary, "w") as handle:
+        handle.write(text)
+        handle.flush()
+        os.fsync(handle.fileno())
+    os.replace(temporary, path)

@@ -1,0 +1,186 @@
+"""Grids that outlive a machine: the resume store's checkpoints, a kill during a write, and a grid killed with SIGKILL
+mid-run that continues from a copy of its store under a new --out (a fresh clone's situation)."""
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import torch as th
+
+from sb3_dnc.benchmark.resume import LATEST, REPOSITORY_STORE, TrialState, TrialStore, check_store_spec
+from sb3_dnc.benchmark.trial import (
+    Checkpoints,
+    TrialClock,
+    TrialSettings,
+    build_model,
+    model_iterations,
+    resume_seed,
+    save_checkpoint,
+    start_trial,
+    trial_key,
+)
+
+TASK = "Pendulum-v1"
+
+
+def config(method: str = "dnc", seed: int = 0) -> dict:
+    return {"cell": {"method": method, "penalty": 0.1, "n_contexts": 4, "partition": None, "evaluate": "central",
+                     "partition_name": "kmeans4"}, "task": TASK, "seed": seed, "budget": "smoke"}
+
+
+def write(name: str, text: str):
+    """A checkpoint's stand-in model: one file of the given text."""
+    return lambda folder: Path(folder, name).write_text(text)
+
+
+def parameters(model) -> list[th.Tensor]:
+    policies = [model.policy, *(learner.policy for learner in getattr(model, "learners", []))]
+    return [param.detach().clone() for policy in policies for param in policy.parameters()]
+
+
+def test_a_store_keeps_the_latest_checkpoint_only(tmp_path):
+    store = TrialStore(str(tmp_path), "trial")
+    assert store.latest() is None and store.state() == TrialState()
+    for iteration in (2, 4):
+        store.save(TrialState(iteration, [{"iteration": iteration}]), write("model", str(iteration)))
+    assert sorted(os.listdir(store.folder)) == [LATEST, "iteration_000004"]
+    assert store.state() == TrialState(4, [{"iteration": 4}])
+    assert Path(store.latest(), "model").read_text() == "4"
+    store.save(TrialState(4, [{"iteration": 4}], finished=True), None)  # a finished trial keeps its rows only
+    assert os.listdir(store.latest()) == ["state.json"] and store.state().finished
+
+
+KILLED_WRITE = """
+import os, signal, sys
+from sb3_dnc.benchmark.resume import TrialState, TrialStore
+def half_written(folder):
+    with open(os.path.join(folder, "model"), "w") as handle:
+        handle.write("half")
+    os.kill(os.getpid(), signal.SIGKILL)  # killed in the middle of the checkpoint's files
+TrialStore(sys.argv[1], "trial").save(TrialState(6, [{"iteration": 6}]), half_written)
+"""
+
+
+def test_a_kill_during_a_write_loses_that_checkpoint_only(tmp_path):
+    store = TrialStore(str(tmp_path), "trial")
+    store.save(TrialState(4, [{"iteration": 4}]), write("model", "4"))
+    killed = subprocess.run([sys.executable, "-c", KILLED_WRITE, str(tmp_path)])
+    assert killed.returncode == -signal.SIGKILL
+    assert os.path.isdir(os.path.join(store.folder, "iteration_000006"))  # the half-written one is there...
+    assert store.state() == TrialState(4, [{"iteration": 4}])  # ...and the latest is still the previous, whole
+    assert Path(store.latest(), "model").read_text() == "4"
+    store.save(TrialState(5, []), None)
+    assert sorted(os.listdir(store.folder)) == [LATEST, "iteration_000005"]  # the next write clears the debris
+
+
+def test_a_store_refuses_another_grid(tmp_path):
+    check_store_spec(str(tmp_path), {"tasks": ["A-v0"], "seeds": [0]})
+    check_store_spec(str(tmp_path), {"tasks": ["A-v0"], "seeds": [0]})  # the same grid again: accepted
+    with pytest.raises(ValueError, match="another grid's"):
+        check_store_spec(str(tmp_path), {"tasks": ["A-v0"], "seeds": [0, 1]})
+
+
+def test_trial_keys_name_the_trial_and_differ_between_trials():
+    assert trial_key(config()) == "dnc_kmeans4_central_Pendulum-v1_p0.1_s0"
+    assert trial_key(config(seed=1)) != trial_key(config()) != trial_key(config("dnc_ppo"))
+    assert os.path.join("benchmarks", "resume") == REPOSITORY_STORE
+
+
+def test_checkpoints_follow_the_clock_between_evaluations(tmp_path):
+    settings = TrialSettings.from_config(config())
+    model = build_model(settings, None)
+    often = Checkpoints(TrialStore(str(tmp_path), "often"), model, settings, TrialClock(), TrialState(), every_s=0)
+    often.learn_until(3)  # every iteration's checkpoint but the evaluation's own (the evaluation writes that)
+    assert model_iterations(model, settings) == 3 and often.store.state().iteration == 2
+    rarely = Checkpoints(TrialStore(str(tmp_path), "rarely"), model, settings, TrialClock(), TrialState(), 1e9)
+    rarely.learn_until(4)
+    assert rarely.store.latest() is None
+    rarely.seconds_per_iteration = 10.0
+    assert rarely._chunk(1000) == 1000 and Checkpoints._chunk(rarely, 3) == 3
+    rarely.every_s = 100.0  # half a period's iterations between looks at the clock, at least one
+    assert rarely._chunk(1000) == 5
+    rarely.seconds_per_iteration = 500.0
+    assert rarely._chunk(1000) == 1
+
+
+@pytest.mark.parametrize("method", ["dnc", "dnc_ppo"])
+def test_a_resume_starts_from_the_checkpoint_and_two_resumes_train_alike(method, tmp_path):
+    settings = TrialSettings.from_config(config(method))
+    model = build_model(settings, None)
+    model.learn(2 * settings.schedule.samples_per_iteration)
+    save_checkpoint(model, str(tmp_path))
+    TrialClock.save({"wall_time_s": 0.0, "cpu_time_s": 0.0}, str(tmp_path))
+    runs = []
+    for _ in range(2):
+        continued, _ = start_trial(settings, str(tmp_path), None, iteration=2)
+        assert all(th.equal(a, b) for a, b in zip(parameters(model), parameters(continued)))
+        continued.learn(2 * settings.schedule.samples_per_iteration, reset_num_timesteps=False)
+        assert model_iterations(continued, settings) == 4
+        runs.append(parameters(continued))
+    assert all(th.equal(a, b) for a, b in zip(*runs))  # seeded by trial seed and iteration: reproducible
+    assert resume_seed(settings, 2) != resume_seed(settings, 3)  # a later checkpoint draws other episodes
+
+
+GRID = ["--tasks", TASK, "--methods", "dnc", "--penalties", "0.1", "--seeds", "0", "--budget", "smoke",
+        "--iterations", "10", "--num-cpus", "1", "--checkpoint-minutes", "0"]
+
+
+def _grid(out: str, store: str, temp_dir: str, **kwargs) -> subprocess.Popen:
+    command = [sys.executable, "-m", "sb3_dnc.benchmark", *GRID, "--out", out, "--resume", store,
+               "--ray-temp-dir", temp_dir]
+    return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **kwargs)
+
+
+def _progress(out: str) -> pd.DataFrame:
+    grid = os.path.join(out, "grid")
+    (trial,) = [name for name in os.listdir(grid) if os.path.isdir(os.path.join(grid, name))]
+    return pd.read_csv(os.path.join(grid, trial, "progress.csv"))
+
+
+def test_a_grid_killed_mid_run_continues_from_a_copy_of_its_store(tmp_path):
+    temp_dir = tempfile.mkdtemp(prefix="ray")  # Ray's socket paths must stay short: not under tmp_path
+    try:
+        _kill_and_continue(tmp_path, temp_dir)
+    finally:
+        shutil.rmtree(temp_dir, ignore_errors=True)
+
+
+def _kill_and_continue(tmp_path, temp_dir: str) -> None:
+    store = str(tmp_path / "store")
+    first = _grid(str(tmp_path / "first"), store, temp_dir, start_new_session=True)
+    latest = os.path.join(store, trial_key(config()), LATEST)
+    deadline = time.time() + 300
+    while time.time() < deadline and first.poll() is None:
+        if os.path.isfile(latest) and Path(latest).read_text() >= "iteration_000005":
+            break
+        time.sleep(0.2)
+    assert first.poll() is None, first.communicate()[0][-3000:]
+    os.killpg(first.pid, signal.SIGKILL)  # the driver, Ray and the trial's worker, mid-iteration
+    first.wait()
+    killed_at = TrialStore(store, trial_key(config())).state()
+    assert 5 <= killed_at.iteration < 10 and not killed_at.finished
+    # a fresh clone: the store alone, copied to another place, and a new --out
+    clone = str(tmp_path / "clone_store")
+    shutil.copytree(store, clone)
+    second = _grid(str(tmp_path / "second"), clone, temp_dir)
+    console = second.communicate(timeout=600)[0]
+    assert second.returncode == 0, console[-3000:]
+    rows = _progress(str(tmp_path / "second"))
+    # every evaluation once, in order; those before the kill as the first machine reported them
+    assert rows["iteration"].tolist() == [0, 2, 4, 6, 8, 10]
+    before = killed_at.rows
+    assert rows["eval_return"].tolist()[:len(before)] == pytest.approx([row["eval_return"] for row in before])
+    assert rows["timesteps"].iloc[-1] == 10 * 4 * 64
+    assert rows["wall_time_s"].is_monotonic_increasing  # the clock counts on from the checkpoint
+    assert not os.path.exists(clone)  # done: the store is removed, the report written
+    assert os.path.isfile(os.path.join(tmp_path, "second", "report", "trials.csv"))
+    with open(os.path.join(tmp_path, "second", "grid_spec.json")) as handle:
+        assert json.load(handle)["tasks"] == [TASK]
