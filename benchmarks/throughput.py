@@ -26,7 +26,8 @@ the last line is that requirement's figure, batched against the baseline's Dummy
 per round, DnC's samples/s with TRPO, PPO and A2C learners (the shipped hyperparameters of the task, with
 ``--n-steps`` per slot and PPO's 10 epochs of minibatches of 256) against the steps/s of its own batched VecEnv under
 random actions, and SB3's PPO at the same settings as the anchor; each DnC run's steady-state iterations (after a
-warm-up iteration) and where their time goes.
+warm-up iteration) and where their time goes, and the ratio the rollouts alone would give (the bound of any
+learner-side speed-up).
 
     python benchmarks/throughput.py --physics-ratio --env AntPosition-v0 --n-envs 8 --n-steps 512 --threads 2
 """
@@ -342,6 +343,8 @@ def physics_ratio(args) -> None:
           f"{args.rounds} rounds, torch threads in the updates {args.update_threads} (0: every usable CPU); "
           f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     ratios: dict[str, list[float]] = {name: [] for name in (*names.values(), "SB3 PPO")}
+    # the ratio the rollouts alone would give (the updates, the critic fit and the distillation costing nothing)
+    bounds: dict[str, list[float]] = {name: [] for name in names.values()}
     parts: dict[str, list[dict[str, float]]] = {name: [] for name in names.values()}
     overlapped: dict[str, bool] = {}  # critics fitted on a second thread: their seconds overlap the local updates
     for round_ in range(args.rounds):
@@ -361,8 +364,11 @@ def physics_ratio(args) -> None:
                     rate, seconds = timed_iterations(model, args.iterations)
                 overlapped[name] = model.critic_fit.runs_concurrently and model.critic_fit.deferred
                 parts[name].append({part: value / args.iterations for part, value in seconds.items()})
+                rollout_seconds = sum(seconds[part] for part in ("env step", "policy forward", "rollout, the rest"))
                 model.get_env().close()
             env_rate = 0.5 * (before + random_action_rate(args, round_, steps // 2))  # the env's, around the run
+            if name in bounds:
+                bounds[name].append(steps / rollout_seconds / env_rate)
             ratios[name].append(rate / env_rate)
             line.append(f"{name} {rate:.0f}/{env_rate:.0f} = {rate / env_rate:.2f}")
         print(f"round {round_}: " + ", ".join(line), flush=True)
@@ -380,6 +386,10 @@ def physics_ratio(args) -> None:
     print("\nDnC's (or SB3 PPO's) samples/s over its env's random-action steps/s, median of rounds "
           "(requirement: TRPO >= 0.5, PPO >= 0.3):")
     for name, values in ratios.items():
+        print(f"  {name:<10} {np.median(values):.3f}  (rounds: {', '.join(f'{v:.3f}' for v in values)})")
+    print("\nthe bound of the rollouts alone: DnC's samples/s over the env's if the updates, the critic fit and the "
+          "distillation cost nothing (env step with DnC's wrappers, the stacked forward, the buffers), median of rounds:")
+    for name, values in bounds.items():
         print(f"  {name:<10} {np.median(values):.3f}  (rounds: {', '.join(f'{v:.3f}' for v in values)})")
 
 
