@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
-from sb3_dnc.dnc.central_rl import central_rollout_steps
+from sb3_dnc.dnc.central_rl import central_min_steps, whole_episode_steps
 from sb3_dnc.dnc.penalty import PairwiseKLPenalty
 from sb3_dnc.methods import method_parts
 
@@ -168,7 +168,10 @@ def hyperparameter_entry(configuration: Configuration, method: str, entry: dict[
     if out.get("central_rl"):
         n_contexts, n_steps, n_envs = entry["n_contexts"], entry["n_steps"], entry["n_envs"]
         iterations = entry["n_timesteps"] // (n_envs * n_steps)
-        out["n_timesteps"] = iterations * n_envs * (n_steps + central_rollout_steps(n_steps, n_contexts))
+        central = central_min_steps(n_steps, n_contexts)
+        if max_episode_steps is not None:  # whole episodes; the default entry's task, and its time limit, are unknown
+            central = whole_episode_steps(central, max_episode_steps)
+        out["n_timesteps"] = iterations * n_envs * (n_steps + central)
     if out.get("penalty_form") == "authors" and "penalty" in entry:
         k = entry["n_contexts"]
         out["penalty"] = round(entry["penalty"] * 2 * (k - 1) / k**2, 10)

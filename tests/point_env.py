@@ -5,6 +5,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.envs.registration import EnvSpec
 
 
 class PointGoalEnv(gym.Env):
@@ -32,6 +33,8 @@ class PointGoalEnv(gym.Env):
         self.position = np.zeros(2)
         self.goal = np.zeros(2)
         self.t = 0
+        # the time limit a registered env's spec carries (whole episodes of DnC's central_rl read it)
+        self.spec = EnvSpec("PointGoal-v0", max_episode_steps=horizon)
         # what carries the initial-state randomness, as the project's tasks declare it
         self.context_features = ("desired_goal",) if dict_observations else (2, 3)
 

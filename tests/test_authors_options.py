@@ -35,13 +35,14 @@ def test_central_rl_steps_the_central_policy_every_iteration_within_the_step_siz
     model = DnC("MlpPolicy", point_env(), central_rl=True, distillation_period=1000, seed=0,
                 **merged(FAST, n_steps=64, local_kwargs=dict(target_kl=0.01)))
     updates = CentralUpdates(model)
-    model.learn(3 * 4 * 64)
+    model.learn(3 * model.samples_per_iteration)
     assert len(updates.pairs) == model._n_updates == 3
     for before, after, states in updates.pairs:
         kl = full_gaussian_kl(after, before, states)  # D_KL(pi_c,new || pi_c,old) on its own states
         assert 0.0005 < kl <= 0.01, kl
-    # per iteration: 4 contexts x 64 steps, then 4 slots x 64 // 4 steps of the central policy
-    assert model.num_timesteps == 3 * (4 * 64 + 4 * 16)
+    # per iteration: 4 contexts x 64 steps, then the central policy's whole 20-step episodes on 4 slots: 64 // 4 steps
+    # each and up to 19 more to the end of the episode under way
+    assert model.num_timesteps == 3 * (4 * 64 + 4 * (16 + 19))
 
 
 def episode_start_states(buffer) -> np.ndarray:

@@ -1,6 +1,9 @@
-"""The central policy's RL step (``central_rl``) collects its rollouts through DnC's one rollout loop: callbacks see
-its steps, its episodes reach the episode statistics, and a callback can stop training during them."""
+"""The central policy's RL step (``central_rl``) collects whole episodes through DnC's one rollout loop: callbacks see
+its steps, its episodes reach the episode statistics, a callback can stop training during them, and every recorded
+episode is whole (it ends at its end, never at a cut)."""
 
+import numpy as np
+import pytest
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 
@@ -28,14 +31,33 @@ class Count(BaseCallback):
 
 def test_callbacks_and_episode_statistics_see_the_central_rollouts():
     model = DnC("MlpPolicy", make_vec_env(PointGoalEnv, n_envs=4, seed=0), **SMALL)
-    assert model.samples_per_iteration == 4 * (20 + 10)
+    # whole episodes of 20 steps after at least 10: 10 + 20 - 1 = 29 steps per slot (each records one episode)
+    assert model.samples_per_iteration == 4 * (20 + 29)
     count = Count()
     model.learn(2 * model.samples_per_iteration, callback=count)
-    # per iteration: 20 steps of the locals' rollouts and 10 of the central policy's, each a rollout of its own
-    assert count.steps == 2 * 30 and count.rollouts == 2 * 2 and model.num_timesteps == 2 * 120
-    # episodes of 20 steps: the locals' 2 x 20 steps end 8 of them; the central's 10-step rollouts, started anew, none
-    assert len(model.ep_info_buffer) == 8
+    # per iteration: 20 steps of the locals' rollouts and 29 of the central policy's, each a rollout of its own
+    assert count.steps == 2 * 49 and count.rollouts == 2 * 2 and model.num_timesteps == 2 * 196
+    # episodes of 20 steps, every slot started anew each iteration: the locals' end 4 per iteration, the central
+    # policy's recorded ones 4 (its idle slots' next episodes are under way at the end)
     assert sum(len(learner.ep_info_buffer) for learner in model.learners) == 8
+    assert len(model.central_step.learner.ep_info_buffer) == 8
+    assert len(model.ep_info_buffer) == 16
+
+
+@pytest.mark.parametrize(("least", "episodes_per_slot"), [(10, 1), (20, 1), (25, 2)])
+def test_the_central_rollouts_record_whole_episodes(least, episodes_per_slot):
+    model = DnC("MlpPolicy", make_vec_env(PointGoalEnv, n_envs=4, seed=0),
+                **dict(SMALL, central_rl={"n_steps": least}))
+    assert model.samples_per_iteration == 4 * (20 + least + 19)
+    model.learn(model.samples_per_iteration)
+    buffer = model.central_step.learner.rollout_buffer
+    # one env's buffer: each slot's episodes in turn, every one 20 steps from its start to its end
+    assert buffer.n_envs == 1 and buffer.buffer_size == 4 * episodes_per_slot * 20
+    assert np.flatnonzero(buffer.episode_starts[:, 0]).tolist() == list(range(0, buffer.buffer_size, 20))
+    # GAE stops at each episode's end: the last step's advantage is its reward (the cut's value in it) minus its value
+    ends = np.arange(19, buffer.buffer_size, 20)
+    np.testing.assert_allclose(buffer.advantages[ends, 0], buffer.rewards[ends, 0] - buffer.values[ends, 0],
+                               rtol=1e-5, atol=1e-6)
 
 
 def test_a_callback_stops_training_during_the_central_rollouts():

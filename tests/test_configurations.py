@@ -66,13 +66,15 @@ def test_authors_configuration_gives_picking_the_pick_scripts_discount():
 def test_a_central_rl_trial_counts_the_central_samples_in_its_iterations():
     trial = settings("dnc", "authors")
     budget = trial.schedule.samples_per_iteration  # smoke: 4 x 64
-    # 4 contexts x 64 steps, then 4 slots x 64 // 4 steps of the central policy
-    assert samples_per_iteration(trial) == budget + 4 * (64 // 4) == 320
-    assert trial.total_samples == trial.schedule.iterations * 320
+    # 4 contexts x 64 steps, then the central policy's whole episodes on 4 slots: 64 // 4 steps each, and up to
+    # 50 - 1 more to the end of the smoke budget's 50-step episode under way
+    assert samples_per_iteration(trial) == budget + 4 * (64 // 4 + 49) == 516
+    assert trial.total_samples == trial.schedule.iterations * 516
     assert samples_per_iteration(settings("dnc")) == samples_per_iteration(settings("trpo", "authors")) == budget
     model = build_model(trial, None)
+    assert model.samples_per_iteration == 516
     model.learn(2 * samples_per_iteration(trial))
-    assert model.num_timesteps == 2 * 320 and model_iterations(model, trial) == 2 == model._n_updates
+    assert model.num_timesteps == 2 * 516 and model_iterations(model, trial) == 2 == model._n_updates
 
 
 def test_step_sizes_sweep_the_trpo_baseline_only():
@@ -199,9 +201,10 @@ def test_authors_hyperparameter_files_are_the_paper_files_under_the_authors_conf
         if task != "default":
             assert authors[task]["env_kwargs"] == {"horizon": steps} and authors[task]["normalize"] is False
             gym.make(task, **authors[task]["env_kwargs"]).close()  # the task takes the option
-    if method == "dnc":  # the paper's iterations: one context's batch more per iteration (n_steps // 4 per slot)
+    if method == "dnc":  # the paper's iterations: per slot, one context's batch (n_steps // 4) and the rest of the
+        # episode under way (T - 1 = 49 steps on Picking), whole episodes of the central policy, more per iteration
         picking = authors["Picking-v0"]
-        assert picking["n_timesteps"] == 1000 * 8 * (15_000 + 3_750) and picking["penalty"] == pytest.approx(0.0375)
+        assert picking["n_timesteps"] == 1000 * 8 * (15_000 + 3_750 + 49) and picking["penalty"] == pytest.approx(0.0375)
 
 
 def test_the_report_can_select_on_the_mean_actions_return():

@@ -1,7 +1,7 @@
 """The collaborators' layout (local_kwargs, distillation_kwargs, StackedCriticFit, CentralRL, CentralSchedule) trains
 what the flat-argument layout trained: the parameters after 3 iterations equal those that layout's code computed
-(``tests/data/reference_parameters.npz``, made at commit 16d1edf by ``tests/data/make_reference.py``), and the
-models it saved load and continue."""
+(``tests/data/reference_parameters.npz``, made at commit 16d1edf by ``tests/data/make_reference.py``), but for the
+central policy's own RL step, whose rollouts are whole episodes since; and the models it saved load and continue."""
 
 from pathlib import Path
 
@@ -56,7 +56,12 @@ def assert_reference(model: DnC, name: str, reference) -> None:
         np.testing.assert_array_equal(got[key], value, err_msg=f"{name}: {key}")
 
 
-@pytest.mark.parametrize("name", sorted(CASES))
+# trained otherwise since: the central policy's rollouts are whole episodes (issue 31; tests/test_central_rl.py), where
+# the flat layout's were cut at n_steps per slot; their saved models still load as they were (below)
+CHANGED_SINCE = {"trpo_authors", "ppo_central_rl"}
+
+
+@pytest.mark.parametrize("name", sorted(set(CASES) - CHANGED_SINCE))
 def test_three_iterations_give_the_flat_layouts_parameters(name, reference):
     cls, kwargs, concurrent = CASES[name]
     model = cls("MlpPolicy", make_vec_env(PointGoalEnv, n_envs=4, seed=0), **COMMON, **kwargs)

@@ -274,7 +274,9 @@ def test_default_entry_policy_follows_the_observation_space() -> None:
 def test_train_with_the_authors_file_trains_the_central_policy_by_rl(tmp_path: Path) -> None:
     conf = ROOT / "sb3_dnc" / "hyperparams" / "authors" / "dnc.yml"
     result = run(
-        [str(ROOT / "train.py"), "--algo", "dnc", "--env", "Catching-v0", "-n", "640", "--seed", "0",
+        # two iterations (the second's log has the first's central update): 8 slots x (50 steps of the locals
+        # and the central policy's whole 100-step episodes after 50 // 4: 12 + 99 steps) = 1,288 samples each
+        [str(ROOT / "train.py"), "--algo", "dnc", "--env", "Catching-v0", "-n", str(2 * 1288), "--seed", "0",
          "--num-threads", "1", "--conf-file", str(conf), "-f", "logs", "--eval-freq", "-1", "-params", *TINY],
         cwd=tmp_path,
     )

@@ -33,7 +33,7 @@ from sb3_dnc.benchmark.budgets import (
 from sb3_dnc.benchmark.peers import import_task_package
 from sb3_dnc.benchmark.resume import TrialState, TrialStore
 from sb3_dnc.configurations import Configuration, get_configuration, merge_options
-from sb3_dnc.dnc.central_rl import central_rollout_steps
+from sb3_dnc.dnc.central_rl import central_min_steps, whole_episode_steps
 from sb3_dnc.dnc.contexts import select_features
 from sb3_dnc.dnc.diagnostics import policy_divergences
 from sb3_dnc.dnc.dnc import PAPER_NET_ARCH, DnC
@@ -163,7 +163,8 @@ class TrialSettings:
 def samples_per_iteration(settings: TrialSettings) -> int:
     """
     Samples a trial simulates per iteration: the budget's, plus the central policy's own rollouts where the
-    configuration gives DnC ``central_rl`` (every slot, ``n_steps // n_contexts`` steps: one context's batch).
+    configuration gives DnC ``central_rl`` (every slot, whole episodes after ``n_steps // n_contexts`` steps: one
+    context's batch, :func:`~sb3_dnc.dnc.central_rl.whole_episode_steps`).
     """
     budget = settings.schedule.samples_per_iteration
     if not is_dnc(settings.method):
@@ -171,7 +172,19 @@ def samples_per_iteration(settings: TrialSettings) -> int:
     if not settings.options.method_options(settings.method, settings.spec.budget_key).get("central_rl"):
         return budget
     slots = n_train_envs(settings)
-    return budget + slots * central_rollout_steps(budget // slots, settings.n_contexts)
+    least = central_min_steps(budget // slots, settings.n_contexts)
+    return budget + slots * whole_episode_steps(least, time_limit(settings))
+
+
+def time_limit(settings: TrialSettings) -> int:
+    """The time limit of a trial's training episodes: the task's or budget's cap, else the registered one."""
+    import gymnasium as gym
+
+    kwargs = task_env_kwargs(settings.spec, settings.schedule, settings.options)
+    if "max_episode_steps" in kwargs:
+        return int(kwargs["max_episode_steps"])
+    import_task_package(settings.spec.package)
+    return int(gym.spec(settings.spec.env_id).max_episode_steps)
 
 
 def make_env(spec: TaskSpec, n_envs: int, seed: int, schedule: Budget, configuration: Configuration,

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -16,7 +16,7 @@ from stable_baselines3.common.utils import obs_as_tensor
 from stable_baselines3.common.vec_env import VecEnv
 from torch import nn
 
-from sb3_dnc.dnc.central_rl import CentralRL, central_rl_overrides, central_rollout_steps
+from sb3_dnc.dnc.central_rl import CentralRL, WholeEpisodes, central_min_steps, central_rl_overrides
 from sb3_dnc.dnc.context_logger import ContextLogger, record_episodes
 from sb3_dnc.dnc.contexts import (
     ContextPartition,
@@ -42,7 +42,7 @@ from sb3_dnc.dnc.local_learner import LocalLearner, check_learner_kwargs, get_lo
 from sb3_dnc.dnc.observations import index_observations
 from sb3_dnc.dnc.penalty import Iteration
 from sb3_dnc.dnc.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
-from sb3_dnc.dnc.rollouts import env_actions, rollout_policy
+from sb3_dnc.dnc.rollouts import RolloutSink, env_actions, rollout_policy
 from sb3_dnc.dnc.stacked import RolloutOutputs, StackedCriticFit, forward_each
 from sb3_dnc.dnc.threads import torch_threads, usable_cpus
 from sb3_dnc.dnc.variants import DEFAULT_VARIANT, Variant, get_variant
@@ -284,7 +284,7 @@ class DnC(OnPolicyAlgorithm):
         overrides = central_rl_overrides(self.central_rl)
         if overrides is None:
             return None
-        return {**self._learner_kwargs(), "n_steps": central_rollout_steps(self.n_steps, self.n_contexts), **overrides}
+        return {**self._learner_kwargs(), "n_steps": central_min_steps(self.n_steps, self.n_contexts), **overrides}
 
     def _learner_kwargs(self) -> dict[str, Any]:
         """A local learner's hyperparameters: those DnC shares with every learner, then ``local_kwargs``."""
@@ -334,21 +334,21 @@ class DnC(OnPolicyAlgorithm):
         self,
         env: VecEnv,
         callback: BaseCallback,
-        learners: list[LocalLearner],
+        learners: Sequence[RolloutSink],
         slices: list[slice],
         act: Callable[[PyTorchObs], RolloutOutputs],
         n_rollout_steps: int,
     ) -> bool:
         """
-        Fill each learner's buffer from its block of slots, acting with ``act`` on all slots at once (SB3's
-        ``collect_rollouts``: callbacks, episode statistics and the bootstrap of time-limit cuts included).
+        Fill each learner's buffer (or the central policy's :class:`WholeEpisodes`) from its block of slots, acting
+        with ``act`` on all slots at once (SB3's ``collect_rollouts``: callbacks, episode statistics and the bootstrap
+        of time-limit cuts included).
 
         :return: False if a callback asked to stop training
         """
         assert self._last_obs is not None, "No previous observation was provided"
         for learner in learners:
-            learner.policy.set_training_mode(False)
-            learner.rollout_buffer.reset()
+            learner.start_rollout()
         callback.on_rollout_start()
         for _ in range(n_rollout_steps):
             with th.no_grad():
@@ -372,14 +372,14 @@ class DnC(OnPolicyAlgorithm):
         callback.on_rollout_end()
         return True
 
-    def _collect_central(self, learner: LocalLearner) -> bool:
-        """The central policy's rollouts: every slot, episodes started anew, into its learner's buffer."""
+    def _collect_central(self, episodes: WholeEpisodes) -> bool:
+        """The central policy's rollouts: every slot, whole episodes started anew, into its learner's buffer."""
         self._last_obs = self.env.reset()
         self._last_episode_starts = np.ones((self.env.num_envs,), dtype=bool)
         callback = getattr(self, "_callback", None) or self._init_callback(None)
         with torch_threads(self._rollout_threads):  # beside the simulator's threads, as the locals' rollouts
-            return self._rollout(self.env, callback, [learner], [slice(None)],
-                                 lambda obs: forward_each([learner.policy], [obs]), learner.n_steps)
+            return self._rollout(self.env, callback, [episodes], [slice(None)],
+                                 lambda obs: forward_each([episodes.policy], [obs]), episodes.n_steps)
 
     def train(self) -> None:
         """Update the local policies one after another, then train the central policy as the schedule says, with torch's
@@ -475,10 +475,10 @@ class DnC(OnPolicyAlgorithm):
 
     @property
     def samples_per_iteration(self) -> int:
-        """Environment steps of one iteration: every context's batch, and the central policy's own rollouts."""
+        """Environment steps of one iteration: every context's batch, and the central policy's own rollouts (whole
+        episodes: :meth:`CentralRL.rollout_steps`, which needs the env)."""
         slots = self.n_contexts * self.n_envs_per_context
-        central = self._central_learner_kwargs()
-        return slots * (self.n_steps + (central["n_steps"] if central is not None else 0))
+        return slots * (self.n_steps + (self.central_step.rollout_steps(self.env) if self.central_step else 0))
 
     def local_ensemble(self) -> LocalEnsemble:
         """The oracle ensemble of the local policies (paper, Appendix D), with SB3's ``predict``."""

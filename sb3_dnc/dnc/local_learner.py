@@ -158,6 +158,11 @@ class LocalLearner(OnPolicyAlgorithm):
         """
         self._update_info_buffer(infos, dones)
 
+    def start_rollout(self) -> None:
+        """Get ready for a rollout of DnC's loop: the policy in evaluation mode, the buffer emptied."""
+        self.policy.set_training_mode(False)
+        self.rollout_buffer.reset()
+
     def add_step(self, observations: Any, actions: np.ndarray, rewards: np.ndarray, episode_starts: np.ndarray,
                  values: th.Tensor, log_probs: th.Tensor, dones: np.ndarray, infos: list[dict[str, Any]],
                  gamma: float) -> None:

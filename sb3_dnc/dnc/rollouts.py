@@ -4,14 +4,32 @@ takes."""
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from typing import Any, Protocol
 
 import numpy as np
+import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import PyTorchObs
 
 from sb3_dnc.dnc.observations import index_observations
 from sb3_dnc.dnc.stacked import RolloutOutputs, StackedPolicies, forward_each
+
+
+class RolloutSink(Protocol):
+    """What DnC's rollout loop fills with the steps of a block of slots: a local learner, or the central policy's
+    :class:`~sb3_dnc.dnc.central_rl.WholeEpisodes`."""
+
+    def start_rollout(self) -> None:
+        """Get ready for a new rollout (the policy in evaluation mode, the buffer emptied)."""
+
+    def add_step(self, observations: Any, actions: np.ndarray, rewards: np.ndarray, episode_starts: np.ndarray,
+                 values: th.Tensor, log_probs: th.Tensor, dones: np.ndarray, infos: list[dict[str, Any]],
+                 gamma: float) -> None:
+        """Record one step of the block's slots."""
+
+    def finish_rollout(self, last_observations: Any, dones: np.ndarray) -> None:
+        """The returns and advantages of the rollout, from the states it ends in."""
 
 
 def rollout_policy(policies: Sequence[ActorCriticPolicy], slices: Sequence[slice]) -> Callable[[PyTorchObs], RolloutOutputs]:

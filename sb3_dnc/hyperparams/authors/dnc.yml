@@ -3,8 +3,9 @@
 # that, via sb3_dnc.configurations.hyperparameter_entry). Train with
 #   python train.py --algo dnc --env Picking-v0 --conf-file sb3_dnc/hyperparams/authors/dnc.yml
 # What differs from dnc.yml, and why, is in docs/algorithm.rst ("The paper and the authors' code"):
-# central_rl (the central policy's own TRPO step on one context's batch from the unrestricted task every
-# iteration; n_timesteps keeps the paper's iterations, so it is 1.25 x dnc.yml's), distillation_kwargs'
+# central_rl (the central policy's own TRPO step every iteration on whole episodes of the unrestricted task: at
+# least one context's batch per slot, then to the end of the episode under way, T - 1 more steps of every slot; so
+# n_timesteps keeps the paper's iterations: 8 x (n_steps + n_steps / 4 + T - 1) per iteration), distillation_kwargs'
 # first_distillation (the first full distillation and reset after iteration 1), penalty_form (their kl_on_others;
 # the penalty is dnc.yml's 0.1 in its units, 0.1 x 0.375), local_kwargs' kl_direction (rllab's KL(old || new)),
 # cg_max_steps and line_search_max_iter (rllab's 10 and 15), gae_lambda 1, no VecNormalize, min_std 0.01, gamma 1 on Picking (the pick script), and
@@ -15,7 +16,7 @@ Picking-v0:
   policy: MlpPolicy
   n_envs: 8
   batched_env: true
-  n_timesteps: 150000000
+  n_timesteps: 150392000
   normalize: false
   n_contexts: 4
   distillation_kwargs: {between_distillations: authors, first_distillation: authors}
@@ -36,7 +37,7 @@ Lobbing-v0:
   policy: MlpPolicy
   n_envs: 8
   batched_env: true
-  n_timesteps: 150000000
+  n_timesteps: 150392000
   normalize: false
   n_contexts: 4
   distillation_kwargs: {between_distillations: authors, first_distillation: authors}
@@ -57,7 +58,7 @@ Catching-v0:
   policy: MlpPolicy
   n_envs: 8
   batched_env: true
-  n_timesteps: 112500000
+  n_timesteps: 113094000
   normalize: false
   n_contexts: 4
   distillation_kwargs: {between_distillations: authors, first_distillation: authors}
@@ -78,7 +79,7 @@ AntPosition-v0:
   policy: MlpPolicy
   n_envs: 8
   batched_env: true
-  n_timesteps: 187500000
+  n_timesteps: 188694000
   normalize: false
   n_contexts: 4
   distillation_kwargs: {between_distillations: authors, first_distillation: authors}
@@ -99,7 +100,7 @@ Stairs-v0:
   policy: MlpPolicy
   n_envs: 8
   batched_env: true
-  n_timesteps: 250000000
+  n_timesteps: 257992000
   normalize: false
   n_contexts: 4
   distillation_kwargs: {between_distillations: authors, first_distillation: authors}
