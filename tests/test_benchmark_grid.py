@@ -306,6 +306,14 @@ def test_progress_line_and_eta_count_from_this_run():
     assert header == "3 trials: 1 finished, 0 failed, 2 to run"
     # 500 samples in 10 s since the start (the finished trial's 1000 do not count): 1500 left take 30 s
     assert line == "trial_b  samples 500/1,000  return -12.50  elapsed 0:00:10  grid ETA 0:00:30"
+    # trial c resumes from its store: its replayed 400 samples were simulated before, not at this command's rate
+    progress.on_trial_result(1, trials, trials[2], {"timesteps": 400, "eval_return": -3.0, "replayed": True})
+    now[0] = 120.0
+    progress.on_trial_result(1, trials, trials[2], {"timesteps": 600, "eval_return": -2.0, "replayed": False})
+    replayed, live = stream.getvalue().splitlines()[2:]
+    assert replayed == "trial_c  samples 400/1,000  return -3.00  (from the resume state)"
+    # 500 + 200 samples simulated in 20 s; 500 + 400 left take 900 / 35 per s = 25.7 s
+    assert live == "trial_c  samples 600/1,000  return -2.00  elapsed 0:00:20  grid ETA 0:00:26"
 
 
 def _options_without_help(help_text: str) -> list[str]:

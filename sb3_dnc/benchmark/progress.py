@@ -14,6 +14,8 @@ from typing import Any, TextIO
 from ray.tune import Callback, ProgressReporter
 from ray.tune.experiment import Trial
 
+from sb3_dnc.benchmark.resume import REPLAYED_KEY
+
 # Metrics that the trainable reports with every evaluation (see sb3_dnc.benchmark.trial).
 SAMPLES_KEY = "timesteps"
 RETURN_KEY = "eval_return"
@@ -94,7 +96,8 @@ class GridProgress(Callback):
     and one per failed trial, instead of Tune's status tables.
 
     The ETA divides the samples that the unfinished trials still have to simulate by the rate at which the
-    grid simulated samples since this command started (trials resumed from a checkpoint count from there).
+    grid simulated samples since this command started (trials resumed from a checkpoint count from there; the rows
+    a trial reports again from its resume store are marked so and do not count).
 
     :param total_samples: the samples a trial simulates in all, from its Tune config
     :param stream: where to print
@@ -132,12 +135,16 @@ class GridProgress(Callback):
                     f"{len(trials) - finished - failed} to run")
 
     def on_trial_result(self, iteration: int, trials: list[Trial], trial: Trial, result: dict, **info: Any) -> None:
+        previous = self.samples.get(trial.trial_id, 0)
         self.samples[trial.trial_id] = int(result.get(SAMPLES_KEY, 0))
         value = result.get(RETURN_KEY)
         shown = "n/a" if value is None else f"{value:.2f}"
-        self._print(f"{trial}  samples {self.samples[trial.trial_id]:,}/{self.total_samples(trial.config):,}  "
-                    f"return {shown}  elapsed {clock_text(self.clock() - self.started)}  "
-                    f"grid ETA {clock_text(self.eta(trials))}")
+        line = f"{trial}  samples {self.samples[trial.trial_id]:,}/{self.total_samples(trial.config):,}  return {shown}"
+        if result.get(REPLAYED_KEY):  # simulated before this command: not in its rate
+            self.baseline = (self.baseline or 0) + self.samples[trial.trial_id] - previous
+            self._print(f"{line}  (from the resume state)")
+            return
+        self._print(f"{line}  elapsed {clock_text(self.clock() - self.started)}  grid ETA {clock_text(self.eta(trials))}")
 
     def on_trial_error(self, iteration: int, trials: list[Trial], trial: Trial, **info: Any) -> None:
         self._print(f"{trial}  FAILED: {last_line(trial.error_file)}  (traceback: {trial.path}/error.txt)")

@@ -25,6 +25,8 @@ REPOSITORY_STORE = os.path.join("benchmarks", "resume")
 LATEST = "LATEST"
 STATE = "state.json"
 STORE_SPEC = "grid_spec.json"
+#: set in the rows a resumed trial reports again from its store (simulated before this command), False in new ones
+REPLAYED_KEY = "replayed"
 
 
 @dataclass

@@ -31,7 +31,7 @@ from sb3_dnc.benchmark.budgets import (
     with_overrides,
 )
 from sb3_dnc.benchmark.peers import import_task_package
-from sb3_dnc.benchmark.resume import TrialState, TrialStore
+from sb3_dnc.benchmark.resume import REPLAYED_KEY, TrialState, TrialStore
 from sb3_dnc.configurations import Configuration, get_configuration, merge_options
 from sb3_dnc.dnc.central_rl import central_min_steps, whole_episode_steps
 from sb3_dnc.dnc.contexts import select_features
@@ -620,7 +620,7 @@ def run_trial(config: dict[str, Any]) -> None:
     store = TrialStore(config["resume_dir"], trial_key(config))
     state = store.state()
     for index in range(reported_rows(tune.get_checkpoint()), len(state.rows)):
-        _tune_report(state.rows[index], index + 1)
+        _tune_report({**state.rows[index], REPLAYED_KEY: True}, index + 1)
     if state.finished:
         return
     model, clock = start_trial(settings, store.latest(), os.path.join(trial_dir, "tensorboard"),
@@ -686,7 +686,7 @@ class Checkpoints:
         self.state.rows.append(metrics)
         self.state.finished = iteration >= self.settings.schedule.iterations
         self.save(reading)
-        _tune_report(metrics, len(self.state.rows))
+        _tune_report({**metrics, REPLAYED_KEY: False}, len(self.state.rows))
 
     def save(self, reading: dict[str, float]) -> None:
         """Write the trial's checkpoint (rows only once it is finished)."""
