@@ -223,7 +223,7 @@ class Distiller:
         self.history = history
         self.loss = loss
         self.pool_std = pool_std
-        self.optimizer = th.optim.Adam(actor_parameters(central), lr=learning_rate)
+        self.optimizer = th.optim.Adam(actor_parameters(central), lr=learning_rate, foreach=True)  # one call per step
         self.samples: dict[int, deque[tuple[PyTorchObs, th.Tensor]]] = {}
 
     def add(self, context: int, observations: PyTorchObs, actions: th.Tensor) -> None:

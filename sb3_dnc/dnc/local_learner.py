@@ -73,6 +73,8 @@ class LocalLearner(OnPolicyAlgorithm):
             raise ValueError(f"{type(self).__name__} supports Box and Discrete action spaces, got {self.action_space} "
                              "(the penalties compare diagonal Gaussian or categorical action distributions)")
         super()._setup_model()
+        foreach_steps(self.policy.optimizer)
+
 
     @classmethod
     def for_context(
@@ -194,6 +196,19 @@ class LocalLearner(OnPolicyAlgorithm):
         """Forget the recorded episodes (a new ``learn`` without continuing the timestep count)."""
         self.ep_info_buffer.clear()
         self.ep_success_buffer.clear()
+
+
+def foreach_steps(optimizer: th.optim.Optimizer) -> None:
+    """
+    Let an optimizer that takes the option (Adam, RMSprop) step all its tensors in one foreach call, unless it was
+    told otherwise: on CPU torch's default is a loop over the tensors, the same arithmetic to the bit at several
+    times the calls (a local learner's minibatch steps are many and small).
+
+    :param optimizer: the optimizer; its parameter groups' ``foreach`` is set where it is None (torch's "default")
+    """
+    for group in optimizer.param_groups:
+        if "foreach" in group and group["foreach"] is None:
+            group["foreach"] = True
 
 
 def _refuse_unsupported(learner: str, kwargs: dict[str, Any]) -> None:
