@@ -184,3 +184,20 @@ def _kill_and_continue(tmp_path, temp_dir: str) -> None:
     assert os.path.isfile(os.path.join(tmp_path, "second", "report", "trials.csv"))
     with open(os.path.join(tmp_path, "second", "grid_spec.json")) as handle:
         assert json.load(handle)["tasks"] == [TASK]
+
+
+def test_status_prints_each_stored_trial_from_the_store_alone(tmp_path, capsys):
+    from sb3_dnc.benchmark.__main__ import main
+
+    store = str(tmp_path)
+    row = {"timesteps": 8192, "eval_return": 12.345, "eval_success_rate": 0.25, "eval_metric": 1.5, "wall_time_s": 5400}
+    TrialStore(store, "ppo_s0").save(TrialState(2, [{"timesteps": 0}, row]), write("model", ""))
+    TrialStore(store, "trpo_s0").save(TrialState(4, [row, row], finished=True), None)
+    TrialStore(store, "dnc_s0")  # no checkpoint yet: not listed
+    assert main(["status", store]) == 0
+    assert capsys.readouterr().out.splitlines() == [
+        "ppo_s0  running   iteration 2  samples 8,192  return 12.35  success 0.25  metric 1.500  hours 1.50",
+        "trpo_s0  finished  iteration 4  samples 8,192  return 12.35  success 0.25  metric 1.500  hours 1.50",
+    ]
+    with pytest.raises(SystemExit):  # not a store: the parser's error
+        main(["status", str(tmp_path / "nowhere")])

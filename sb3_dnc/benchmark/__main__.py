@@ -14,6 +14,10 @@ Write its report (Markdown tables, PNG curves, CSV)::
 
     python -m sb3_dnc.benchmark report runs/lobbing [runs/lobbing_sweep ...] [--to docs/benchmarks/lobbing]
 
+Print where an unfinished grid stands, from its resume store alone (no Ray needed)::
+
+    python -m sb3_dnc.benchmark status benchmarks/resume/lobbing
+
 Redraw a report's curves from its CSV files::
 
     python -m sb3_dnc.benchmark plot docs/benchmarks/cpu_lobbing
@@ -41,7 +45,7 @@ from sb3_dnc.benchmark.grid import (
     store_folder,
 )
 from sb3_dnc.benchmark.report import SELECT_ON, plot_report, write_report
-from sb3_dnc.benchmark.resume import REPOSITORY_STORE, remove_store
+from sb3_dnc.benchmark.resume import REPOSITORY_STORE, remove_store, status_lines
 from sb3_dnc.configurations import CONFIGURATIONS
 from sb3_dnc.methods import METHODS
 
@@ -56,7 +60,8 @@ BUDGET_PURPOSE = {
 SUBCOMMANDS = f"""subcommands:
   {PROG} [run] ...         run or resume a grid (the options above; "run" may be left out)
   {PROG} report OUT ...    write the report of one or more grids (--help for its options)
-  {PROG} plot FOLDER ...   redraw a report's curves_<task>.png from its CSV files"""
+  {PROG} plot FOLDER ...   redraw a report's curves_<task>.png from its CSV files
+  {PROG} status STORE ...  where an unfinished grid stands, from its resume store (--help for its options)"""
 
 
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
@@ -217,6 +222,15 @@ def plot_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def status_parser() -> argparse.ArgumentParser:
+    """The arguments of the status command."""
+    parser = subcommand_parser("status", "Print every trial of a grid's resume store (--resume): finished or running,\n"
+                                         "its iterations and samples, its latest evaluation (return with mean actions,\n"
+                                         "success rate, task metric) and its hours so far.")
+    parser.add_argument("stores", nargs="+", help="resume stores, e.g. benchmarks/resume/<the grid's --out name>")
+    return parser
+
+
 def _print_report(paths: list[str]) -> None:
     folder = os.path.dirname(paths[0])
     print(f"Report in {folder}: " + ", ".join(os.path.basename(path) for path in paths))
@@ -224,8 +238,8 @@ def _print_report(paths: list[str]) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """
-    Entry point: ``report OUT`` writes a report, ``plot FOLDER`` redraws its curves, anything else runs
-    (or resumes) a grid.
+    Entry point: ``report OUT`` writes a report, ``plot FOLDER`` redraws its curves, ``status STORE`` prints an
+    unfinished grid's trials from its resume store, anything else runs (or resumes) a grid.
 
     :param argv: the arguments (default: ``sys.argv[1:]``)
     :return: the exit status
@@ -249,6 +263,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             for folder in args.folders:
                 print("\n".join(plot_report(folder)))
+        except FileNotFoundError as error:
+            parser.error(str(error))
+        return 0
+    if argv and argv[0] == "status":
+        parser = status_parser()
+        args = parser.parse_args(argv[1:])
+        try:
+            for store in args.stores:
+                print("\n".join(status_lines(store)) or f"{store}: no trial has reported yet")
         except FileNotFoundError as error:
             parser.error(str(error))
         return 0

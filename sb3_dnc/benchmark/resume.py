@@ -98,6 +98,40 @@ class TrialStore:
                 shutil.rmtree(path)
 
 
+def stored_trials(root: str) -> dict[str, TrialState]:
+    """
+    The progress of every trial in a store (those without a checkpoint yet left out), by trial key.
+
+    :param root: the grid's store folder
+    """
+    if not os.path.isdir(root):
+        raise FileNotFoundError(f"{root} is not a resume store (no such folder)")
+    states = {}
+    for key in sorted(os.listdir(root)):
+        if os.path.isdir(os.path.join(root, key)):
+            state = TrialStore(root, key).state()
+            if state.rows:
+                states[key] = state
+    return states
+
+
+def status_lines(root: str) -> list[str]:
+    """
+    A store's trials, one line each: iterations, samples and the latest evaluation (what ``status`` prints).
+
+    :param root: the grid's store folder
+    """
+    lines = []
+    for key, state in stored_trials(root).items():
+        row = state.rows[-1]
+        success = row.get("eval_success_rate", float("nan"))
+        metric = row.get("eval_metric", float("nan"))
+        lines.append(f"{key}  {'finished' if state.finished else 'running '}  iteration {state.iteration}  "
+                     f"samples {int(row.get('timesteps', 0)):,}  return {row.get('eval_return', float('nan')):.2f}  "
+                     f"success {success:.2f}  metric {metric:.3f}  hours {row.get('wall_time_s', 0.0) / 3600:.2f}")
+    return lines
+
+
 def check_store_spec(root: str, spec: dict[str, Any]) -> None:
     """
     Record the grid in a new store, or refuse a store that holds another grid.
