@@ -193,16 +193,18 @@ def run_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def subcommand_parser(name: str, description: str) -> argparse.ArgumentParser:
-    """The parser of a subcommand, with the help layout of the main command."""
-    return argparse.ArgumentParser(prog=f"{PROG} {name}", formatter_class=HelpFormatter, description=description)
+def subcommand_parser(name: str, description: str, positional: str, help_text: str) -> argparse.ArgumentParser:
+    """The parser of a subcommand, with the help layout of the main command and its one or more positional folders."""
+    parser = argparse.ArgumentParser(prog=f"{PROG} {name}", formatter_class=HelpFormatter, description=description)
+    parser.add_argument(positional, nargs="+", help=help_text)
+    return parser
 
 
 def report_parser() -> argparse.ArgumentParser:
     """The arguments of the report command."""
     parser = subcommand_parser("report", "Write the report of one or more grids: report.md (the paper's tables),\n"
-                                         "curves_<task>.png, curves.csv, summary.csv and trials.csv.")
-    parser.add_argument("out", nargs="+", help="the grid's folder (--out of the run); several are reported together")
+                                         "curves_<task>.png, curves.csv, summary.csv and trials.csv.",
+                               "out", "the grid's folder (--out of the run); several are reported together")
     parser.add_argument("--to", default=None, help="folder of the report (OUT/report when not given)")
     parser.add_argument("--title", default=None, help="heading of the Markdown report")
     parser.add_argument("--tasks", nargs="+", default=None, help="report only these tasks (all when not given)")
@@ -215,20 +217,17 @@ def report_parser() -> argparse.ArgumentParser:
 
 def plot_parser() -> argparse.ArgumentParser:
     """The arguments of the plot command."""
-    parser = subcommand_parser("plot", "Redraw curves_<task>.png of report folders from their curves.csv and "
-                                       "summary.csv\n(no grid needed: e.g. the committed reports under "
-                                       "docs/benchmarks/).")
-    parser.add_argument("folders", nargs="+", help="report folders (written by the report command)")
-    return parser
+    return subcommand_parser("plot", "Redraw curves_<task>.png of report folders from their curves.csv and "
+                                     "summary.csv\n(no grid needed: e.g. the committed reports under docs/benchmarks/).",
+                             "folders", "report folders (written by the report command)")
 
 
 def status_parser() -> argparse.ArgumentParser:
     """The arguments of the status command."""
-    parser = subcommand_parser("status", "Print every trial of a grid's resume store (--resume): finished or running,\n"
-                                         "its iterations and samples, its latest evaluation (return with mean actions,\n"
-                                         "success rate, task metric) and its hours so far.")
-    parser.add_argument("stores", nargs="+", help="resume stores, e.g. benchmarks/resume/<the grid's --out name>")
-    return parser
+    return subcommand_parser("status", "Print every trial of a grid's resume store (--resume): finished or running,\n"
+                                       "its iterations and samples, its latest evaluation (return with mean actions,\n"
+                                       "success rate, task metric) and its hours so far.",
+                             "stores", "resume stores, e.g. benchmarks/resume/<the grid's --out name>")
 
 
 def _print_report(paths: list[str]) -> None:
