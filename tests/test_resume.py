@@ -196,8 +196,10 @@ def test_status_prints_each_stored_trial_from_the_store_alone(tmp_path, capsys):
     TrialStore(store, "dnc_s0")  # no checkpoint yet: not listed
     assert main(["status", store]) == 0
     assert capsys.readouterr().out.splitlines() == [
-        "ppo_s0  running   iteration 2  samples 8,192  return 12.35  success 0.25  metric 1.500  hours 1.50",
-        "trpo_s0  finished  iteration 4  samples 8,192  return 12.35  success 0.25  metric 1.500  hours 1.50",
+        "ppo_s0  running   iteration 2  last evaluation: samples 8,192  return 12.35  success 0.25  metric 1.500  "
+        "hours 1.50",
+        "trpo_s0  finished  iteration 4  last evaluation: samples 8,192  return 12.35  success 0.25  metric 1.500  "
+        "hours 1.50",
     ]
     with pytest.raises(SystemExit):  # not a store: the parser's error
         main(["status", str(tmp_path / "nowhere")])

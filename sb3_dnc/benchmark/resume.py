@@ -127,8 +127,9 @@ def status_lines(root: str) -> list[str]:
         success = row.get("eval_success_rate", float("nan"))
         metric = row.get("eval_metric", float("nan"))
         lines.append(f"{key}  {'finished' if state.finished else 'running '}  iteration {state.iteration}  "
-                     f"samples {int(row.get('timesteps', 0)):,}  return {row.get('eval_return', float('nan')):.2f}  "
-                     f"success {success:.2f}  metric {metric:.3f}  hours {row.get('wall_time_s', 0.0) / 3600:.2f}")
+                     f"last evaluation: samples {int(row.get('timesteps', 0)):,}  "
+                     f"return {row.get('eval_return', float('nan')):.2f}  success {success:.2f}  metric {metric:.3f}  "
+                     f"hours {row.get('wall_time_s', 0.0) / 3600:.2f}")
     return lines
 
 
