@@ -54,7 +54,7 @@ def test_a_store_keeps_the_latest_checkpoint_only(tmp_path):
     assert sorted(os.listdir(store.folder)) == [LATEST, "iteration_000004"]
     assert store.state() == TrialState(4, [{"iteration": 4}])
     assert Path(store.latest(), "model").read_text() == "4"
-    store.save(TrialState(4, [{"iteration": 4}], finished=True), None)  # a finished trial keeps its rows only
+    store.save(TrialState(4, [{"iteration": 4}], finished=True), None)  # without a model: its state alone
     assert os.listdir(store.latest()) == ["state.json"] and store.state().finished
 
 

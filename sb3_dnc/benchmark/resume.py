@@ -8,7 +8,8 @@ A store is one folder per grid (``--resume`` keeps it in the repository, :data:`
 
 A checkpoint is written into a folder of its own and becomes the latest when ``LATEST`` is replaced (``os.replace``,
 atomic on POSIX); only then is the previous one deleted. A process killed during a write leaves ``LATEST`` naming
-the previous checkpoint, and the next write deletes the half-written folder. A finished trial keeps its rows only.
+the previous checkpoint, and the next write deletes the half-written folder. A finished trial keeps its last one
+(from which a longer budget could continue it) until the grid's store is removed.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ class TrialState:
 
     :param iteration: the policy iterations done
     :param rows: every metrics row the trial has reported, in order
-    :param finished: the trial ran its whole budget (the checkpoint then holds no model)
+    :param finished: the trial ran its whole budget
     """
 
     iteration: int = 0
@@ -76,8 +77,7 @@ class TrialStore:
         Write a checkpoint and make it the latest, then delete the older one and any half-written folder.
 
         :param state: the trial's progress
-        :param write_model: writes the model's files into the folder it is given (None: no model, as for a finished
-            trial)
+        :param write_model: writes the model's files into the folder it is given (None: no model)
         """
         os.makedirs(self.folder, exist_ok=True)
         name = f"iteration_{state.iteration:06d}" + ("_finished" if state.finished else "")

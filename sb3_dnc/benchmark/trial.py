@@ -689,14 +689,14 @@ class Checkpoints:
         _tune_report({**metrics, REPLAYED_KEY: False}, len(self.state.rows))
 
     def save(self, reading: dict[str, float]) -> None:
-        """Write the trial's checkpoint (rows only once it is finished)."""
+        """Write the trial's checkpoint."""
         self.state.iteration = model_iterations(self.model, self.settings)
 
         def write_model(folder: str) -> None:
             save_checkpoint(self.model, folder)
             TrialClock.save(reading, folder)
 
-        self.store.save(self.state, None if self.state.finished else write_model)
+        self.store.save(self.state, write_model)
         self.last_saved = reading["wall_time_s"]
 
 
