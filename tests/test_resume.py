@@ -203,3 +203,32 @@ def test_status_prints_each_stored_trial_from_the_store_alone(tmp_path, capsys):
     ]
     with pytest.raises(SystemExit):  # not a store: the parser's error
         main(["status", str(tmp_path / "nowhere")])
+
+
+def test_a_grid_carries_another_grids_trials_on_to_a_larger_budget(tmp_path):
+    import ray
+
+    from sb3_dnc.benchmark.__main__ import main
+
+    temp_dir = tempfile.mkdtemp(prefix="ray")
+    first, second = str(tmp_path / "first_store"), str(tmp_path / "second_store")
+    grid = ["--tasks", TASK, "--methods", "dnc_ppo", "--penalties", "0.1", "--seeds", "0", "--budget", "smoke",
+            "--num-cpus", "1", "--no-report"]
+    ray.init(num_cpus=1, include_dashboard=False, _temp_dir=temp_dir, log_to_driver=False)
+    try:
+        assert main([*grid, "--iterations", "4", "--out", str(tmp_path / "a"), "--resume", first,
+                     "--keep-resume-state"]) == 0
+        done = TrialStore(first, trial_key(config("dnc_ppo"))).state()
+        assert done.finished and done.iteration == 4  # kept: the grid ran with --keep-resume-state
+        assert main([*grid, "--iterations", "8", "--out", str(tmp_path / "b"), "--resume", second,
+                     "--continue-from", first]) == 0
+    finally:
+        ray.shutdown()
+        shutil.rmtree(temp_dir, ignore_errors=True)
+    rows = _progress(str(tmp_path / "b"))
+    # the first grid's evaluations, then the second's from its iteration 4 on: one curve of 8 iterations
+    assert rows["iteration"].tolist() == [0, 2, 4, 6, 8]
+    assert rows["eval_return"].tolist()[:3] == pytest.approx([row["eval_return"] for row in done.rows])
+    assert rows["timesteps"].iloc[-1] == 8 * 4 * 64
+    assert rows["wall_time_s"].is_monotonic_increasing
+    assert rows["replayed"].tolist() == [True, True, True, False, False]

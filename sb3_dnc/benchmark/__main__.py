@@ -181,6 +181,12 @@ def run_parser() -> argparse.ArgumentParser:
     parser.add_argument("--checkpoint-minutes", type=float, default=CHECKPOINT_EVERY_S / 60,
                         help="the most minutes of a trial's time between two of its checkpoints (it also writes one "
                              "at every evaluation; 0: after every iteration)")
+    parser.add_argument("--continue-from", default=None, metavar="STORE",
+                        help="another grid's resume store: each trial without a checkpoint of its own starts from the "
+                             "same trial's latest there (model, rows, clock), e.g. to carry a grid's trials on to a "
+                             "larger --iterations (the other grid run with --keep-resume-state)")
+    parser.add_argument("--keep-resume-state", action="store_true",
+                        help="keep the store when the grid is done (to continue its trials with --continue-from)")
     parser.add_argument("--report-to", default=None, metavar="FOLDER",
                         help="folder of the report written after the run (default: OUT/report)")
     parser.add_argument("--address", default=None, help="attach to this Ray cluster instead of starting a local Ray")
@@ -294,17 +300,19 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     if args.checkpoint_minutes < 0:
         parser.error(f"--checkpoint-minutes must be >= 0 (0: after every iteration), got {args.checkpoint_minutes:g}")
+    if args.continue_from is not None and not os.path.isdir(args.continue_from):
+        parser.error(f"--continue-from {args.continue_from}: not a resume store (no such folder)")
     store = store_folder(args.out, resume_store(args.resume, args.out))
     init_ray(args.address, args.num_cpus, args.ray_temp_dir, verbose=args.verbose)
     try:
         results = run_grid(spec, args.out, restart_errored=args.restart_errored, verbose=args.verbose, store=store,
-                           checkpoint_every_s=60 * args.checkpoint_minutes)
+                           checkpoint_every_s=60 * args.checkpoint_minutes, continue_from=args.continue_from)
     except ValueError as error:  # e.g. a store that holds another grid
         parser.error(str(error))
     print(f"{trial_count(len(results))}: {results.num_terminated} finished, {results.num_errors} failed")
     if not args.no_report:
         _print_report(write_report(args.out, args.report_to))
-        if results.num_terminated == len(results) and results.num_errors == 0:
+        if results.num_terminated == len(results) and results.num_errors == 0 and not args.keep_resume_state:
             remove_store(store)
             print(f"The grid is done: its resume state {store} is removed (the results are in the report)")
     return 0

@@ -179,13 +179,14 @@ def cells(spec: GridSpec) -> list[dict[str, Any]]:
     return out
 
 
-def param_space(spec: GridSpec, store: str, checkpoint_every_s: float) -> dict[str, Any]:
+def param_space(spec: GridSpec, store: str, checkpoint_every_s: float, continue_from: str | None = None) -> dict[str, Any]:
     """
     Tune's param_space: a grid search over cells x tasks x seeds; budget, switches and the resume store are constants.
 
     :param spec: the grid
     :param store: the grid's resume store (:mod:`sb3_dnc.benchmark.resume`)
     :param checkpoint_every_s: the most seconds of a trial's time between two of its checkpoints
+    :param continue_from: another grid's store whose trials this grid's start from (None: none)
     """
     from ray import tune
 
@@ -196,6 +197,7 @@ def param_space(spec: GridSpec, store: str, checkpoint_every_s: float) -> dict[s
         **param_space_constants(spec),
         "resume_dir": store,
         "checkpoint_every_s": checkpoint_every_s,
+        "continue_from": None if continue_from is None else os.path.abspath(continue_from),
     }
 
 
@@ -256,7 +258,8 @@ def store_folder(out: str, resume: str | None = None) -> str:
 
 
 def run_grid(spec: GridSpec, out: str, restart_errored: bool = False, verbose: bool = False,
-             store: str | None = None, checkpoint_every_s: float = CHECKPOINT_EVERY_S):
+             store: str | None = None, checkpoint_every_s: float = CHECKPOINT_EVERY_S,
+             continue_from: str | None = None):
     """
     Run the grid with Tune, or resume it if ``out`` already holds it (finished trials are not redone).
 
@@ -272,6 +275,8 @@ def run_grid(spec: GridSpec, out: str, restart_errored: bool = False, verbose: b
     :param store: the grid's resume store (:func:`store_folder`; None: ``OUT/resume``)
     :param checkpoint_every_s: the most seconds of a trial's time between two of its checkpoints (it also writes one
         at every evaluation)
+    :param continue_from: another grid's store: a trial without a checkpoint of its own starts from the same trial's
+        there (its model, rows and clock), e.g. to carry trials on to a larger budget (``--iterations``)
     :return: Tune's ResultGrid
     """
     from ray import tune
@@ -308,8 +313,8 @@ def run_grid(spec: GridSpec, out: str, restart_errored: bool = False, verbose: b
             verbose=1,
         )
         tune_config = tune.TuneConfig(trial_name_creator=trial_name, trial_dirname_creator=trial_name)
-        tuner = tune.Tuner(trainable, param_space=param_space(spec, store, checkpoint_every_s), run_config=run_config,
-                           tune_config=tune_config)
+        space = param_space(spec, store, checkpoint_every_s, continue_from)
+        tuner = tune.Tuner(trainable, param_space=space, run_config=run_config, tune_config=tune_config)
     with tune_output(verbose):
         return tuner.fit()
 

@@ -98,6 +98,28 @@ class TrialStore:
                 shutil.rmtree(path)
 
 
+    def adopt(self, source: TrialStore) -> bool:
+        """
+        Make another store's latest checkpoint of the trial this one's (a copy), e.g. to carry a grid's trial on to a
+        larger budget in a grid of its own.
+
+        :param source: the trial's folder in the other store
+        :return: whether the other store had a checkpoint
+        """
+        folder = source.latest()
+        if folder is None:
+            return False
+
+        def copy(target: str) -> None:
+            for name in os.listdir(folder):
+                if name != STATE:
+                    shutil.copy2(os.path.join(folder, name), target)
+
+        state = source.state()
+        self.save(TrialState(state.iteration, state.rows), copy)
+        return True
+
+
 def stored_trials(root: str) -> dict[str, TrialState]:
     """
     The progress of every trial in a store (those without a checkpoint yet left out), by trial key.

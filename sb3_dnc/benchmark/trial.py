@@ -608,8 +608,12 @@ def run_trial(config: dict[str, Any]) -> None:
     grid, or a process killed between a checkpoint and its report) they are reported again first, so Tune's results
     hold every evaluation once.
 
+    A trial without a checkpoint of its own starts from the same trial's latest one in ``continue_from`` where given
+    (another grid's store), rows and clock included: so a grid's trials carry on to a larger budget.
+
     :param config: ``task``, ``seed``, ``budget``, ``normalize``, ``overrides``, ``cell`` (method, penalty,
-        n_contexts, partition, evaluate), ``resume_dir`` (the grid's store) and ``checkpoint_every_s``
+        n_contexts, partition, evaluate), ``resume_dir`` (the grid's store), ``checkpoint_every_s`` and
+        ``continue_from`` (None or a store)
     """
     from ray import tune
 
@@ -617,11 +621,14 @@ def run_trial(config: dict[str, Any]) -> None:
     settings = TrialSettings.from_config(config)
     trial_dir = tune.get_context().get_trial_dir()
     _mark_invocation(trial_dir)
-    store = TrialStore(config["resume_dir"], trial_key(config))
+    key = trial_key(config)
+    store = TrialStore(config["resume_dir"], key)
+    if store.latest() is None and config.get("continue_from"):
+        store.adopt(TrialStore(config["continue_from"], key))
     state = store.state()
     for index in range(reported_rows(tune.get_checkpoint()), len(state.rows)):
         _tune_report({**state.rows[index], REPLAYED_KEY: True}, index + 1)
-    if state.finished:
+    if state.iteration >= settings.schedule.iterations:  # finished (at this grid's budget)
         return
     model, clock = start_trial(settings, store.latest(), os.path.join(trial_dir, "tensorboard"),
                                state.iteration)
