@@ -39,6 +39,12 @@ def reset_actor(local: ActorCriticPolicy, central: ActorCriticPolicy, log_std: b
                 target.copy_(source)
 
 
+def forget_actor_moments(local: ActorCriticPolicy) -> None:
+    """Clear the state a local policy's optimizer keeps for its actor's parameters (its critic's stays)."""
+    for param in actor_parameters(local):
+        local.optimizer.state.pop(param, None)
+
+
 #: ``first_distillation``: the iteration (counted from 1) of the first full distillation and reset: R (Algorithm 1,
 #: None), or the first iteration (the authors' ``itr % R == 0`` from itr = 0: the locals start from a distilled
 #: central policy)
@@ -48,7 +54,7 @@ FIRST_DISTILLATION: dict[str, int | None] = {"paper": None, "authors": 1}
 #: or one epoch every iteration and a reset that keeps each local log-std (the authors' ``dnc/algos/npo.py``)
 BETWEEN_DISTILLATIONS: dict[str, tuple[int, bool]] = {"paper": (0, True), "authors": (1, False)}
 #: the keys of ``DnC(distillation_kwargs=...)`` the schedule takes; the others are the :class:`Distiller`'s
-SCHEDULE_KEYS = ("first_distillation", "between_distillations")
+SCHEDULE_KEYS = ("first_distillation", "between_distillations", "reset_optimizer")
 #: Appendix A's distillation period, the largest ``distillation_period="auto"`` chooses
 PAPER_PERIOD = 100
 #: fewer full distillations than this in a run with a given period and ``learn()`` warns
@@ -78,12 +84,16 @@ class CentralSchedule:
     :param first_distillation: when the first full distillation falls (a key of :data:`FIRST_DISTILLATION`)
     :param between_distillations: what happens between full distillations and what a reset copies (a key of
         :data:`BETWEEN_DISTILLATIONS`)
+    :param reset_optimizer: a reset also clears the moments the locals' optimizers (Adam's, PPO's and A2C's) keep for
+        their actors, so that a reset actor's first steps are a fresh optimizer's rather than scaled by the old
+        actor's gradients (False, the default: the moments stay; TRPO's actor keeps none)
     """
 
     variant: Variant
     period: int
     first_distillation: str = "paper"
     between_distillations: str = "paper"
+    reset_optimizer: bool = False
 
     def __post_init__(self) -> None:
         for name, table in (("first_distillation", FIRST_DISTILLATION), ("between_distillations", BETWEEN_DISTILLATIONS)):
@@ -91,6 +101,8 @@ class CentralSchedule:
                 raise ValueError(f"Unknown {name} {getattr(self, name)!r}; expected one of {sorted(table)}")
         if not isinstance(self.period, int | np.integer) or self.period < 1:
             raise ValueError(f"distillation_period must be an integer >= 1 iteration or 'auto', got {self.period!r}")
+        if not isinstance(self.reset_optimizer, bool):
+            raise ValueError(f"reset_optimizer must be True or False, got {self.reset_optimizer!r}")
 
     def full_at(self, iteration: int) -> bool:
         """Whether the full distillation (and the reset, if the variant resets) is due after an iteration (from 1)."""
@@ -164,6 +176,8 @@ class CentralSchedule:
         if self.resets:
             for local in locals_:
                 reset_actor(local, central, log_std=self.reset_log_std)
+                if self.reset_optimizer:
+                    forget_actor_moments(local)
 
 
 def _state_independent_std(policy: ActorCriticPolicy) -> bool:

@@ -92,7 +92,7 @@ class DnC(OnPolicyAlgorithm):
     :param distillation_kwargs: the :class:`~sb3_dnc.dnc.distillation.Distiller`'s ``learning_rate`` (1e-3),
         ``batch_size`` (1000), ``n_epochs`` (30), ``history`` (1) and ``loss`` ("mean", "kl" or "nll"), and the
         :class:`~sb3_dnc.dnc.distillation.CentralSchedule`'s ``first_distillation`` and ``between_distillations``
-        ("paper", Algorithm 1, or "authors", their code)
+        ("paper", Algorithm 1, or "authors", their code) and ``reset_optimizer`` (False)
     :param central_rl: also train the central policy by RL every iteration, as the authors' code does
         (:class:`~sb3_dnc.dnc.central_rl.CentralRL`; its samples count in ``num_timesteps``): True, or a dict of the
         central learner's hyperparameters that differ from the locals' (``n_steps`` per slot: one context's batch)
