@@ -334,10 +334,11 @@ def sb3_ppo_rate(args, seed: int, iterations: int) -> float:
 
 def physics_ratio(args) -> None:
     """DnC (TRPO, PPO, A2C learners) and SB3's PPO against the env's random-action rate, alternated per round."""
-    learners = [(learner, threads, factor) for learner in args.learners for threads in args.update_threads
-                for factor in (args.fisher_factors if learner == "trpo" else [1])]
+    learners = [(learner, threads, factor, steps) for learner in args.learners for threads in args.update_threads
+                for factor in (args.fisher_factors if learner == "trpo" else [1]) for steps in args.optimizer_steps]
     names = {case: case[0] + (f"/{case[1] or 'all'}" if len(args.update_threads) > 1 else "")
-             + (f"/F{case[2]}" if case[0] == "trpo" and len(args.fisher_factors) > 1 else "") for case in learners}
+             + (f"/F{case[2]}" if case[0] == "trpo" and len(args.fisher_factors) > 1 else "")
+             + (f"/{case[3]}" if len(args.optimizer_steps) > 1 else "") for case in learners}
     print(f"{args.env}: {args.n_envs} slots, {args.threads} MuJoCo threads, {args.n_steps} steps per slot per iteration "
           f"({args.n_steps * args.n_envs} samples), {args.iterations} timed iterations per run after 1 warm-up, "
           f"{args.rounds} rounds, torch threads in the updates {args.update_threads} (0: every usable CPU); "
@@ -358,6 +359,11 @@ def physics_ratio(args) -> None:
             else:
                 model = shipped_dnc(args, case[0], round_, fisher_sub_sampling_factor=case[2])
                 model.update_threads = case[1] or None
+                if case[3] == "loop":  # torch's CPU default: one step per tensor (the same arithmetic)
+                    for optimizer in (*(local.optimizer for local in model.local_policies), model.distiller.optimizer):
+                        for group in optimizer.param_groups:
+                            if "foreach" in group:
+                                group["foreach"] = False
                 with warnings.catch_warnings():  # the shipped R does not distil in a benchmark's few iterations
                     warnings.simplefilter("ignore", UserWarning)
                     model.learn(model.samples_per_iteration)  # warm-up: the first iteration, and the partition
@@ -413,6 +419,9 @@ def main() -> None:
                         help="--physics-ratio: torch threads of DnC's updates, each measured (0: every usable CPU)")
     parser.add_argument("--fisher-factors", nargs="+", type=int, default=[1],
                         help="--physics-ratio: the TRPO learners' fisher_sub_sampling_factor, each measured")
+    parser.add_argument("--optimizer-steps", nargs="+", choices=["foreach", "loop"], default=["foreach"],
+                        help="--physics-ratio: the optimizers' steps, each measured: every tensor in one call (DnC's "
+                             "default) or torch's CPU default of one call per tensor")
     parser.add_argument("--physics-ratio", action="store_true",
                         help="DnC with each learner (and SB3's PPO) against its batched env's random-action rate")
     parser.add_argument("--worker", choices=["dummy", "batched"], help=argparse.SUPPRESS)
