@@ -66,3 +66,36 @@ def test_a_callback_stops_training_during_the_central_rollouts():
     model.learn(3 * model.samples_per_iteration, callback=count)
     assert count.steps == 25 and model.num_timesteps == 25 * 4
     assert model.central_step.learner._n_updates == 0  # the interrupted rollout was not trained on
+
+
+class EarlyEndEnv(PointGoalEnv):
+    """PointGoal whose episodes end (terminate) after a random 5 to 20 steps, drawn at every reset."""
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        obs, info = super().reset(seed=seed, options=options)
+        self.length = int(self.np_random.integers(5, 21))
+        return obs, info
+
+    def step(self, action):
+        obs, reward, _, truncated, info = super().step(action)
+        terminated = self.t >= self.length and not truncated
+        return obs, reward, terminated, truncated, info
+
+
+def test_episodes_of_every_length_are_recorded_whole():
+    model = DnC("MlpPolicy", make_vec_env(EarlyEndEnv, n_envs=4, seed=0), **dict(SMALL, central_rl={"n_steps": 12}))
+    assert model.samples_per_iteration == 4 * (20 + 12 + 19)  # the loop's length does not depend on the draws
+    lengths = []
+    for _ in range(3):
+        episodes = model.central_step.learner.ep_info_buffer
+        episodes.clear()
+        model.learn(model.samples_per_iteration, reset_num_timesteps=False)
+        buffer = model.central_step.learner.rollout_buffer
+        starts = [*np.flatnonzero(buffer.episode_starts[:, 0]).tolist(), buffer.buffer_size]
+        recorded = np.diff(starts).tolist()
+        # every recorded stretch is one of the episodes the Monitor saw end during the central rollouts: none is cut
+        assert sorted(recorded) == sorted(int(info["l"]) for info in episodes)
+        # every slot records at least 12 steps and stops at the first end after them: 12 to 12 + 19 steps each
+        assert 4 * 12 <= buffer.buffer_size <= 4 * (12 + 19)
+        lengths += recorded
+    assert min(lengths) >= 5 and max(lengths) <= 20 and len(set(lengths)) > 3  # whole episodes, of many lengths
