@@ -356,6 +356,23 @@ def test_report_says_n_a_for_a_single_seed():
     assert returns.loc["TRPO", "Lobbing-v0"] == "12.0 ± n/a"
 
 
+def test_an_interim_report_counts_the_unfinished_trials_at_their_latest_evaluation():
+    from sb3_dnc.benchmark.report import counted, summarize
+
+    def trial(seed: int, status: str, final_return: float | None) -> dict:
+        return dict(task="Lobbing-v0", method="trpo", label="TRPO", penalty=0.0, partition_name="none",
+                    evaluate="central", seed=seed, status=status, final_return=final_return, final_success_rate=0.0,
+                    final_metric=1.0, final_timesteps=None if final_return is None else 100, error="")
+
+    trials = pd.DataFrame([trial(0, "TERMINATED", 10.0), trial(1, "RUNNING", 4.0), trial(2, "PENDING", None)])
+    final = summarize(trials)
+    assert final["n"].tolist() == [1] and final["final_return_mean"].tolist() == [10.0] and not final["interim"].any()
+    interim = summarize(trials, interim=True)  # the running trial counts, the one not yet evaluated does not
+    assert interim["n"].tolist() == [2] and interim["final_return_mean"].tolist() == [7.0] and interim["interim"].all()
+    curves = pd.DataFrame(dict(status=["TERMINATED", "RUNNING"], timesteps=[100, 50]))
+    assert counted(curves, False).tolist() == [True, False] and counted(curves, True).tolist() == [True, True]
+
+
 def test_plot_redraws_a_report_folder_at_page_width(tmp_path, capsys):
     rows = [dict(task="Lobbing-v0", label=label, penalty=0.1, status="TERMINATED", seed=seed, timesteps=t,
                  eval_return=t / 100 + seed + k, eval_success_rate=0.1 * k, eval_metric=1.0 - t / 1e4)

@@ -214,6 +214,9 @@ def report_parser() -> argparse.ArgumentParser:
     parser.add_argument("--to", default=None, help="folder of the report (OUT/report when not given)")
     parser.add_argument("--title", default=None, help="heading of the Markdown report")
     parser.add_argument("--tasks", nargs="+", default=None, help="report only these tasks (all when not given)")
+    parser.add_argument("--interim", action="store_true",
+                        help="also count the unfinished trials, each at its latest evaluation (an unfinished grid's "
+                             "state; the heading says so)")
     parser.add_argument("--select-on", choices=list(SELECT_ON), default="sampled",
                         help="the final return the selection of penalty and step size and the comparisons use: "
                              "with sampled actions (the authors' diagnostics) or mean actions (informative at small "
@@ -258,7 +261,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error(f"{', '.join(not_grids)}: not a grid's --out (no grid/tuner.pkl in it)")
         try:
             _print_report(write_report(args.out, args.to, title=args.title, tasks=args.tasks,
-                                       select_on=args.select_on))
+                                       select_on=args.select_on, interim=args.interim))
         except ValueError as error:  # e.g. --tasks that the grids did not run
             parser.error(str(error))
         return 0

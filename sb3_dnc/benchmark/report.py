@@ -114,7 +114,7 @@ def _first_line(error: BaseException) -> str:
 SELECT_ON = ("sampled", "mean")  # the return the selection and comparisons use: sampled actions or mean actions
 
 
-def summarize(trials: pd.DataFrame, select_on: str = "sampled") -> pd.DataFrame:
+def summarize(trials: pd.DataFrame, select_on: str = "sampled", interim: bool = False) -> pd.DataFrame:
     """
     Mean, sd (over seeds, ddof=1; NaN for one seed, shown as "n/a") and count of the final metrics of the finished
     trials per (task, row, penalty, step size), with ``best`` marking, per (task, row), the penalty and step size
@@ -124,11 +124,13 @@ def summarize(trials: pd.DataFrame, select_on: str = "sampled") -> pd.DataFrame:
     :param select_on: "sampled" (the return with sampled actions, the authors' diagnostics; grids evaluated before
         it existed fall back to mean actions) or "mean" (with mean actions, which at small budgets separates the
         methods where the policies' noise swamps the sampled return)
-    :return: one row per (task, label, penalty, step size); ``summary.attrs["selection"]`` names the column used
+    :param interim: also every unfinished trial that has evaluated, at its latest evaluation (an unfinished grid)
+    :return: one row per (task, label, penalty, step size); ``summary.attrs["selection"]`` names the column used; its
+        ``interim`` column says whether unfinished trials count
     """
     if select_on not in SELECT_ON:
         raise ValueError(f"Unknown select_on {select_on!r}; expected one of {list(SELECT_ON)}")
-    done = trials[trials["status"] == FINISHED] if len(trials) else trials
+    done = trials[counted(trials, interim)] if len(trials) else trials
     if not len(done) or "final_return" not in done:
         return pd.DataFrame(columns=["task", "label", "penalty", "step_size", "n", "best"])
     done = done.assign(step_size=done["step_size"].fillna(-1.0) if "step_size" in done else -1.0)
@@ -144,6 +146,7 @@ def summarize(trials: pd.DataFrame, select_on: str = "sampled") -> pd.DataFrame:
             row[f"{column}_sd"] = values.std(ddof=1)  # NaN for a single seed: there is no spread to show
         rows.append(row)
     summary = pd.DataFrame(rows)
+    summary["interim"] = interim
     summary["step_size"] = summary["step_size"].where(summary["step_size"] >= 0)  # -1 stood for the budget's
     stochastic = summary["final_return_stochastic_mean"]
     column = "final_return_stochastic" if select_on == "sampled" and stochastic.notna().any() else "final_return"
@@ -153,6 +156,12 @@ def summarize(trials: pd.DataFrame, select_on: str = "sampled") -> pd.DataFrame:
     summary["best"] = False
     summary.loc[best.values, "best"] = True
     return summary
+
+
+def counted(frame: pd.DataFrame, interim: bool) -> pd.Series:
+    """Which trials (or curve rows) a report counts: the finished ones, and with ``interim`` every one evaluated."""
+    finished = frame["status"] == FINISHED
+    return finished | frame["timesteps" if "timesteps" in frame else "final_timesteps"].notna() if interim else finished
 
 
 def selection_column(summary: pd.DataFrame) -> str:
@@ -427,8 +436,9 @@ def plot_task(curves: pd.DataFrame, summary: pd.DataFrame, task: str, path: str)
         fig, axes = plt.subplots(len(panels), 1, figsize=(8, 1.3 + 2.4 * len(panels)), sharex=True,
                                  squeeze=False, layout="constrained")
         for row in best.itertuples():
+            interim = bool(summary["interim"].any()) if "interim" in summary else False
             mine = task_curves[(task_curves["label"] == row.label) & (task_curves["penalty"] == row.penalty)
-                               & (task_curves["status"] == FINISHED)]
+                               & counted(task_curves, interim)]
             for ax, (column, _) in zip(axes[:, 0], panels):
                 stats = mine.groupby("timesteps")[column].agg(["mean", "std"]).fillna(0.0)
                 (line,) = ax.plot(stats.index, stats["mean"], label=row.label, linewidth=2)
@@ -508,7 +518,7 @@ def load_grids(outs: Sequence[str]) -> tuple[pd.DataFrame, pd.DataFrame]:
 
 
 def write_report(out: str | Sequence[str], to: str | None = None, title: str | None = None,
-                 tasks: Sequence[str] | None = None, select_on: str = "sampled") -> list[str]:
+                 tasks: Sequence[str] | None = None, select_on: str = "sampled", interim: bool = False) -> list[str]:
     """
     Write ``report.md``, ``curves_<task>.png``, ``curves.csv`` (every evaluation of every trial),
     ``summary.csv`` (every task x row x penalty) and ``trials.csv``.
@@ -518,13 +528,16 @@ def write_report(out: str | Sequence[str], to: str | None = None, title: str | N
     :param title: heading of the Markdown report
     :param tasks: report only these tasks (default: every task of the grids)
     :param select_on: the return the selection and comparisons use, "sampled" or "mean" (:func:`summarize`)
+    :param interim: count the unfinished trials too, each at its latest evaluation (the heading says so)
     :return: the written paths
     """
     outs = [out] if isinstance(out, str) else list(out)
     trials, curves = select_tasks(*load_grids(outs), tasks)
     to = to or os.path.join(outs[0], "report")
     os.makedirs(to, exist_ok=True)
-    summary = summarize(trials, select_on)
+    summary = summarize(trials, select_on, interim)
+    if interim:
+        title = f"{title or 'DnC benchmark grid'} (interim: unfinished trials at their latest evaluation)"
     written = [_write(os.path.join(to, "report.md"), markdown(trials, summary, title))]
     for name, frame in (("curves.csv", curves), ("summary.csv", summary), ("trials.csv", trials)):
         frame.to_csv(os.path.join(to, name), index=False)
