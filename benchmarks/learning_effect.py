@@ -7,8 +7,9 @@ evaluation printed and the mean and sd over seeds.
     python benchmarks/learning_effect.py --task AntPosition-v0 --method dnc_ppo --option reset_optimizer \\
         --values false true --seeds 0 1 2
 
-The options: ``fisher_sub_sampling_factor`` (TRPO learners: the Fisher-vector products on every k-th state) and
-``reset_optimizer`` (a reset also clears the locals' optimizer moments of their actors).
+The options: ``fisher_sub_sampling_factor`` (TRPO learners: the Fisher-vector products on every k-th state),
+``reset_optimizer`` (a reset also clears the locals' optimizer moments of their actors) and ``penalty_fraction`` (PPO
+learners: the share of each context's states the penalty takes per minibatch step; ``none``: the minibatch's share).
 """
 
 from __future__ import annotations
@@ -38,10 +39,16 @@ def reset_optimizer(model: DnC, value: str) -> None:
     model.distillation_kwargs = {**model.distillation_kwargs, "reset_optimizer": value == "true"}
 
 
+def penalty_fraction(model: DnC, value: str) -> None:
+    for learner in model.learners:
+        learner.penalty_fraction = None if value == "none" else float(value)
+
+
 #: what each option sets on a built model, from its value on the command line
 OPTIONS: dict[str, Callable[[DnC, str], None]] = {
     "fisher_sub_sampling_factor": fisher_sub_sampling_factor,
     "reset_optimizer": reset_optimizer,
+    "penalty_fraction": penalty_fraction,
 }
 
 
