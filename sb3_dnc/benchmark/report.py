@@ -536,8 +536,10 @@ def write_report(out: str | Sequence[str], to: str | None = None, title: str | N
     to = to or os.path.join(outs[0], "report")
     os.makedirs(to, exist_ok=True)
     summary = summarize(trials, select_on, interim)
-    if interim:
-        title = f"{title or 'DnC benchmark grid'} (interim: unfinished trials at their latest evaluation)"
+    if interim:  # Tune's statuses of a grid under way may be stale: say what the data hold
+        evaluated = int(trials["final_timesteps"].notna().sum()) if "final_timesteps" in trials else 0
+        title = (f"{title or 'DnC benchmark grid'} (interim: unfinished trials at their latest evaluation; "
+                 f"{evaluated} of {len(trials)} trials evaluated so far)")
     written = [_write(os.path.join(to, "report.md"), markdown(trials, summary, title))]
     for name, frame in (("curves.csv", curves), ("summary.csv", summary), ("trials.csv", trials)):
         frame.to_csv(os.path.join(to, name), index=False)
