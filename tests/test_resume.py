@@ -104,11 +104,11 @@ def test_checkpoints_follow_the_clock_between_evaluations(tmp_path):
     rarely.learn_until(4)
     assert rarely.store.latest() is None
     rarely.seconds_per_iteration = 10.0
-    assert rarely._chunk(1000) == 1000 and Checkpoints._chunk(rarely, 3) == 3
+    assert rarely.next_chunk(1000) == 1000 and rarely.next_chunk(3) == 3
     rarely.every_s = 100.0  # half a period's iterations between looks at the clock, at least one
-    assert rarely._chunk(1000) == 5
+    assert rarely.next_chunk(1000) == 5
     rarely.seconds_per_iteration = 500.0
-    assert rarely._chunk(1000) == 1
+    assert rarely.next_chunk(1000) == 1
 
 
 @pytest.mark.parametrize("method", ["dnc", "dnc_ppo"])

@@ -669,7 +669,7 @@ class Checkpoints:
     def learn_until(self, iteration: int) -> None:
         """Train to ``iteration``, writing a checkpoint whenever ``every_s`` seconds have passed since the last."""
         while (done := model_iterations(self.model, self.settings)) < iteration:
-            chunk = self._chunk(iteration - done)
+            chunk = self.next_chunk(iteration - done)
             started = time.perf_counter()
             self.model.learn(chunk * samples_per_iteration(self.settings), reset_num_timesteps=False,
                              tb_log_name=self.settings.method)
@@ -678,7 +678,7 @@ class Checkpoints:
             if now - self.last_saved >= self.every_s and model_iterations(self.model, self.settings) < iteration:
                 self.save(self.clock.reading())
 
-    def _chunk(self, remaining: int) -> int:
+    def next_chunk(self, remaining: int) -> int:
         """Iterations to learn before the next look at the clock: half a checkpoint period's worth (1 at first)."""
         if self.seconds_per_iteration is None or self.every_s <= 0:
             return 1
