@@ -88,6 +88,30 @@ def test_a_store_refuses_another_grid(tmp_path):
         check_store_spec(str(tmp_path), {"tasks": ["A-v0"], "seeds": [0, 1]})
 
 
+
+def test_a_store_refuses_its_grid_after_an_edit_of_the_budget(tmp_path, monkeypatch):
+    from sb3_dnc.benchmark import budgets
+    from sb3_dnc.benchmark.grid import GridSpec, store_record
+
+    spec = GridSpec(tasks=["AntPosition-v0"], methods=["ppo"], budget="long")
+    record = store_record(spec)
+    assert record["budgets"]["AntPosition-v0"]["learner_settings"]["ppo"]["n_epochs"] == 10  # budgets.LONG_PPO
+    check_store_spec(str(tmp_path), record)
+    edited = budgets.with_overrides(budgets.LONG["AntPosition-v0"], learner_settings={"ppo": {"n_epochs": 5}})
+    monkeypatch.setitem(budgets.LONG, "AntPosition-v0", edited)
+    with pytest.raises(ValueError, match="budget has been edited"):
+        check_store_spec(str(tmp_path), store_record(spec))
+
+
+def test_a_store_from_before_the_budgets_were_recorded_takes_them_once(tmp_path):
+    old = {"tasks": ["A-v0"], "seeds": [0]}
+    check_store_spec(str(tmp_path), old)
+    check_store_spec(str(tmp_path), {**old, "budgets": {"A-v0": {"iterations": 4}}})  # accepted, recorded
+    with open(os.path.join(tmp_path, "grid_spec.json")) as handle:
+        assert json.load(handle)["budgets"] == {"A-v0": {"iterations": 4}}
+    with pytest.raises(ValueError, match="another grid's"):
+        check_store_spec(str(tmp_path), {**old, "budgets": {"A-v0": {"iterations": 8}}})
+
 def test_trial_keys_name_the_trial_and_differ_between_trials():
     assert trial_key(config()) == "dnc_kmeans4_central_Pendulum-v1_p0.1_s0"
     assert trial_key(config(seed=1)) != trial_key(config()) != trial_key(config("dnc_ppo"))

@@ -10,7 +10,7 @@ from typing import Any
 
 from dnc_envs.backends import DEFAULT_BACKEND
 
-from sb3_dnc.benchmark.budgets import BUDGETS, feature_spec
+from sb3_dnc.benchmark.budgets import BUDGETS, feature_spec, get_budget, with_overrides
 from sb3_dnc.benchmark.resume import check_store_spec
 from sb3_dnc.benchmark.trial import (
     TrialSettings,
@@ -201,6 +201,14 @@ def param_space(spec: GridSpec, store: str, checkpoint_every_s: float, continue_
     }
 
 
+def store_record(spec: GridSpec) -> dict[str, Any]:
+    """What a grid's resume store records of it: its arguments and every task's budget as resolved today (an edit of
+    ``budgets.py`` under an unfinished grid would otherwise change its later trials unseen)."""
+    budgets = {task: asdict(with_overrides(get_budget(spec.budget, task), **dict(spec.overrides)))
+               for task in spec.tasks}
+    return {**asdict(spec), "budgets": budgets}
+
+
 def param_space_constants(spec: GridSpec) -> dict[str, Any]:
     """The entries of every trial's config that do not vary over the grid."""
     return {
@@ -287,7 +295,7 @@ def run_grid(spec: GridSpec, out: str, restart_errored: bool = False, verbose: b
     if checkpoint_every_s < 0:
         raise ValueError(f"checkpoint_every_s must be >= 0 (0: after every iteration), got {checkpoint_every_s!r}")
     store = store_folder(out, store)
-    check_store_spec(store, asdict(spec))
+    check_store_spec(store, store_record(spec))
     path = experiment_dir(out)
     trainable = tune.with_resources(run_trial, spec.resources)
     print(f"TensorBoard: tensorboard --logdir {path}  (trial T logs to {path}/T/tensorboard)", flush=True)

@@ -159,17 +159,23 @@ def check_store_spec(root: str, spec: dict[str, Any]) -> None:
     """
     Record the grid in a new store, or refuse a store that holds another grid.
 
+    A store written before a key of the record existed (the budgets' resolved fields) takes today's value of that key
+    and keeps it from then on.
+
     :param root: the grid's store folder
-    :param spec: the grid's arguments (``dataclasses.asdict`` of its ``GridSpec``)
+    :param spec: the grid's arguments (``dataclasses.asdict`` of its ``GridSpec``) and every task's resolved budget
     """
     path = os.path.join(root, STORE_SPEC)
     spec = json.loads(json.dumps(spec))
     if os.path.isfile(path):
         with open(path) as handle:
             stored = json.load(handle)
-        if stored != spec:
-            raise ValueError(f"The resume state in {root} is another grid's ({stored}); run that grid's command, or "
-                             "give this one a store of its own")
+        if {key: value for key, value in spec.items() if key in stored} != stored:
+            raise ValueError(f"The resume state in {root} is another grid's ({stored}), or its budget has been "
+                             "edited since; run that grid's command with the code it was started with, or give this "
+                             "one a store of its own")
+        if stored.keys() != spec.keys():
+            _write_json(path, spec)
         return
     os.makedirs(root, exist_ok=True)
     _write_json(path, spec)
