@@ -26,9 +26,11 @@ Redraw a report's curves from its CSV files::
 from __future__ import annotations
 
 import argparse
+import ast
 import os
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 from dnc_envs.backends import BACKENDS, DEFAULT_BACKEND
 
@@ -95,6 +97,47 @@ def budget_help() -> str:
     return "\n".join(lines)
 
 
+def parse_learner_settings(entries: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """
+    ``--learner-settings`` as the budget's ``learner_settings`` to merge: ``ppo.target_kl=0.01`` gives
+    ``{"ppo": {"target_kl": 0.01}}``, each key checked against the learner's constructor.
+
+    :param entries: the option's values
+    :return: per learner name, its settings
+    """
+    from sb3_dnc.dnc.local_learner import check_learner_kwargs
+    from sb3_dnc.methods import LEARNERS
+
+    out: dict[str, dict[str, Any]] = {}
+    for entry in entries:
+        name, dot, rest = entry.partition(".")
+        key, equals, written = rest.partition("=")
+        if not (dot and equals and key):
+            raise ValueError(f"--learner-settings {entry}: expected LEARNER.KEY=VALUE, e.g. ppo.target_kl=0.01")
+        if name not in LEARNERS:
+            raise ValueError(f"--learner-settings {entry}: unknown learner {name!r}; expected one of {sorted(LEARNERS)}")
+        try:
+            value = ast.literal_eval(written)
+        except (ValueError, SyntaxError):
+            raise ValueError(f"--learner-settings {entry}: {written!r} is not a Python literal (a number, None, "
+                             "True, a quoted string)") from None
+        # both the locals and the baseline take it (every method of the learner gets it)
+        for algorithm in (LEARNERS[name].learner_class, LEARNERS[name].baseline):
+            check_learner_kwargs(algorithm, {key: value}, "--learner-settings")
+        out.setdefault(name, {})[key] = value
+    return out
+
+
+def budget_overrides(iterations: int | None, learner_settings: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """The budget fields a grid's command line replaces (``--iterations``) or merges (``--learner-settings``)."""
+    overrides: dict[str, Any] = {}
+    if iterations is not None:
+        overrides["iterations"] = iterations
+    if learner_settings:
+        overrides["learner_settings"] = learner_settings
+    return overrides
+
+
 def parse_context_features(entries: Sequence[str], tasks: Sequence[str]) -> dict[str, list[int | str]]:
     """
     The grid's context features from ``--context-features``: either features for every task (``17 18``, or
@@ -158,6 +201,9 @@ def run_parser() -> argparse.ArgumentParser:
                         help="the TRPO baseline's step-size sweep, D_KL (Section 6: .0025 .005 .01 .02 .04); "
                              "default: the budget's")
     parser.add_argument("--iterations", type=int, default=None, help="override the budget's iterations")
+    parser.add_argument("--learner-settings", nargs="+", default=[], metavar="LEARNER.KEY=VALUE",
+                        help="a learner's hyperparameter for every method of that learner (its baseline and its DnC "
+                             "methods' locals), over the budget's: e.g. ppo.target_kl=0.01 (VALUE a Python literal)")
     parser.add_argument("--backend", choices=list(BACKENDS), default=DEFAULT_BACKEND,
                         help="physics of the training envs: " + "; ".join(f"{backend.name}: {backend.description}"
                                                                           for backend in BACKENDS.values())
@@ -291,7 +337,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         spec = GridSpec(tasks=args.tasks, methods=args.methods, penalties=args.penalties, seeds=args.seeds,
                         budget=args.budget, partitions=args.partitions, ablations=args.ablations,
                         normalize=not args.no_normalize,
-                        overrides={} if args.iterations is None else {"iterations": args.iterations},
+                        overrides=budget_overrides(args.iterations, parse_learner_settings(args.learner_settings)),
                         configuration=args.configuration, step_sizes=args.step_sizes,
                         context_features=parse_context_features(args.context_features, args.tasks),
                         backend=args.backend, device=args.device, worlds=args.worlds)

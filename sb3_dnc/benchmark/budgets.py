@@ -244,8 +244,17 @@ def get_budget(budget: str, task: str) -> Budget:
 
 
 def with_overrides(budget: Budget, **overrides: Any) -> Budget:
-    """A copy of ``budget`` with the given fields replaced (None values are ignored)."""
-    return replace(budget, **{key: value for key, value in overrides.items() if value is not None})
+    """
+    A copy of ``budget`` with the given fields replaced (None values are ignored); ``learner_settings`` are merged
+    into the budget's, learner by learner and setting by setting.
+    """
+    overrides = {key: value for key, value in overrides.items() if value is not None}
+    if "learner_settings" in overrides:
+        merged = {name: dict(settings) for name, settings in budget.learner_settings.items()}
+        for name, settings in overrides["learner_settings"].items():
+            merged[name] = {**merged.get(name, {}), **settings}
+        overrides["learner_settings"] = merged
+    return replace(budget, **overrides)
 
 
 def feature_spec(values: Sequence[int | str]) -> tuple[int, ...] | tuple[str, ...]:
