@@ -229,6 +229,23 @@ def test_status_prints_each_stored_trial_from_the_store_alone(tmp_path, capsys):
         main(["status", str(tmp_path / "nowhere")])
 
 
+def test_status_with_a_seed_lines_up_that_seeds_evaluations_by_samples(tmp_path, capsys):
+    from sb3_dnc.benchmark.__main__ import main
+
+    store = str(tmp_path)
+    first = {"timesteps": 0, "eval_return": 1.0, "eval_success_rate": 0.0, "eval_metric": 5.0}
+    later = {"timesteps": 4096, "eval_return": 20.5, "eval_success_rate": 0.25, "eval_metric": 1.25}
+    TrialStore(store, "ppo_none_central_T-v0_p0_s0").save(TrialState(2, [first, later]), None)
+    TrialStore(store, "dnc_ppo_kmeans4_central_T-v0_p0.1_s0").save(TrialState(1, [first]), None)
+    TrialStore(store, "ppo_none_central_T-v0_p0_s1").save(TrialState(2, [later]), None)  # another seed: left out
+    assert main(["status", store, "--seed", "0"]) == 0
+    table = capsys.readouterr().out.splitlines()[3:]  # after the three trials' lines
+    assert table[0].split() == ["samples", "dnc_ppo", "ppo"]  # sorted trial keys, named by method
+    assert table[2].split() == ["0", "1.00", "0.00", "5.000", "1.00", "0.00", "5.000"]
+    assert table[3].split() == ["4,096", "20.50", "0.25", "1.250"]  # DnC-PPO has not reached it: its cells empty
+    assert table[3].index("20.50") > len(table[0]) - 26  # ... so PPO's figures stand in PPO's column
+
+
 def test_a_grid_carries_another_grids_trials_on_to_a_larger_budget(tmp_path):
     import ray
 

@@ -47,7 +47,7 @@ from sb3_dnc.benchmark.grid import (
     store_folder,
 )
 from sb3_dnc.benchmark.report import SELECT_ON, plot_report, write_report
-from sb3_dnc.benchmark.resume import REPOSITORY_STORE, remove_store, status_lines
+from sb3_dnc.benchmark.resume import REPOSITORY_STORE, evaluation_table, remove_store, status_lines
 from sb3_dnc.configurations import CONFIGURATIONS
 from sb3_dnc.methods import METHODS
 
@@ -279,10 +279,13 @@ def plot_parser() -> argparse.ArgumentParser:
 
 def status_parser() -> argparse.ArgumentParser:
     """The arguments of the status command."""
-    return subcommand_parser("status", "Print every trial of a grid's resume store (--resume): finished or running,\n"
-                                       "its iterations and samples, its latest evaluation (return with mean actions,\n"
-                                       "success rate, task metric) and its hours so far.",
-                             "stores", "resume stores, e.g. benchmarks/resume/<the grid's --out name>")
+    parser = subcommand_parser("status", "Print every trial of a grid's resume store (--resume): finished or running,\n"
+                                         "its iterations and samples, its latest evaluation (return with mean actions,\n"
+                                         "success rate, task metric) and its hours so far.",
+                               "stores", "resume stores, e.g. benchmarks/resume/<the grid's --out name>")
+    parser.add_argument("--seed", type=int, default=None,
+                        help="also print every evaluation of this seed's trials side by side")
+    return parser
 
 
 def _print_report(paths: list[str]) -> None:
@@ -326,6 +329,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             for store in args.stores:
                 print("\n".join(status_lines(store)) or f"{store}: no trial has reported yet")
+                if args.seed is not None:
+                    print("\n".join(evaluation_table(store, args.seed)) or f"no trial of seed {args.seed} has reported")
         except FileNotFoundError as error:
             parser.error(str(error))
         return 0

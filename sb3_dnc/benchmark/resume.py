@@ -15,6 +15,7 @@ the previous checkpoint, and the next write deletes the half-written folder. A f
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 from collections.abc import Callable
@@ -152,6 +153,34 @@ def status_lines(root: str) -> list[str]:
                      f"last evaluation: samples {int(row.get('timesteps', 0)):,}  "
                      f"return {row.get('eval_return', float('nan')):.2f}  success {success:.2f}  metric {metric:.3f}  "
                      f"hours {row.get('wall_time_s', 0.0) / 3600:.2f}")
+    return lines
+
+
+def evaluation_table(root: str, seed: int) -> list[str]:
+    """
+    Every stored evaluation of one seed's trials side by side, a line per number of samples: return with mean
+    actions, success rate and task metric of each trial (what ``status --seed`` prints).
+
+    :param root: the grid's store folder
+    :param seed: the trials' seed
+    """
+    trials = {key: state for key, state in stored_trials(root).items() if key.endswith(f"_s{seed}")}
+    if not trials:
+        return []
+    width = 26
+    lines = [f"{'samples':>10}  " + "  ".join(f"{key.split('_kmeans')[0].split('_none')[0]:>{width}}" for key in trials),
+             f"{'':>10}  " + "  ".join(f"{'return success metric':>{width}}" for _ in trials)]
+    by_samples: dict[int, dict[str, dict[str, Any]]] = {}
+    for key, state in trials.items():
+        for row in state.rows:
+            by_samples.setdefault(int(row.get("timesteps", 0)), {})[key] = row
+    for samples in sorted(by_samples):
+        cells = []
+        for key in trials:
+            row = by_samples[samples].get(key)
+            cells.append(f"{row.get('eval_return', math.nan):9.2f} {row.get('eval_success_rate', math.nan):7.2f} "
+                         f"{row.get('eval_metric', math.nan):8.3f}" if row else " " * width)
+        lines.append(f"{samples:>10,}  " + "  ".join(cells))
     return lines
 
 
