@@ -112,10 +112,19 @@ def test_a_store_from_before_the_budgets_were_recorded_takes_them_once(tmp_path)
     with pytest.raises(ValueError, match="another grid's"):
         check_store_spec(str(tmp_path), {**old, "budgets": {"A-v0": {"iterations": 8}}})
 
+
 def test_trial_keys_name_the_trial_and_differ_between_trials():
     assert trial_key(config()) == "dnc_kmeans4_central_Pendulum-v1_p0.1_s0"
     assert trial_key(config(seed=1)) != trial_key(config()) != trial_key(config("dnc_ppo"))
     assert os.path.join("benchmarks", "resume") == REPOSITORY_STORE
+
+
+def test_trial_keys_name_the_settings_given_to_the_trials_own_learner():
+    given = {"learner_settings": {"ppo": {"target_kl": 0.01, "n_epochs": 4}}}
+    assert trial_key({**config("dnc_ppo"), "overrides": given}) == \
+        "dnc_ppo_kmeans4_central_Pendulum-v1_p0.1_n_epochs4_target_kl0.01_s0"
+    # TRPO's learners are not PPO's: the key, and so its checkpoints, are those of the grid without the settings
+    assert trial_key({**config(), "overrides": given}) == trial_key(config())
 
 
 def test_checkpoints_follow_the_clock_between_evaluations(tmp_path):

@@ -726,11 +726,18 @@ def _tune_report(metrics: dict[str, Any], rows: int) -> None:
 
 
 def trial_key(config: dict[str, Any]) -> str:
-    """A trial's name on every machine (its folder of a resume store): method_partition_evaluate_task_penalty_seed."""
+    """
+    A trial's name on every machine (its folder of a resume store): method_partition_evaluate_task_penalty_seed, with
+    what else sets it apart: its step size, the settings ``--learner-settings`` gives its own learner (so that
+    ``--continue-from`` never carries a trial on under other settings), the configuration and the backend.
+    """
     cell = config["cell"]
     parts = [cell["method"], cell["partition_name"], cell["evaluate"], config["task"], f"p{cell['penalty']:g}"]
     if cell.get("step_size") is not None:
         parts.append(f"kl{cell['step_size']:g}")
+    given = config.get("overrides", {}).get("learner_settings", {}).get(learner_of(cell["method"]).name, {})
+    parts.extend(f"{key}{value:g}" if isinstance(value, float) else f"{key}{value}"
+                 for key, value in sorted(given.items()))
     if config.get("configuration", "paper") != "paper":
         parts.append(config["configuration"])
     if config.get("backend", DEFAULT_BACKEND) != DEFAULT_BACKEND:
