@@ -9,7 +9,9 @@ evaluation printed and the mean and sd over seeds.
 
 The options: ``fisher_sub_sampling_factor`` (TRPO learners: the Fisher-vector products on every k-th state),
 ``reset_optimizer`` (a reset also clears the locals' optimizer moments of their actors) and ``penalty_fraction`` (PPO
-learners: the share of each context's states the penalty takes per minibatch step; ``none``: the minibatch's share).
+learners: the share of each context's states the penalty takes per minibatch step; ``none``: the minibatch's share)
+and ``target_kl`` (PPO learners, of DnC-PPO or PPO itself: SB3's early stop of an update's epochs once its KL
+estimate passes 1.5 x the value; ``none``: no stop).
 """
 
 from __future__ import annotations
@@ -23,9 +25,17 @@ from typing import Any
 
 import numpy as np
 import torch as th
+from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_dnc import DnC
+from sb3_dnc.benchmark.grid import cell
 from sb3_dnc.benchmark.trial import TrialSettings, build_model, evaluate, make_eval_env, samples_per_iteration
+from sb3_dnc.methods import is_dnc
+
+
+def learners(model: BaseAlgorithm) -> list[BaseAlgorithm]:
+    """A DnC model's local learners, or a base learner itself."""
+    return list(model.learners) if isinstance(model, DnC) else [model]
 
 
 def fisher_sub_sampling_factor(model: DnC, value: str) -> None:
@@ -44,18 +54,24 @@ def penalty_fraction(model: DnC, value: str) -> None:
         learner.penalty_fraction = None if value == "none" else float(value)
 
 
+def target_kl(model: BaseAlgorithm, value: str) -> None:
+    for learner in learners(model):
+        learner.target_kl = None if value == "none" else float(value)
+
+
 #: what each option sets on a built model, from its value on the command line
 OPTIONS: dict[str, Callable[[DnC, str], None]] = {
     "fisher_sub_sampling_factor": fisher_sub_sampling_factor,
     "reset_optimizer": reset_optimizer,
     "penalty_fraction": penalty_fraction,
+    "target_kl": target_kl,
 }
 
 
 def trial(task: str, method: str, seed: int, option: str, value: str) -> dict[str, float]:
     """One trial at the cpu budget with the option's value: its final evaluation and its seconds."""
-    config = {"cell": {"method": method, "penalty": 0.1, "n_contexts": 4, "partition": None, "evaluate": "central",
-                       "partition_name": "kmeans4"}, "task": task, "seed": seed, "budget": "cpu"}
+    config = {"cell": cell(method, 0.1 if is_dnc(method) else 0.0, "kmeans4"), "task": task, "seed": seed,
+              "budget": "cpu"}
     settings = TrialSettings.from_config(config)
     model = build_model(settings, None)
     OPTIONS[option](model, value)
@@ -72,7 +88,7 @@ def trial(task: str, method: str, seed: int, option: str, value: str) -> dict[st
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--task", default="AntPosition-v0")
-    parser.add_argument("--method", default="dnc", help="a DnC method of sb3_dnc.methods (dnc, dnc_ppo, ...)")
+    parser.add_argument("--method", default="dnc", help="a method of sb3_dnc.methods (dnc, dnc_ppo, ppo: target_kl only, ...)")
     parser.add_argument("--option", choices=sorted(OPTIONS), required=True)
     parser.add_argument("--values", nargs="+", required=True, help="the option's values, the default first")
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
