@@ -235,6 +235,7 @@ def run_parser() -> argparse.ArgumentParser:
                         help="keep the store when the grid is done (to continue its trials with --continue-from)")
     parser.add_argument("--report-to", default=None, metavar="FOLDER",
                         help="folder of the report written after the run (default: OUT/report)")
+    parser.add_argument("--title", default=None, help="heading of the report written at the end")
     parser.add_argument("--address", default=None, help="attach to this Ray cluster instead of starting a local Ray")
     parser.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray (all when not given)")
     parser.add_argument("--ray-temp-dir", default=None, help="temporary folder of the local Ray")
@@ -365,7 +366,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(str(error))
     print(f"{trial_count(len(results))}: {results.num_terminated} finished, {results.num_errors} failed")
     if not args.no_report:
-        _print_report(write_report(args.out, args.report_to))
+        _print_report(write_report(args.out, args.report_to, title=args.title))
         if results.num_terminated == len(results) and results.num_errors == 0 and not args.keep_resume_state:
             remove_store(store)
             print(f"The grid is done: its resume state {store} is removed (the results are in the report)")
