@@ -3,7 +3,7 @@ of the budget, and the same PPO settings for PPO and DnC-PPO."""
 
 import pytest
 
-from sb3_dnc.benchmark.__main__ import budget_overrides, parse_learner_settings
+from sb3_dnc.benchmark.__main__ import budget_overrides, parse_budget_settings, parse_learner_settings
 from sb3_dnc.benchmark.budgets import LONG, get_budget
 from sb3_dnc.benchmark.trial import TrialSettings, build_model
 
@@ -52,6 +52,18 @@ def test_learner_settings_that_a_member_of_the_pair_does_not_take_are_refused():
         parse_learner_settings(["target_kl=0.01"])
     with pytest.raises(ValueError, match="unknown learner 'sac'"):
         parse_learner_settings(["sac.tau=0.01"])
+
+
+def test_budget_settings_replace_the_budgets_fields_for_a_trial():
+    overrides = budget_overrides(None, {}, parse_budget_settings(["steps_per_context=512", "distillation_period=5"]))
+    schedule = settings("dnc_ppo", overrides).schedule
+    # 4 contexts x 512 steps; the other fields the long budget's
+    assert (schedule.samples_per_iteration, schedule.distillation_period) == (2048, 5)
+    assert (schedule.iterations, schedule.learner_settings) == (1250, LONG["AntPosition-v0"].learner_settings)
+    with pytest.raises(ValueError, match="expected FIELD=VALUE with FIELD one of steps_per_context"):
+        parse_budget_settings(["learner_settings={}"])
+    with pytest.raises(ValueError, match="expected a number > 0"):
+        parse_budget_settings(["iterations=0"])
 
 
 def test_a_task_without_a_long_budget_is_refused():

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import ast
+import dataclasses
 import os
 import sys
 from collections.abc import Sequence
@@ -34,7 +35,16 @@ from typing import Any
 
 from dnc_envs.backends import BACKENDS, DEFAULT_BACKEND
 
-from sb3_dnc.benchmark.budgets import BUDGETS, DEFAULT_BUDGETS, NAMED_TASKS, PAPER_TASKS, PEER_TASKS, feature_spec, get_budget
+from sb3_dnc.benchmark.budgets import (
+    BUDGETS,
+    DEFAULT_BUDGETS,
+    NAMED_TASKS,
+    PAPER_TASKS,
+    PEER_TASKS,
+    Budget,
+    feature_spec,
+    get_budget,
+)
 from sb3_dnc.benchmark.grid import (
     ABLATIONS,
     CHECKPOINT_EVERY_S,
@@ -116,11 +126,7 @@ def parse_learner_settings(entries: Sequence[str]) -> dict[str, dict[str, Any]]:
             raise ValueError(f"--learner-settings {entry}: expected LEARNER.KEY=VALUE, e.g. ppo.target_kl=0.01")
         if name not in LEARNERS:
             raise ValueError(f"--learner-settings {entry}: unknown learner {name!r}; expected one of {sorted(LEARNERS)}")
-        try:
-            value = ast.literal_eval(written)
-        except (ValueError, SyntaxError):
-            raise ValueError(f"--learner-settings {entry}: {written!r} is not a Python literal (a number, None, "
-                             "True, a quoted string)") from None
+        value = literal(written, f"--learner-settings {entry}")
         # both the locals and the baseline take it (every method of the learner gets it)
         for algorithm in (LEARNERS[name].learner_class, LEARNERS[name].baseline):
             check_learner_kwargs(algorithm, {key: value}, "--learner-settings")
@@ -128,9 +134,43 @@ def parse_learner_settings(entries: Sequence[str]) -> dict[str, dict[str, Any]]:
     return out
 
 
-def budget_overrides(iterations: int | None, learner_settings: dict[str, dict[str, Any]]) -> dict[str, Any]:
-    """The budget fields a grid's command line replaces (``--iterations``) or merges (``--learner-settings``)."""
-    overrides: dict[str, Any] = {}
+def parse_budget_settings(entries: Sequence[str]) -> dict[str, Any]:
+    """
+    ``--budget-settings`` as budget fields to replace: ``distillation_period=5`` gives ``{"distillation_period": 5}``.
+
+    :param entries: the option's values
+    :return: the fields and their values
+    """
+    fields = [field.name for field in dataclasses.fields(Budget) if field.name != "learner_settings"]
+    out: dict[str, Any] = {}
+    for entry in entries:
+        name, equals, written = entry.partition("=")
+        if not equals or name not in fields:
+            raise ValueError(f"--budget-settings {entry}: expected FIELD=VALUE with FIELD one of {', '.join(fields)} "
+                             "(learner settings go to --learner-settings)")
+        value = literal(written, f"--budget-settings {entry}")
+        if name != "max_episode_steps" and not (isinstance(value, int | float) and value > 0):
+            raise ValueError(f"--budget-settings {entry}: expected a number > 0")
+        out[name] = value
+    return out
+
+
+def literal(written: str, where: str) -> Any:
+    """A command-line value as a Python literal, or a clear error naming where it was given."""
+    try:
+        return ast.literal_eval(written)
+    except (ValueError, SyntaxError):
+        raise ValueError(f"{where}: {written!r} is not a Python literal (a number, None, True, a quoted string)") \
+            from None
+
+
+def budget_overrides(iterations: int | None, learner_settings: dict[str, dict[str, Any]],
+                     budget_settings: dict[str, Any] | None = None) -> dict[str, Any]:
+    """
+    The budget fields a grid's command line replaces (``--budget-settings``, ``--iterations``) or merges
+    (``--learner-settings``).
+    """
+    overrides: dict[str, Any] = dict(budget_settings or {})
     if iterations is not None:
         overrides["iterations"] = iterations
     if learner_settings:
@@ -201,6 +241,9 @@ def run_parser() -> argparse.ArgumentParser:
                         help="the TRPO baseline's step-size sweep, D_KL (Section 6: .0025 .005 .01 .02 .04); "
                              "default: the budget's")
     parser.add_argument("--iterations", type=int, default=None, help="override the budget's iterations")
+    parser.add_argument("--budget-settings", nargs="+", default=[], metavar="FIELD=VALUE",
+                        help="a field of every task's budget replaced, e.g. steps_per_context=1024 "
+                             "distillation_period=5 (the fields of sb3_dnc.benchmark.budgets.Budget)")
     parser.add_argument("--learner-settings", nargs="+", default=[], metavar="LEARNER.KEY=VALUE",
                         help="a learner's hyperparameter for every method of that learner (its baseline and its DnC "
                              "methods' locals), over the budget's: e.g. ppo.target_kl=0.01 (VALUE a Python literal)")
@@ -343,7 +386,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         spec = GridSpec(tasks=args.tasks, methods=args.methods, penalties=args.penalties, seeds=args.seeds,
                         budget=args.budget, partitions=args.partitions, ablations=args.ablations,
                         normalize=not args.no_normalize,
-                        overrides=budget_overrides(args.iterations, parse_learner_settings(args.learner_settings)),
+                        overrides=budget_overrides(args.iterations, parse_learner_settings(args.learner_settings),
+                                                   parse_budget_settings(args.budget_settings)),
                         configuration=args.configuration, step_sizes=args.step_sizes,
                         context_features=parse_context_features(args.context_features, args.tasks),
                         backend=args.backend, device=args.device, worlds=args.worlds)
