@@ -11,7 +11,8 @@ The options: ``fisher_sub_sampling_factor`` (TRPO learners: the Fisher-vector pr
 ``reset_optimizer`` (a reset also clears the locals' optimizer moments of their actors) and ``penalty_fraction`` (PPO
 learners: the share of each context's states the penalty takes per minibatch step; ``none``: the minibatch's share)
 and ``target_kl`` (PPO learners, of DnC-PPO or PPO itself: SB3's early stop of an update's epochs once its KL
-estimate passes 1.5 x the value; ``none``: no stop).
+estimate passes 1.5 x the value; ``none``: no stop) and ``batch_size`` (PPO learners: the minibatch, e.g. the
+baseline's divided by the contexts, so that every local takes the baseline's steps per iteration).
 """
 
 from __future__ import annotations
@@ -59,12 +60,18 @@ def target_kl(model: BaseAlgorithm, value: str) -> None:
         learner.target_kl = None if value == "none" else float(value)
 
 
+def batch_size(model: BaseAlgorithm, value: str) -> None:
+    for learner in learners(model):
+        learner.batch_size = int(value)
+
+
 #: what each option sets on a built model, from its value on the command line
 OPTIONS: dict[str, Callable[[DnC, str], None]] = {
     "fisher_sub_sampling_factor": fisher_sub_sampling_factor,
     "reset_optimizer": reset_optimizer,
     "penalty_fraction": penalty_fraction,
     "target_kl": target_kl,
+    "batch_size": batch_size,
 }
 
 
