@@ -69,13 +69,13 @@ def update_figure(row: dict[str, float], name: str) -> float:
 
 
 def learn(model: BaseAlgorithm, iterations: int, settings: TrialSettings) -> list[dict[str, float]]:
-    """``iterations`` more iterations; the figures of each one's update (SB3 logs an update at the next dump)."""
+    """``iterations`` more iterations; the figures of each one's update."""
     capture = Capture()
     model.set_logger(Logger(folder=None, output_formats=[capture]))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        # one more rollout than updates, so that the last update is dumped too
-        model.learn((iterations + 1) * samples_per_iteration(settings), reset_num_timesteps=False, log_interval=1)
+        model.learn(iterations * samples_per_iteration(settings), reset_num_timesteps=False, log_interval=1)
+    model.logger.dump(model.num_timesteps)  # SB3 dumps an update's figures at the next iteration: the last one here
     rows = [{name: update_figure(row, name) for name in FIGURES} for row in capture.rows[1:]]
     # n_updates counts epochs: the first update's are not known (its count before the branch is not logged)
     for before, row in zip([None, *rows], rows, strict=False):
