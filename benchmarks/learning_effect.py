@@ -8,9 +8,9 @@ evaluation printed and the mean and sd over seeds.
         --values false true --seeds 0 1 2
 
 The options: ``fisher_sub_sampling_factor`` (TRPO learners: the Fisher-vector products on every k-th state),
-``reset_optimizer`` (a reset also clears the locals' optimizer moments of their actors) and ``penalty_fraction`` (PPO
-learners: the share of each context's states the penalty takes per minibatch step; ``none``: the minibatch's share)
-and ``target_kl`` (PPO learners, of DnC-PPO or PPO itself: SB3's early stop of an update's epochs once its KL
+``reset_optimizer`` (a reset also clears the locals' optimizer moments of their actors), ``penalty_fraction`` (PPO
+learners: the share of each context's states the penalty takes per minibatch step; ``none``: the minibatch's share),
+``target_kl`` (PPO learners, of DnC-PPO or PPO itself: SB3's early stop of an update's epochs once its KL
 estimate passes 1.5 x the value; ``none``: no stop) and ``batch_size`` (PPO learners: the minibatch, e.g. the
 baseline's divided by the contexts, so that every local takes the baseline's steps per iteration).
 """
@@ -40,7 +40,7 @@ def learners(model: BaseAlgorithm) -> list[BaseAlgorithm]:
 
 
 def fisher_sub_sampling_factor(model: DnC, value: str) -> None:
-    for learner in model.learners:
+    for learner in learners(model):
         learner.fisher_sub_sampling_factor = int(value)
 
 
@@ -51,7 +51,7 @@ def reset_optimizer(model: DnC, value: str) -> None:
 
 
 def penalty_fraction(model: DnC, value: str) -> None:
-    for learner in model.learners:
+    for learner in learners(model):
         learner.penalty_fraction = None if value == "none" else float(value)
 
 
