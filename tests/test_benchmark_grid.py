@@ -12,8 +12,10 @@ import os
 import re
 import subprocess
 import sys
+from collections.abc import Sequence
 
 import matplotlib.image
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -481,3 +483,60 @@ def test_every_trial_stores_the_rows_and_clock_it_reported(grid):
         assert progress["wall_time_s"].is_monotonic_increasing and progress["cpu_time_s"].is_monotonic_increasing
         finished += 1
     assert finished == 4  # trpo and dnc at penalty 0.1, seeds 0 and 1
+
+
+def _curve_rows(method: str, label: str, seeds: Sequence[int], points: dict[int, Sequence[float]],
+                task: str = "Lobbing-v0") -> list[dict]:
+    """Curve rows of one method: ``points`` maps samples to the return of each seed (success and metric derived)."""
+    ours = method == "dnc"
+    return [dict(task=task, method=method, label=label, penalty=0.1 if ours else 0.0, step_size=float("nan"),
+                 partition_name="kmeans4" if ours else "none", evaluate="central", configuration="paper", seed=seed,
+                 status="TERMINATED", trial_id=f"{method}{seed}", timesteps=samples, eval_return=returns[i],
+                 eval_return_stochastic=returns[i], eval_success_rate=returns[i] / 100, eval_metric=10 - returns[i],
+                 wall_time_s=samples * (seed + 1) / 10.0 if samples else 1.0)
+            for samples, returns in points.items() for i, seed in enumerate(seeds) if i < len(returns)]
+
+
+def _trials_of(curves: pd.DataFrame) -> pd.DataFrame:
+    last = curves.sort_values("timesteps").groupby("trial_id").last().reset_index()
+    return last.assign(final_return=last["eval_return"], final_return_stochastic=last["eval_return_stochastic"],
+                       final_success_rate=last["eval_success_rate"], final_metric=last["eval_metric"],
+                       final_timesteps=last["timesteps"], error="")
+
+
+def test_report_sets_dnc_against_its_baseline_at_every_evaluation():
+    from sb3_dnc.benchmark.report import markdown, summarize
+
+    # at 100 samples DnC 4, 5, 6 (sd 1) against TRPO 1, 2, 3 (sd 1): gap 3 > 1; at 200 DnC 10, 11 (2 seeds so far)
+    # against TRPO 1, 5, 9 (sd 4); at 300 TRPO alone, which the table leaves out
+    curves = pd.DataFrame(_curve_rows("dnc", "DnC", (0, 1, 2), {0: (0, 0, 0), 100: (4, 5, 6), 200: (10, 11)})
+                          + _curve_rows("trpo", "TRPO", (0, 1, 2), {0: (0, 0, 0), 100: (1, 2, 3), 200: (1, 5, 9),
+                                                                   300: (2, 2, 2)}))
+    trials = _trials_of(curves)
+    text = markdown(trials, summarize(trials), curves=curves)
+    section = text.split("## DnC against its baseline at every evaluation", 1)[1].split("##", 1)[0]
+    lines = [line for line in section.splitlines() if line.startswith("| ") and line[2].isdigit()]
+    assert len(lines) == 3  # 0, 100 and 200 samples: the ones both were evaluated at
+    assert lines[1] == ("| 100 | 3 | 5.00 ± 1.00 | 2.00 ± 1.00 | 0.05 ± 0.01 | 0.02 ± 0.01 | 5.00 ± 1.00 | "
+                        "8.00 ± 1.00 | yes |")
+    # two DnC seeds at 200: 10.5 ± 0.71 against 5 ± 4; a gap of 5.5 with 2 seeds is not a verdict
+    assert lines[2].startswith("| 200 | 2 | 10.5 ± 0.71 | 5.00 ± 4.00 |") and lines[2].endswith("| no |")
+    assert lines[0].endswith("| no |")  # equal at 0 samples
+    assert "DnC against TRPO" in section and "| DnC distance_to_target | TRPO distance_to_target |" in section
+
+
+def test_report_gives_each_methods_samples_per_second():
+    from sb3_dnc.benchmark.report import markdown, summarize
+
+    # seed s's clock reads samples (s + 1) / 10 s: 10, 5 and 3.33 samples per second at every evaluation
+    curves = pd.DataFrame(_curve_rows("dnc", "DnC", (0, 1, 2), {0: (0, 0, 0), 3600: (1, 1, 1)})
+                          + _curve_rows("trpo", "TRPO", (0,), {0: (0,), 7200: (1,)}))
+    trials = _trials_of(curves)
+    text = markdown(trials, summarize(trials), curves=curves)
+    section = text.split("## Samples per second", 1)[1]
+    rates = np.array([10.0, 5.0, 10 / 3])
+    hours = 3600 * np.arange(1, 4) / 10 / 3600
+    assert (f"| Lobbing-v0 | DnC | {rates.mean():.0f} ± {rates.std(ddof=1):.0f} | {hours.mean():.2f} ± "
+            f"{hours.std(ddof=1):.2f} | 3,600 | 3 |") in section
+    assert "| Lobbing-v0 | TRPO | 10 ± n/a | 0.20 ± n/a | 7,200 | 1 |" in section
+    assert "## Samples per second" not in markdown(trials, summarize(trials))  # no curves, no clocks to read

@@ -256,8 +256,20 @@ def metric_names(tasks: list[str]) -> str:
     return "the last step's info entry; " + ", ".join(named) if named else "none of these tasks has one"
 
 
-def markdown(trials: pd.DataFrame, summary: pd.DataFrame, title: str | None = None) -> str:
-    """The whole Markdown report: status, Table 1 (return, penalty, success, metric), Appendix C and D, failures."""
+def markdown(trials: pd.DataFrame, summary: pd.DataFrame, title: str | None = None,
+             curves: pd.DataFrame | None = None) -> str:
+    """
+    The whole Markdown report: status, Table 1 (return, penalty, success, metric), Appendix C and D, the
+    comparisons, failures.
+
+    :param trials: from :func:`load_grid`
+    :param summary: from :func:`summarize`
+    :param title: the heading
+    :param curves: from :func:`load_grid`; without them the tables at every evaluation and of samples per second
+        are left out
+    :return: the Markdown text
+    """
+    curves = pd.DataFrame(columns=CURVE_COLUMNS) if curves is None else curves
     tasks = list(dict.fromkeys(trials["task"])) if len(trials) else []
     rows = main_rows(summary)
     final = selection_column(summary) if len(summary) else "final_return"
@@ -279,7 +291,8 @@ def markdown(trials: pd.DataFrame, summary: pd.DataFrame, title: str | None = No
         parts.append(f"## Partitions (Appendix C)\n\nFinal average return\n\n{table(summary, prow, tasks, header='DnC')}"
                      f"\n\nBest penalty\n\n{table(summary, prow, tasks, 'penalty', header='DnC')}")
     for comparison in (against_untrained(summary, rows, tasks), dnc_vs_baseline(summary, tasks),
-                       central_vs_ensemble(summary, rows, tasks)):
+                       at_every_evaluation(curves, summary, tasks), central_vs_ensemble(summary, rows, tasks),
+                       samples_per_second(curves, summary, rows, tasks)):
         if comparison:
             parts.append(comparison)
     oracle = oracle_tables(summary, tasks)
@@ -339,21 +352,11 @@ def dnc_vs_baseline(summary: pd.DataFrame, tasks: list[str]) -> str:
     :param tasks: the tasks
     :return: a Markdown table, or "" when no such pair was run
     """
-    best = summary[summary["best"]] if len(summary) else summary
     final = selection_column(summary) if len(summary) else "final_return"
     lines = ["| Task | Method | Baseline | gap | sd method | sd baseline | seeds | beats by more than the sds |",
              "|---|---|---|---:|---:|---:|---:|---|"]
-    configurations = list(dict.fromkeys(summary["configuration"])) if "configuration" in summary else ["paper"]
-    pairs = [(learner.method(VARIANTS[PARTITIONED_VARIANT]), learner.name, configuration)
-             for configuration in configurations for learner in LEARNERS.values()]
     for task in tasks:
-        for method, baseline, configuration in pairs:
-            ours, theirs = (best[(best["task"] == task)
-                                 & (best["label"] == row_label(name, DEFAULT_PARTITION, "central", configuration))]
-                            for name in (method, baseline))
-            if not (len(ours) and len(theirs)):
-                continue
-            ours, theirs = ours.iloc[0], theirs.iloc[0]
+        for ours, theirs in baseline_pairs(summary, task):
             gap = ours[f"{final}_mean"] - theirs[f"{final}_mean"]
             n = int(min(ours["n"], theirs["n"]))
             beats = gap > max(ours[f"{final}_sd"], theirs[f"{final}_sd"]) and n >= 3
@@ -363,6 +366,132 @@ def dnc_vs_baseline(summary: pd.DataFrame, tasks: list[str]) -> str:
         return ""
     return (f"## DnC against its baseline at equal samples\n\nFinal average return ({_actions(final)}), best penalty; "
             "yes needs at least 3 seeds.\n\n" + "\n".join(lines))
+
+
+def baseline_pairs(summary: pd.DataFrame, task: str) -> list[tuple[pd.Series, pd.Series]]:
+    """
+    The summary rows (best penalty, central policy, default partition) of each DnC method of ``task`` and of its
+    learner's baseline (DnC and TRPO, DnC-PPO and PPO, ...), per configuration, where both were run.
+
+    :param summary: from :func:`summarize`
+    :param task: the task
+    :return: (DnC's row, the baseline's row) pairs
+    """
+    best = summary[summary["best"] & (summary["task"] == task)] if len(summary) else summary
+    configurations = list(dict.fromkeys(summary["configuration"])) if "configuration" in summary else ["paper"]
+    pairs = []
+    for configuration in configurations:
+        for learner in LEARNERS.values():
+            ours, theirs = (best[best["label"] == row_label(name, DEFAULT_PARTITION, "central", configuration)]
+                            for name in (learner.method(VARIANTS[PARTITIONED_VARIANT]), learner.name))
+            if len(ours) and len(theirs):
+                pairs.append((ours.iloc[0], theirs.iloc[0]))
+    return pairs
+
+
+def cell_curves(curves: pd.DataFrame, row: pd.Series, interim: bool) -> pd.DataFrame:
+    """
+    The evaluations of one summary row's trials (its task, label, penalty and step size) that a report counts.
+
+    :param curves: from :func:`load_grid`
+    :param row: a row of :func:`summarize`
+    :param interim: count the unfinished trials too
+    :return: the rows of ``curves``
+    """
+    mine = (curves["task"] == row["task"]) & (curves["label"] == row["label"]) & (curves["penalty"] == row["penalty"])
+    step_size = row.get("step_size", np.nan)
+    if "step_size" in curves and np.isfinite(step_size):
+        mine &= curves["step_size"] == step_size
+    return curves[mine & counted(curves, interim)]
+
+
+def at_every_evaluation(curves: pd.DataFrame, summary: pd.DataFrame, tasks: list[str]) -> str:
+    """
+    Per task and DnC method (best penalty), DnC's central policy against its learner's baseline at every
+    evaluation the two share: mean ± sd over the seeds evaluated there of the return (the selection's actions),
+    the success rate and the task metric, and whether DnC is ahead in return by more than both sds (3 seeds).
+
+    :param curves: from :func:`load_grid`
+    :param summary: from :func:`summarize` (its ``interim`` column says whether unfinished trials count)
+    :param tasks: the tasks
+    :return: Markdown tables, one per pair, or "" when no pair was run
+    """
+    if not len(curves) or not len(summary):
+        return ""
+    interim = bool(summary["interim"].any()) if "interim" in summary else False
+    final = selection_column(summary)
+    tables = []
+    for task in tasks:
+        metric = TASK_METRICS.get(resolve_task(task).budget_key, "metric")
+        measures = (("return", "eval_return" + final.removeprefix("final_return")), ("success", "eval_success_rate"),
+                    (metric, "eval_metric"))
+        for ours, theirs in baseline_pairs(summary, task):
+            stats = [cell_curves(curves, row, interim).groupby("timesteps")[[c for _, c in measures]]
+                     .agg(["mean", "std", "count"]) for row in (ours, theirs)]
+            shared = stats[0].index.intersection(stats[1].index)
+            if not len(shared):
+                continue
+            names = (ours["label"], theirs["label"])
+            header = ["samples", "seeds"] + [f"{name} {measure}" for measure, _ in measures for name in names]
+            lines = ["| " + " | ".join(header) + " | ahead by more than the sds |",
+                     "|" + "---:|" * len(header) + "---|"]
+            for samples in shared:
+                mine, base = (frame.loc[samples] for frame in stats)
+                ret = measures[0][1]
+                n = int(min(mine[(ret, "count")], base[(ret, "count")]))
+                cells = [f"{fmt(frame[(column, 'mean')])} ± {fmt(frame[(column, 'std')])}"
+                         for _, column in measures for frame in (mine, base)]
+                gap = mine[(ret, "mean")] - base[(ret, "mean")]
+                spread = np.nanmax([mine[(ret, "std")], base[(ret, "std")]]) if n >= 2 else np.nan
+                ahead = n >= 3 and gap > spread
+                lines.append(f"| {int(samples):,} | {n} | " + " | ".join(cells) + f" | {'yes' if ahead else 'no'} |")
+            tables.append(f"{task}: {names[0]} against {names[1]}\n\n" + "\n".join(lines))
+    if not tables:
+        return ""
+    return (f"## DnC against its baseline at every evaluation\n\nMean ± sd over the seeds evaluated at each sample "
+            f"count (return with {_actions(final)}; success rate; task metric, {metric_names(tasks)}), best "
+            "penalty; yes needs at least 3 seeds and a return gap above both sds.\n\n" + "\n\n".join(tables))
+
+
+def samples_per_second(curves: pd.DataFrame, summary: pd.DataFrame, rows: list[tuple[str, str]],
+                       tasks: list[str]) -> str:
+    """
+    Per task and method (best penalty), the samples per second of wall-clock time of its trials, each at its
+    latest evaluation (the trial's own clock: training and evaluations, summed over resumes), mean ± sd over seeds.
+
+    :param curves: from :func:`load_grid`
+    :param summary: from :func:`summarize`
+    :param rows: (row name shown, label in the summary)
+    :param tasks: the tasks
+    :return: a Markdown table, or "" when no trial has a clock
+    """
+    if not len(curves) or not len(summary) or curves["wall_time_s"].isna().all():
+        return ""
+    interim = bool(summary["interim"].any()) if "interim" in summary else False
+    best = summary[summary["best"]]
+    lines = ["| Task | Method | samples per second | hours | samples | seeds |", "|---|---|---:|---:|---:|---:|"]
+    for task in tasks:
+        for shown, label in rows:
+            match = best[(best["task"] == task) & (best["label"] == label)]
+            if not len(match):
+                continue
+            last = cell_curves(curves, match.iloc[0], interim).sort_values("timesteps").groupby("trial_id").last()
+            last = last[(last["timesteps"] > 0) & (last["wall_time_s"] > 0)]
+            if not len(last):
+                continue
+            rate, hours = last["timesteps"] / last["wall_time_s"], last["wall_time_s"] / 3600
+            lines.append(f"| {task} | {shown} | {rate.mean():.0f} ± {_sd(rate, '.0f')} | {hours.mean():.2f} ± "
+                         f"{_sd(hours, '.2f')} | {last['timesteps'].mean():,.0f} | {len(last)} |")
+    if len(lines) == 2:
+        return ""
+    return ("## Samples per second\n\nEach trial's samples at its latest evaluation over its own wall-clock time "
+            "(training and evaluations, summed over resumes), mean ± sd over seeds, best penalty; the trials' "
+            "machines and neighbours are the grid's.\n\n" + "\n".join(lines))
+
+
+def _sd(values: pd.Series, spec: str) -> str:
+    sd = values.std(ddof=1)
+    return format(sd, spec) if np.isfinite(sd) else "n/a"
 
 
 #: the diagnostics table's columns: (header, summary column)
@@ -437,8 +566,7 @@ def plot_task(curves: pd.DataFrame, summary: pd.DataFrame, task: str, path: str)
                                  squeeze=False, layout="constrained")
         for row in best.itertuples():
             interim = bool(summary["interim"].any()) if "interim" in summary else False
-            mine = task_curves[(task_curves["label"] == row.label) & (task_curves["penalty"] == row.penalty)
-                               & counted(task_curves, interim)]
+            mine = cell_curves(task_curves, pd.Series(row._asdict()), interim)
             for ax, (column, _) in zip(axes[:, 0], panels):
                 stats = mine.groupby("timesteps")[column].agg(["mean", "std"]).fillna(0.0)
                 (line,) = ax.plot(stats.index, stats["mean"], label=row.label, linewidth=2)
@@ -540,7 +668,7 @@ def write_report(out: str | Sequence[str], to: str | None = None, title: str | N
         evaluated = int(trials["final_timesteps"].notna().sum()) if "final_timesteps" in trials else 0
         title = (f"{title or 'DnC benchmark grid'} (interim: unfinished trials at their latest evaluation; "
                  f"{evaluated} of {len(trials)} trials evaluated so far)")
-    written = [_write(os.path.join(to, "report.md"), markdown(trials, summary, title))]
+    written = [_write(os.path.join(to, "report.md"), markdown(trials, summary, title, curves))]
     for name, frame in (("curves.csv", curves), ("summary.csv", summary), ("trials.csv", trials)):
         frame.to_csv(os.path.join(to, name), index=False)
         written.append(os.path.join(to, name))
