@@ -540,3 +540,16 @@ def test_report_gives_each_methods_samples_per_second():
             f"{hours.std(ddof=1):.2f} | 3,600 | 3 |") in section
     assert "| Lobbing-v0 | TRPO | 10 ± n/a | 0.20 ± n/a | 7,200 | 1 |" in section
     assert "## Samples per second" not in markdown(trials, summarize(trials))  # no curves, no clocks to read
+
+
+def test_a_cells_curves_are_its_own_penalty_and_step_size():
+    from sb3_dnc.benchmark.report import cell_curves
+
+    # TRPO swept over two step sizes: the row selected at 0.01 draws and compares its own curve, not the mean of both
+    curves = pd.DataFrame([dict(task="Lobbing-v0", label="TRPO", penalty=0.0, step_size=step, seed=0, status="TERMINATED",
+                                timesteps=t, eval_return=step * 1000 + t) for step in (0.01, 0.02) for t in (0, 100)])
+    row = pd.Series(dict(task="Lobbing-v0", label="TRPO", penalty=0.0, step_size=0.01))
+    assert cell_curves(curves, row, interim=False)["eval_return"].tolist() == [10.0, 110.0]
+    unswept = row.drop("step_size")  # a budget's step size (none swept): every row of the cell
+    assert len(cell_curves(curves, unswept, interim=False)) == 4
+    assert cell_curves(curves, row.replace({"Lobbing-v0": "Pusher-v5"}), interim=False).empty

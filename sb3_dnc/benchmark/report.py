@@ -442,8 +442,7 @@ def at_every_evaluation(curves: pd.DataFrame, summary: pd.DataFrame, tasks: list
                 cells = [f"{fmt(frame[(column, 'mean')])} ± {fmt(frame[(column, 'std')])}"
                          for _, column in measures for frame in (mine, base)]
                 gap = mine[(ret, "mean")] - base[(ret, "mean")]
-                spread = np.nanmax([mine[(ret, "std")], base[(ret, "std")]]) if n >= 2 else np.nan
-                ahead = n >= 3 and gap > spread
+                ahead = n >= 3 and gap > max(mine[(ret, "std")], base[(ret, "std")])
                 lines.append(f"| {int(samples):,} | {n} | " + " | ".join(cells) + f" | {'yes' if ahead else 'no'} |")
             tables.append(f"{task}: {names[0]} against {names[1]}\n\n" + "\n".join(lines))
     if not tables:
@@ -564,12 +563,12 @@ def plot_task(curves: pd.DataFrame, summary: pd.DataFrame, task: str, path: str)
     with plt.rc_context({"font.size": 13, "legend.fontsize": 12, "legend.title_fontsize": 13}):
         fig, axes = plt.subplots(len(panels), 1, figsize=(8, 1.3 + 2.4 * len(panels)), sharex=True,
                                  squeeze=False, layout="constrained")
-        for row in best.itertuples():
-            interim = bool(summary["interim"].any()) if "interim" in summary else False
-            mine = cell_curves(task_curves, pd.Series(row._asdict()), interim)
+        interim = bool(summary["interim"].any()) if "interim" in summary else False
+        for _, row in best.iterrows():
+            mine = cell_curves(task_curves, row, interim)
             for ax, (column, _) in zip(axes[:, 0], panels):
                 stats = mine.groupby("timesteps")[column].agg(["mean", "std"]).fillna(0.0)
-                (line,) = ax.plot(stats.index, stats["mean"], label=row.label, linewidth=2)
+                (line,) = ax.plot(stats.index, stats["mean"], label=row["label"], linewidth=2)
                 ax.fill_between(stats.index, stats["mean"] - stats["std"], stats["mean"] + stats["std"],
                                 color=line.get_color(), alpha=0.2)
         for ax, (_, name) in zip(axes[:, 0], panels):
