@@ -26,6 +26,7 @@ import shutil
 import tempfile
 import time
 import warnings
+from dataclasses import fields
 from typing import Any
 
 import numpy as np
@@ -34,8 +35,8 @@ from learning_effect import OPTIONS
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.logger import KVWriter, Logger
 
-from sb3_dnc.benchmark.grid import cell
-from sb3_dnc.benchmark.resume import TrialStore
+from sb3_dnc.benchmark.grid import GridSpec, cell, param_space_constants
+from sb3_dnc.benchmark.resume import STORE_SPEC, TrialStore
 from sb3_dnc.benchmark.trial import (
     TrialSettings,
     evaluate,
@@ -90,12 +91,41 @@ def next_reset(model: BaseAlgorithm, lead: int) -> int:
     return reset_at + period if reset_at - done <= lead else reset_at
 
 
+def load_stored(store_path: str, method: str, task: str, penalty: float, seed: int,
+                work: str) -> tuple[BaseAlgorithm, TrialSettings, dict[str, Any]]:
+    """
+    A grid trial's latest stored checkpoint, copied into ``work`` first (the grid may replace it meanwhile), with the
+    trial's settings as the grid that wrote the store ran it (its recorded budget, overrides and switches).
+
+    :param store_path: the grid's resume store
+    :param method: the trial's method (ppo, dnc_ppo, ...)
+    :param task: its task
+    :param penalty: its penalty (ignored for the baselines)
+    :param seed: its seed
+    :param work: a folder for the copy
+    :return: the model, the trial's settings and its grid config
+    """
+    path = os.path.join(store_path, STORE_SPEC)
+    if not os.path.isfile(path):
+        raise SystemExit(f"{store_path} is not a grid's resume store: no {STORE_SPEC}")
+    with open(path) as handle:
+        recorded = json.load(handle)
+    spec = GridSpec(**{f.name: recorded[f.name] for f in fields(GridSpec) if f.name in recorded})
+    config = {"cell": cell(method, penalty if is_dnc(method) else 0.0, "kmeans4"), "task": task, "seed": seed,
+              **param_space_constants(spec)}
+    settings = TrialSettings.from_config(config)
+    store = TrialStore(store_path, trial_key(config))
+    if store.latest() is None:
+        raise SystemExit(f"{store_path} holds no checkpoint of {trial_key(config)}")
+    stored = shutil.copytree(store.latest(), os.path.join(work, f"stored_{trial_key(config)}"))
+    return load_checkpoint(settings, stored, None, store.state().iteration), settings, config
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--store", required=True, help="a grid's resume store")
     parser.add_argument("--task", default="AntPosition-v0")
     parser.add_argument("--method", default="dnc_ppo", help="the stored trial's method (ppo, dnc_ppo, ...)")
-    parser.add_argument("--budget", default="long", help="the grid's budget")
     parser.add_argument("--penalty", type=float, default=0.1, help="the stored trial's penalty (DnC methods)")
     parser.add_argument("--trial-seed", type=int, default=0, help="the stored trial's seed")
     parser.add_argument("--option", choices=sorted(OPTIONS), required=True)
@@ -107,16 +137,8 @@ def main() -> None:
     parser.add_argument("--json", default=None, help="also write every branch's figures to this file")
     args = parser.parse_args()
     th.set_num_threads(1)
-    penalty = args.penalty if is_dnc(args.method) else 0.0
-    config = {"cell": cell(args.method, penalty, "kmeans4"), "task": args.task, "seed": args.trial_seed,
-              "budget": args.budget}
-    settings = TrialSettings.from_config(config)
-    store = TrialStore(args.store, trial_key(config))
-    if store.latest() is None:
-        raise SystemExit(f"{args.store} holds no checkpoint of {trial_key(config)}")
     work = tempfile.mkdtemp(prefix="branch_")
-    stored = shutil.copytree(store.latest(), os.path.join(work, "stored"))  # the grid may replace it meanwhile
-    model = load_checkpoint(settings, stored, None, store.state().iteration)
+    model, settings, config = load_stored(args.store, args.method, args.task, args.penalty, args.trial_seed, work)
     start = model_iterations(model, settings)
     if args.align_reset is not None:
         reset_at = next_reset(model, args.align_reset)
