@@ -30,16 +30,19 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from sb3_dnc.benchmark.trial import eval_seed, make_eval_env, time_limit
+from sb3_dnc.methods import is_dnc
 
 
-def follow_episodes(model: BaseAlgorithm, env: VecEnv, n_episodes: int, seed: int) -> list[dict[str, Any]]:
+def follow_episodes(model: BaseAlgorithm, env: VecEnv, n_episodes: int, seed: int,
+                    agent: Any = None) -> list[dict[str, Any]]:
     """
-    ``n_episodes`` episodes of the model's mean actions; each one's distance to the goal at every step and its goal.
+    ``n_episodes`` episodes of mean actions; each one's distance to the goal at every step and its goal.
 
-    :param model: the trained model (its central policy)
+    :param model: the trained model (its normalization statistics; its central policy plays unless ``agent``)
     :param env: the trial's evaluation env
     :param n_episodes: the episodes to play
     :param seed: the evaluation env's seed (the grid's evaluations use :func:`eval_seed`)
+    :param agent: what plays instead of the model (a DnC model's ``local_ensemble()``)
     :return: per episode ``distances`` (one per step) and ``goal`` (x, y)
     """
     if isinstance(env, VecNormalize):  # the policies act on observations normalized with the training statistics
@@ -57,7 +60,8 @@ def follow_episodes(model: BaseAlgorithm, env: VecEnv, n_episodes: int, seed: in
             episodes.append({"distances": np.array(running[i]), "goal": goals[i]})
             running[i], goals[i] = [], None
 
-    evaluate_policy(model, env, n_eval_episodes=n_episodes, deterministic=True, callback=record)
+    evaluate_policy(model if agent is None else agent, env, n_eval_episodes=n_episodes, deterministic=True,
+                    callback=record)
     return episodes
 
 
@@ -100,6 +104,8 @@ def main() -> None:
     parser.add_argument("--seeds", nargs="+", type=int, default=[0], help="the trials' seeds")
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--radius", type=float, default=0.5, help="the success radius (AntPosition's: 0.5 m)")
+    parser.add_argument("--ensemble", action="store_true",
+                        help="a DnC trial's local ensemble (the oracle) plays the same episodes too")
     parser.add_argument("--json", default=None, help="also write the figures to this file")
     args = parser.parse_args()
     if args.episodes < 1 or args.radius <= 0:
@@ -111,23 +117,35 @@ def main() -> None:
         for seed in args.seeds:
             for method in args.methods:
                 model, settings, _ = load_stored(args.store, method, args.task, args.penalty, seed, work)
-                episodes = follow_episodes(model, make_eval_env(settings), args.episodes, eval_seed(settings))
-                figures = {"method": method, "seed": seed, "samples": int(model.num_timesteps),
-                           **summarize(episodes, args.radius, time_limit(settings))}
-                results.append(figures)
-                print(f"{method} seed {seed} at {figures['samples']:,} samples, {figures['episodes']} episodes: "
-                      f"success {figures['success']:.2f}, ever within {args.radius} m {figures['ever_within']:.2f}, "
-                      f"steps within after arrival {figures['share_of_steps_within_after_arrival']:.2f}, median "
-                      f"arrival step {figures['median_arrival_step']:.0f}; final distance quartiles "
-                      f"{figures['final_quartiles']}, closest {figures['closest_quartiles']}; ended early "
-                      f"{figures['ended_early']}; success by goal quadrant "
-                      + " ".join(f"{rate:.2f}" for rate in figures["success_by_quadrant"]), flush=True)
+                players = {"central": None}
+                if args.ensemble and is_dnc(method):
+                    players["local ensemble"] = model.local_ensemble()
+                for player, agent in players.items():
+                    episodes = follow_episodes(model, make_eval_env(settings), args.episodes, eval_seed(settings),
+                                               agent)
+                    figures = {"method": method, "seed": seed, "player": player, "samples": int(model.num_timesteps),
+                               **summarize(episodes, args.radius, time_limit(settings))}
+                    results.append(figures)
+                    report(figures, args.radius)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     if args.json:
         with open(args.json, "w") as handle:
             json.dump({"store": args.store, "task": args.task, "radius": args.radius, "results": results}, handle,
                       indent=1)
+
+
+def report(figures: dict[str, Any], radius: float) -> None:
+    """One trial's (and player's) figures on one line."""
+    player = "" if figures["player"] == "central" else f" [{figures['player']}]"
+    print(f"{figures['method']}{player} seed {figures['seed']} at {figures['samples']:,} samples, "
+          f"{figures['episodes']} episodes: "
+          f"success {figures['success']:.2f}, ever within {radius} m {figures['ever_within']:.2f}, "
+          f"steps within after arrival {figures['share_of_steps_within_after_arrival']:.2f}, median "
+          f"arrival step {figures['median_arrival_step']:.0f}; final distance quartiles "
+          f"{figures['final_quartiles']}, closest {figures['closest_quartiles']}; ended early "
+          f"{figures['ended_early']}; success by goal quadrant "
+          + " ".join(f"{rate:.2f}" for rate in figures["success_by_quadrant"]), flush=True)
 
 
 if __name__ == "__main__":
