@@ -507,8 +507,8 @@ def _trials_of(curves: pd.DataFrame) -> pd.DataFrame:
 def test_report_sets_dnc_against_its_baseline_at_every_evaluation():
     from sb3_dnc.benchmark.report import markdown, summarize
 
-    # at 100 samples DnC 4, 5, 6 (sd 1) against TRPO 1, 2, 3 (sd 1): gap 3 > 1; at 200 DnC 10, 11 (2 seeds so far)
-    # against TRPO 1, 5, 9 (sd 4); at 300 TRPO alone, which the table leaves out
+    # at 100 samples DnC 4, 5, 6 (sd 1) against TRPO 1, 2, 3 (sd 1): gap 3 > 1; at 200 DnC 10, 11 (seeds 0 and 1 so
+    # far) against TRPO 1, 5, 9; at 300 TRPO alone, which the table leaves out
     curves = pd.DataFrame(_curve_rows("dnc", "DnC", (0, 1, 2), {0: (0, 0, 0), 100: (4, 5, 6), 200: (10, 11)})
                           + _curve_rows("trpo", "TRPO", (0, 1, 2), {0: (0, 0, 0), 100: (1, 2, 3), 200: (1, 5, 9),
                                                                    300: (2, 2, 2)}))
@@ -519,8 +519,9 @@ def test_report_sets_dnc_against_its_baseline_at_every_evaluation():
     assert len(lines) == 3  # 0, 100 and 200 samples: the ones both were evaluated at
     assert lines[1] == ("| 100 | 3 | 5.00 ± 1.00 | 2.00 ± 1.00 | 0.05 ± 0.01 | 0.02 ± 0.01 | 5.00 ± 1.00 | "
                         "8.00 ± 1.00 | yes |")
-    # two DnC seeds at 200: 10.5 ± 0.71 against 5 ± 4; a gap of 5.5 with 2 seeds is not a verdict
-    assert lines[2].startswith("| 200 | 2 | 10.5 ± 0.71 | 5.00 ± 4.00 |") and lines[2].endswith("| no |")
+    # at 200 DnC has seeds 0 and 1 only: paired with TRPO's seeds 0 and 1 (1, 5: 3 ± 2.83), not its three (5 ± 4);
+    # a gap of 7.5 with 2 seeds is not a verdict
+    assert lines[2].startswith("| 200 | 2 | 10.5 ± 0.71 | 3.00 ± 2.83 |") and lines[2].endswith("| no |")
     assert lines[0].endswith("| no |")  # equal at 0 samples
     assert "DnC against TRPO" in section and "| DnC distance_to_target | TRPO distance_to_target |" in section
 

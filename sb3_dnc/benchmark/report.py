@@ -408,13 +408,14 @@ def cell_curves(curves: pd.DataFrame, row: pd.Series, interim: bool) -> pd.DataF
 def at_every_evaluation(curves: pd.DataFrame, summary: pd.DataFrame, tasks: list[str]) -> str:
     """
     Per task and DnC method (best penalty), DnC's central policy against its learner's baseline at every
-    evaluation the two share: mean ± sd over the seeds evaluated there of the return (the selection's actions),
-    the success rate and the task metric, and whether DnC is ahead in return by more than both sds (3 seeds).
+    evaluation, over the seeds both have evaluated there (paired: a seed's evaluation episodes are the same for
+    both): mean ± sd of the return (the selection's actions), the success rate and the task metric, and whether
+    DnC is ahead in return by more than both sds (3 seeds).
 
     :param curves: from :func:`load_grid`
     :param summary: from :func:`summarize` (its ``interim`` column says whether unfinished trials count)
     :param tasks: the tasks
-    :return: Markdown tables, one per pair, or "" when no pair was run
+    :return: Markdown tables, one per pair, or "" when no pair shares an evaluation
     """
     if not len(curves) or not len(summary):
         return ""
@@ -425,31 +426,33 @@ def at_every_evaluation(curves: pd.DataFrame, summary: pd.DataFrame, tasks: list
         metric = TASK_METRICS.get(resolve_task(task).budget_key, "metric")
         measures = (("return", "eval_return" + final.removeprefix("final_return")), ("success", "eval_success_rate"),
                     (metric, "eval_metric"))
+        columns = [column for _, column in measures]
         for ours, theirs in baseline_pairs(summary, task):
-            stats = [cell_curves(curves, row, interim).groupby("timesteps")[[c for _, c in measures]]
-                     .agg(["mean", "std", "count"]) for row in (ours, theirs)]
-            shared = stats[0].index.intersection(stats[1].index)
-            if not len(shared):
+            mine, base = (cell_curves(curves, row, interim)[["timesteps", "seed", *columns]] for row in (ours, theirs))
+            paired = mine.merge(base, on=["timesteps", "seed"], suffixes=("", "_baseline"))
+            if not len(paired):
                 continue
+            stats = paired.groupby("timesteps").agg(["mean", "std"])
+            counts = paired.groupby("timesteps")["seed"].nunique()
             names = (ours["label"], theirs["label"])
             header = ["samples", "seeds"] + [f"{name} {measure}" for measure, _ in measures for name in names]
             lines = ["| " + " | ".join(header) + " | ahead by more than the sds |",
                      "|" + "---:|" * len(header) + "---|"]
-            for samples in shared:
-                mine, base = (frame.loc[samples] for frame in stats)
-                ret = measures[0][1]
-                n = int(min(mine[(ret, "count")], base[(ret, "count")]))
-                cells = [f"{fmt(frame[(column, 'mean')])} ± {fmt(frame[(column, 'std')])}"
-                         for _, column in measures for frame in (mine, base)]
-                gap = mine[(ret, "mean")] - base[(ret, "mean")]
-                ahead = n >= 3 and gap > max(mine[(ret, "std")], base[(ret, "std")])
+            for samples, row in stats.iterrows():
+                n = int(counts[samples])
+                cells = [f"{fmt(row[(name, 'mean')])} ± {fmt(row[(name, 'std')])}"
+                         for column in columns for name in (column, f"{column}_baseline")]
+                ret = columns[0]
+                gap = row[(ret, "mean")] - row[(f"{ret}_baseline", "mean")]
+                ahead = n >= 3 and gap > max(row[(ret, "std")], row[(f"{ret}_baseline", "std")])
                 lines.append(f"| {int(samples):,} | {n} | " + " | ".join(cells) + f" | {'yes' if ahead else 'no'} |")
             tables.append(f"{task}: {names[0]} against {names[1]}\n\n" + "\n".join(lines))
     if not tables:
         return ""
-    return (f"## DnC against its baseline at every evaluation\n\nMean ± sd over the seeds evaluated at each sample "
-            f"count (return with {_actions(final)}; success rate; task metric, {metric_names(tasks)}), best "
-            "penalty; yes needs at least 3 seeds and a return gap above both sds.\n\n" + "\n\n".join(tables))
+    return ("## DnC against its baseline at every evaluation\n\nMean ± sd over the seeds both have evaluated at each "
+            f"sample count (paired by seed; return with {_actions(final)}; success rate; task metric, "
+            f"{metric_names(tasks)}), best penalty; yes needs at least 3 seeds and a return gap above both "
+            "sds.\n\n" + "\n\n".join(tables))
 
 
 def samples_per_second(curves: pd.DataFrame, summary: pd.DataFrame, rows: list[tuple[str, str]],
