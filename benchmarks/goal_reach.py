@@ -120,13 +120,14 @@ def main() -> None:
                 players = {"central": None}
                 if args.ensemble and is_dnc(method):
                     players["local ensemble"] = model.local_ensemble()
-                for player, agent in players.items():
-                    episodes = follow_episodes(model, make_eval_env(settings), args.episodes, eval_seed(settings),
-                                               agent)
+                env = make_eval_env(settings)
+                for player, agent in players.items():  # each on the same episodes: the env is seeded anew
+                    episodes = follow_episodes(model, env, args.episodes, eval_seed(settings), agent)
                     figures = {"method": method, "seed": seed, "player": player, "samples": int(model.num_timesteps),
                                **summarize(episodes, args.radius, time_limit(settings))}
                     results.append(figures)
                     report(figures, args.radius)
+                env.close()
     finally:
         shutil.rmtree(work, ignore_errors=True)
     if args.json:
