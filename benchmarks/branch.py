@@ -36,7 +36,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.logger import KVWriter, Logger
 
 from sb3_dnc.benchmark.grid import GridSpec, cell, param_space_constants
-from sb3_dnc.benchmark.resume import STORE_SPEC, TrialStore
+from sb3_dnc.benchmark.resume import STORE_SPEC, TrialStore, recorded_spec
 from sb3_dnc.benchmark.trial import (
     TrialSettings,
     evaluate,
@@ -105,11 +105,9 @@ def load_stored(store_path: str, method: str, task: str, penalty: float, seed: i
     :param work: a folder for the copy
     :return: the model, the trial's settings and its grid config
     """
-    path = os.path.join(store_path, STORE_SPEC)
-    if not os.path.isfile(path):
+    recorded = recorded_spec(store_path)
+    if recorded is None:
         raise SystemExit(f"{store_path} is not a grid's resume store: no {STORE_SPEC}")
-    with open(path) as handle:
-        recorded = json.load(handle)
     spec = GridSpec(**{f.name: recorded[f.name] for f in fields(GridSpec) if f.name in recorded})
     config = {"cell": cell(method, penalty if is_dnc(method) else 0.0, "kmeans4"), "task": task, "seed": seed,
               **param_space_constants(spec)}

@@ -16,7 +16,6 @@ some directions read differently here, where one success rate looks the same.
 from __future__ import annotations
 
 import argparse
-import copy
 import json
 import shutil
 import tempfile
@@ -27,9 +26,9 @@ import torch as th
 from branch import load_stored
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.evaluation import evaluate_policy
-from stable_baselines3.common.vec_env import VecEnv, VecNormalize
+from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_dnc.benchmark.trial import eval_seed, make_eval_env, time_limit
+from sb3_dnc.benchmark.trial import eval_seed, make_eval_env, sync_normalization, time_limit
 from sb3_dnc.methods import is_dnc
 
 
@@ -45,8 +44,7 @@ def follow_episodes(model: BaseAlgorithm, env: VecEnv, n_episodes: int, seed: in
     :param agent: what plays instead of the model (a DnC model's ``local_ensemble()``)
     :return: per episode ``distances`` (one per step) and ``goal`` (x, y)
     """
-    if isinstance(env, VecNormalize):  # the policies act on observations normalized with the training statistics
-        env.obs_rms = copy.deepcopy(model.get_vec_normalize_env().obs_rms)
+    sync_normalization(model, env)
     env.seed(seed)
     episodes: list[dict[str, Any]] = []
     running: list[list[float]] = [[] for _ in range(env.num_envs)]

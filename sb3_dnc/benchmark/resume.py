@@ -184,6 +184,15 @@ def evaluation_table(root: str, seed: int) -> list[str]:
     return lines
 
 
+def recorded_spec(root: str) -> dict[str, Any] | None:
+    """The grid a store records (:func:`check_store_spec`), or None for a folder that records none."""
+    path = os.path.join(root, STORE_SPEC)
+    if not os.path.isfile(path):
+        return None
+    with open(path) as handle:
+        return json.load(handle)
+
+
 def check_store_spec(root: str, spec: dict[str, Any]) -> None:
     """
     Record the grid in a new store, or refuse a store that holds another grid.
@@ -196,9 +205,8 @@ def check_store_spec(root: str, spec: dict[str, Any]) -> None:
     """
     path = os.path.join(root, STORE_SPEC)
     spec = json.loads(json.dumps(spec))
-    if os.path.isfile(path):
-        with open(path) as handle:
-            stored = json.load(handle)
+    stored = recorded_spec(root)
+    if stored is not None:
         if {key: value for key, value in spec.items() if key in stored} != stored:
             raise ValueError(f"The resume state in {root} is another grid's ({stored}), or its budget has been "
                              "edited since; run that grid's command with the code it was started with, or give this "

@@ -516,6 +516,12 @@ def make_eval_env(settings: TrialSettings) -> VecEnv:
     return env
 
 
+def sync_normalization(model: BaseAlgorithm, eval_env: VecEnv) -> None:
+    """Give a normalized evaluation env the training statistics: the policies act on normalized observations."""
+    if isinstance(eval_env, VecNormalize):
+        eval_env.obs_rms = copy.deepcopy(model.get_vec_normalize_env().obs_rms)
+
+
 def evaluate(model: BaseAlgorithm, eval_env: VecEnv, settings: TrialSettings) -> dict[str, float]:
     """
     Evaluate the central policy (or the oracle ensemble) on the full task distribution, with its mean actions
@@ -532,9 +538,7 @@ def evaluate(model: BaseAlgorithm, eval_env: VecEnv, settings: TrialSettings) ->
     :return: ``eval_return`` and ``eval_return_stochastic`` (mean and sd), ``eval_success_rate``, ``eval_metric``
         and each info key seen (of the deterministic episodes)
     """
-    if isinstance(eval_env, VecNormalize):
-        # Sync the training statistics: the policies act on normalized observations.
-        eval_env.obs_rms = copy.deepcopy(model.get_vec_normalize_env().obs_rms)
+    sync_normalization(model, eval_env)
     ensemble = settings.evaluate == "local_ensemble"
     metrics = play(model.local_ensemble() if ensemble else model, eval_env, settings)
     if is_dnc(settings.method) and not ensemble:
