@@ -448,6 +448,7 @@ def make_any_vec_env(
     time_feature: bool = False,
     backend: str = DEFAULT_BACKEND,
     device: str | None = None,
+    wrapper_class: Callable[[gym.Env], gym.Env] | None = None,
 ) -> VecEnv:
     """
     The VecEnv the project makes for an id, always by SB3's ``make_vec_env``: for one of its tasks with the
@@ -466,15 +467,20 @@ def make_any_vec_env(
     :param backend: the batched env's physics (see :class:`BatchedVecEnv`); other ids step their own Gymnasium
         envs, so only with the default backend
     :param device: the backend's device where it takes one (see :func:`~dnc_envs.backends.check_backend`)
+    :param wrapper_class: a wrapper around each env of another id (``make_vec_env``'s); the project's tasks step
+        in the batched env, which no wrapper sees, so they take none
     :return: the VecEnv
     :raises ValueError: for options the id's VecEnv does not have, before anything is built
     """
     batched = is_task(env_id)
+    name = env_id.id if isinstance(env_id, EnvSpec) else env_id
     if batched:  # before the env is built or anything compiled
         check_slots(n_envs)
         check_backend(backend, device, n_threads)
+        if wrapper_class is not None:
+            raise ValueError(f"{name} steps in the batched env, which no wrapper sees: wrapper_class is for other "
+                             f"ids only (time_feature gives the project's tasks the remaining-time feature)")
     elif backend != DEFAULT_BACKEND or device not in (None, "cpu"):
-        name = env_id.id if isinstance(env_id, EnvSpec) else env_id
         asked = f"backend={backend!r}" if backend != DEFAULT_BACKEND else f"device={device!r}"
         raise ValueError(f"{name} steps its own Gymnasium envs on the CPU: {asked} is an option of the project's "
                          f"tasks ({', '.join(_task_ids())}) only")
@@ -483,10 +489,17 @@ def make_any_vec_env(
         env_id = partial(gym.make, env_id, **({"render_mode": "rgb_array"} if batched else {}))
     return make_vec_env(
         env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs,
-        wrapper_class=TimeFeatureWrapper if time_feature else None,
+        wrapper_class=_outermost_time_feature(wrapper_class) if time_feature else wrapper_class,
         vec_env_cls=batched_vec_env_cls if batched else None,
         vec_env_kwargs=dict(n_threads=n_threads, backend=backend, device=device) if batched else None,
     )
+
+
+def _outermost_time_feature(wrapper_class: Callable[[gym.Env], gym.Env] | None) -> Callable[[gym.Env], gym.Env]:
+    """``TimeFeatureWrapper`` around ``wrapper_class`` (where given): the feature then comes last, as alone."""
+    if wrapper_class is None:
+        return TimeFeatureWrapper
+    return lambda env: TimeFeatureWrapper(wrapper_class(env))
 
 
 def is_task(env_id: str | EnvSpec) -> bool:

@@ -288,6 +288,25 @@ def test_dnc_and_the_grid_make_the_batched_env_for_the_tasks():
     assert isinstance(make_any_vec_env("Pendulum-v1", 2, seed=0), DummyVecEnv)
 
 
+class Doubled(gym.ObservationWrapper):
+    """Twice the observation: a wrapper whose presence the values show."""
+
+    def observation(self, observation):
+        return 2 * observation
+
+
+def test_wrapper_class_wraps_other_ids_under_the_time_feature():
+    plain = make_any_vec_env("Pendulum-v1", 1, seed=0).reset()[0]
+    wrapped = make_any_vec_env("Pendulum-v1", 1, seed=0, wrapper_class=Doubled, time_feature=True)
+    observation = wrapped.reset()[0]
+    # the wrapper inside, the remaining-time feature outside it: the doubled state, then 1 at the start
+    np.testing.assert_allclose(observation[:3], 2 * plain, rtol=1e-6)
+    assert observation[3] == pytest.approx(1.0)
+    assert isinstance(wrapped.envs[0], TimeFeatureWrapper) and isinstance(wrapped.envs[0].env, Doubled)
+    with pytest.raises(ValueError, match="Stairs-v0 steps in the batched env.*wrapper_class is for other ids"):
+        make_any_vec_env("Stairs-v0", 2, seed=0, wrapper_class=Doubled)
+
+
 def test_zoo_training_steps_the_tasks_batched(tmp_path):
     """The shipped files say batched_env: true; the project's train.py then makes one batched VecEnv of the 8
     slots, whose VecMonitor writes one monitor file (a DummyVecEnv of monitored envs would write 8)."""

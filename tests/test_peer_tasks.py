@@ -1,5 +1,5 @@
-"""The peer tasks of the grid (issue 24): Gymnasium's Pusher-v5 and Reacher-v5, gymnasium-robotics' Fetch tasks and
-PointMaze.
+"""The peer tasks of the grid (issue 24): Gymnasium's Pusher-v5 and Reacher-v5, gymnasium-robotics' Fetch tasks,
+PointMaze and AntMaze.
 
 Each family: the grid's settings build DnC and TRPO at the smoke budget, the context features are the object's (and
 goal's) position as the env's own state gives it, and one iteration learns. The Fetch tests fail, not skip, where
@@ -22,6 +22,7 @@ from sb3_dnc.benchmark.budgets import PEER_TASKS, REFERENCE_CONTEXTS, get_budget
 from sb3_dnc.benchmark.grid import GridSpec, param_space
 from sb3_dnc.benchmark.peers import (
     ROBOTICS_MODULE,
+    GoalDistance,
     enum_membership_broken,
     get_joint_qpos,
     import_task_package,
@@ -242,9 +243,10 @@ def goal_task_metrics(method: str, task: str) -> dict[str, float]:
 def test_point_maze_builds_dnc_and_reports_its_success_flag():
     metrics = goal_task_metrics("dnc", MAZE)
     # the metric is info["success"] at the last step: 2 smoke episodes of at most 50 steps, from a start in
-    # another cell than the goal's, so a rate of 0, 0.5 or 1; PointMaze has no is_success
+    # another cell than the goal's, so a rate of 0, 0.5 or 1
     assert metrics["eval_metric"] in (0.0, 0.5, 1.0)
-    assert np.isnan(metrics["eval_success_rate"])
+    # no is_success: the success rate is that flag too
+    assert metrics["eval_success_rate"] == metrics["eval_metric"]
 
 
 # -------------------------------------------------------------------------------------- budget and options
@@ -338,9 +340,34 @@ def test_ant_maze_contexts_are_the_ants_start_and_the_goal():
     assert np.std(starts, axis=0).min() > 1.0 and np.std(goals, axis=0).min() > 1.0
 
 
+def test_ant_maze_reports_the_torsos_distance_to_the_goal():
+    require_robotics()
+    env = GoalDistance(gym.make(ANT_MAZE))
+    maze = env.unwrapped
+    _, info = env.reset(seed=3)
+    distances = [info["distance_to_goal"]]
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        _, _, _, _, info = env.step(rng.uniform(-1, 1, 8))
+        # from the physics: the torso's x and y (the free joint's first qpos entries) against the goal
+        expected = np.hypot(*(maze.ant_env.data.qpos[:2] - maze.goal))
+        assert info["distance_to_goal"] == pytest.approx(expected, rel=1e-6)
+        assert info["success"] == (expected <= 0.45)  # the flag that the distance explains
+        distances.append(info["distance_to_goal"])
+    assert distances[0] > 0.45 and np.ptp(distances) > 0  # the ant starts away from the goal and moves
+    env.close()
+
+
+def test_goal_distance_refuses_an_env_without_goals():
+    with pytest.raises(ValueError, match="achieved_goal, desired_goal.*Pendulum-v1"):
+        GoalDistance(gym.make("Pendulum-v1"))
+
+
 def test_ant_maze_builds_dnc_ppo_and_its_long_budget_is_the_issues():
     metrics = goal_task_metrics("dnc_ppo", ANT_MAZE)
-    assert metrics["eval_metric"] in (0.0, 0.5, 1.0)  # info["success"] at the last step of 2 smoke episodes
+    assert metrics["eval_success_rate"] in (0.0, 0.5, 1.0)  # info["success"] at the last step of 2 smoke episodes
+    # the metric is the distance at the last step: metres in an arena of 5 x 7 cells of 4 m (walls included)
+    assert 0 < metrics["eval_metric"] < np.hypot(5 * 4, 7 * 4)
     long = get_budget("long", ANT_MAZE)
     assert long.total_samples >= 2_000_000 and long.iterations // long.distillation_period >= 10
     assert long.eval_every <= 0.05 * long.iterations

@@ -24,6 +24,10 @@ from typing import Any
 
 from sb3_dnc.benchmark.peers import PUSHER_OBJECT_XY, REACHER_TARGET_XY, ROBOTICS_MODULE, START_AND_GOAL
 
+#: how a gymnasium-robotics goal env is made: registered by its package, contexts on its start and goal, its
+#: distance to the goal reported
+GOAL_ENV = dict(context_features=START_AND_GOAL, package=ROBOTICS_MODULE, goal_distance=True)
+
 REFERENCE_CONTEXTS = 4  # the paper's partition (Section 5); budgets are per local policy of this partition
 
 
@@ -81,6 +85,8 @@ class TaskSpec:
         ``context_features``, else the whole observation)
     :param package: the module to import before making the env, which registers its id (None: none; see
         :data:`sb3_dnc.benchmark.peers.TASK_PACKAGES`)
+    :param goal_distance: wrap the env in :class:`~sb3_dnc.benchmark.peers.GoalDistance`, which reports a goal env's
+        ``info["distance_to_goal"]``
     """
 
     env_id: str
@@ -89,6 +95,7 @@ class TaskSpec:
     base: str | None = None
     context_features: tuple[int, ...] | tuple[str, ...] | None = None
     package: str | None = None
+    goal_distance: bool = False
 
     @property
     def budget_key(self) -> str:
@@ -111,16 +118,12 @@ PEER_TASKS: dict[str, TaskSpec] = {
     # the target's x and y, anywhere in a disc around the arm: the direction to reach in is the context's
     "Reacher-v5": TaskSpec("Reacher-v5", context_features=REACHER_TARGET_XY),
     # the block's start (achieved_goal at reset) and the goal
-    "FetchPushDense-v4": TaskSpec("FetchPushDense-v4", context_features=START_AND_GOAL,
-                                  package=ROBOTICS_MODULE),
-    "FetchPickAndPlaceDense-v4": TaskSpec("FetchPickAndPlaceDense-v4", context_features=START_AND_GOAL,
-                                          package=ROBOTICS_MODULE),
+    "FetchPushDense-v4": TaskSpec("FetchPushDense-v4", **GOAL_ENV),
+    "FetchPickAndPlaceDense-v4": TaskSpec("FetchPickAndPlaceDense-v4", **GOAL_ENV),
     # the point's start and the goal, in two different cells of the U: which way round the wall is the context's
-    "PointMaze_UMazeDense-v3": TaskSpec("PointMaze_UMazeDense-v3", context_features=START_AND_GOAL,
-                                        package=ROBOTICS_MODULE),
+    "PointMaze_UMazeDense-v3": TaskSpec("PointMaze_UMazeDense-v3", **GOAL_ENV),
     # AntPosition's structure written elsewhere: the ant's start and the goal anywhere in an open arena
-    "AntMaze_Open_Diverse_GRDense-v5": TaskSpec("AntMaze_Open_Diverse_GRDense-v5", context_features=START_AND_GOAL,
-                                                package=ROBOTICS_MODULE),
+    "AntMaze_Open_Diverse_GRDense-v5": TaskSpec("AntMaze_Open_Diverse_GRDense-v5", **GOAL_ENV),
 }
 
 # The task metric that Section 5 discusses besides the return, as the env reports it in the last step's info.
@@ -135,8 +138,9 @@ TASK_METRICS: dict[str, str] = {
     "Reacher-v5": "reward_dist",
     # PointMaze's info["success"]: within 0.45 m of the goal at the last step (it must reach the goal and stay)
     "PointMaze_UMazeDense-v3": "success",
-    # AntMaze's info["success"]: the torso within 0.45 m of the goal at the last step
-    "AntMaze_Open_Diverse_GRDense-v5": "success",
+    # AntMaze's success rate is its info["success"] (the torso within 0.45 m of the goal at the last step), its
+    # metric the distance to the goal there, as AntPosition's
+    "AntMaze_Open_Diverse_GRDense-v5": "distance_to_goal",
 }
 
 PAPER: dict[str, Budget] = {

@@ -14,6 +14,11 @@
   uniform noise of a quarter cell), so that the way round the U's wall depends on both. Dense reward
   ``exp(-distance to the goal)`` per step for 300 steps, the goal fixed for the episode; Dict observations as
   Fetch's, ``info["success"]`` (within 0.45 m of the goal) every step.
+* gymnasium-robotics' ``AntMaze_Open_Diverse_GRDense-v5``: Gymnasium's ant in an open arena walks to a goal; the
+  ant's start and the goal are both drawn per episode anywhere in the arena (AntPosition-v0's structure). Dense
+  reward from the distance to the goal, 700 steps; Dict observations and ``info["success"]`` as PointMaze's.
+
+These goal envs report a success flag but no distance: :class:`GoalDistance` adds ``info["distance_to_goal"]``.
 
 What k-means clusters the initial states on (``context_features``, see :func:`sb3_dnc.dnc.contexts.select_features`)
 is declared per task here and read by the tasks of :mod:`sb3_dnc.benchmark.budgets`; why each, in
@@ -25,6 +30,7 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
+import gymnasium as gym
 import mujoco
 import numpy as np
 
@@ -39,6 +45,40 @@ REACHER_TARGET_XY = (4, 5)
 #: (Fetch's block, the same three numbers as ``observation[3:6]``; PointMaze's point, ``observation[0:2]``) and
 #: ``desired_goal`` the goal
 START_AND_GOAL = ("achieved_goal", "desired_goal")
+
+
+
+class GoalDistance(gym.Wrapper):
+    """
+    Report a goal env's distance to its goal as ``info["distance_to_goal"]``, at reset and every step: the
+    Euclidean distance between the Dict observation's ``achieved_goal`` and ``desired_goal`` (what
+    gymnasium-robotics' success flags threshold, in the env's units).
+
+    :param env: an env whose observation space is a Dict with both keys
+    :raises ValueError: for an env without them
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        space = env.observation_space
+        if not isinstance(space, gym.spaces.Dict) or any(key not in space.spaces for key in START_AND_GOAL):
+            name = env.spec.id if env.spec is not None else type(env).__name__
+            raise ValueError(f"GoalDistance needs a Dict observation with the keys {', '.join(START_AND_GOAL)}; "
+                             f"{name} observes {space}")
+        super().__init__(env)
+
+    def reset(self, **kwargs: Any) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        observation, info = self.env.reset(**kwargs)
+        return observation, self._with_distance(observation, info)
+
+    def step(self, action: Any) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        return observation, reward, terminated, truncated, self._with_distance(observation, info)
+
+    @staticmethod
+    def _with_distance(observation: dict[str, np.ndarray], info: dict[str, Any]) -> dict[str, Any]:
+        distance = np.linalg.norm(observation["achieved_goal"] - observation["desired_goal"])
+        return {**info, "distance_to_goal": float(distance)}
+
 
 ROBOTICS_MODULE = "gymnasium_robotics"
 #: the module that registers a task family's ids -> (the distribution that installs it, the extra of setup.cfg)

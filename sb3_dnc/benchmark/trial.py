@@ -30,7 +30,7 @@ from sb3_dnc.benchmark.budgets import (
     resolve_task,
     with_overrides,
 )
-from sb3_dnc.benchmark.peers import import_task_package
+from sb3_dnc.benchmark.peers import GoalDistance, import_task_package
 from sb3_dnc.benchmark.resume import REPLAYED_KEY, TrialState, TrialStore
 from sb3_dnc.configurations import Configuration, get_configuration, merge_options
 from sb3_dnc.dnc.central_rl import central_min_steps, whole_episode_steps
@@ -212,7 +212,8 @@ def make_env(spec: TaskSpec, n_envs: int, seed: int, schedule: Budget, configura
     return make_any_vec_env(spec.env_id, n_envs=n_envs, seed=seed, env_kwargs=task_env_kwargs(spec, schedule, configuration),
                             n_threads=1 if physics.threaded else None, backend=backend,
                             device=physics.device_for(device),
-                            time_feature=configuration.time_feature and spec.env_id in PAPER_TASKS)
+                            time_feature=configuration.time_feature and spec.env_id in PAPER_TASKS,
+                            wrapper_class=GoalDistance if spec.goal_distance else None)
 
 
 def task_env_kwargs(spec: TaskSpec, schedule: Budget, configuration: Configuration) -> dict[str, Any]:
@@ -596,7 +597,8 @@ def play(agent: Any, eval_env: VecEnv, settings: TrialSettings,
     for key, values in finals.items():
         if values:
             metrics[f"eval_{key}"] = float(np.mean(values))
-    metrics["eval_success_rate"] = metrics.pop("eval_is_success", float("nan"))
+    # Gymnasium's is_success, else gymnasium-robotics' mazes' success flag
+    metrics["eval_success_rate"] = metrics.pop("eval_is_success", metrics.get("eval_success", float("nan")))
     metric_key = TASK_METRICS.get(settings.spec.budget_key)
     metrics["eval_metric"] = metrics.get(f"eval_{metric_key}", float("nan")) if metric_key else float("nan")
     return metrics
