@@ -283,8 +283,8 @@ def test_console_prints_one_line_per_evaluation_and_failure(grid):
 class FakeTrial:
     """The attributes of a Tune trial that the progress lines read."""
 
-    def __init__(self, trial_id: str, status: str, samples_done: int | None = None) -> None:
-        self.trial_id, self.status, self.config = trial_id, status, {"samples": 1000}
+    def __init__(self, trial_id: str, status: str, samples_done: int | None = None, method: str = "x") -> None:
+        self.trial_id, self.status, self.config = trial_id, status, {"samples": 1000, "cell": {"method": method}}
         self.has_reported_at_least_once = samples_done is not None
         self.last_result = {"timesteps": samples_done}
 
@@ -292,30 +292,56 @@ class FakeTrial:
         return f"trial_{self.trial_id}"
 
 
-def test_progress_line_and_eta_count_from_this_run():
+def progress_at(now: list[float]):
     import io
 
-    now = [100.0]
     stream = io.StringIO()
     progress = GridProgress(lambda config: config["samples"], stream=stream, clock=lambda: now[0])
     progress.setup()
+    return progress, stream
+
+
+def test_progress_line_and_eta_count_from_this_run():
+    now = [100.0]
+    progress, stream = progress_at(now)
     # a trial finished in an earlier run, one running, one waiting
     trials = [FakeTrial("a", "TERMINATED", 1000), FakeTrial("b", "RUNNING"), FakeTrial("c", "PENDING")]
     progress.on_step_begin(0, trials)
+    progress.on_trial_start(0, trials, trials[1])
     now[0] = 110.0
     progress.on_trial_result(1, trials, trials[1], {"timesteps": 500, "eval_return": -12.5})
     header, line = stream.getvalue().splitlines()
     assert header == "3 trials: 1 finished, 0 failed, 2 to run"
-    # 500 samples in 10 s since the start (the finished trial's 1000 do not count): 1500 left take 30 s
+    # b: 500 samples in 10 s (the finished trial's 1000 do not count), 500 left take 10 s; then c's 1000 at b's rate
     assert line == "trial_b  samples 500/1,000  return -12.50  elapsed 0:00:10  grid ETA 0:00:30"
     # trial c resumes from its store: its replayed 400 samples were simulated before, not at this command's rate
+    progress.on_trial_start(1, trials, trials[2])
+    trials[2].status = "RUNNING"
     progress.on_trial_result(1, trials, trials[2], {"timesteps": 400, "eval_return": -3.0, "replayed": True})
     now[0] = 120.0
     progress.on_trial_result(1, trials, trials[2], {"timesteps": 600, "eval_return": -2.0, "replayed": False})
     replayed, live = stream.getvalue().splitlines()[2:]
     assert replayed == "trial_c  samples 400/1,000  return -3.00  (from the resume state)"
-    # 500 + 200 samples simulated in 20 s; 500 + 400 left take 900 / 35 per s = 25.7 s
-    assert live == "trial_c  samples 600/1,000  return -2.00  elapsed 0:00:20  grid ETA 0:00:26"
+    # c: 200 samples in 10 s, 400 left take 20 s; b's 10 s since its report at 110 have passed
+    assert live == "trial_c  samples 600/1,000  return -2.00  elapsed 0:00:20  grid ETA 0:00:20"
+
+
+def test_eta_schedules_waiting_trials_at_their_methods_rates():
+    now = [0.0]
+    progress, stream = progress_at(now)
+    trials = [FakeTrial("a", "RUNNING", method="x"), FakeTrial("b", "RUNNING", method="y"),
+              FakeTrial("c", "PENDING", method="x"), FakeTrial("d", "PENDING", method="y")]
+    progress.on_step_begin(0, trials)
+    for trial in trials[:2]:
+        progress.on_trial_start(0, trials, trial)
+    now[0] = 10.0
+    progress.on_trial_result(1, trials, trials[0], {"timesteps": 500, "eval_return": 0.0})
+    # only x measured (50/s): every trial at it; a ends at 10 s, b at 20, c in a's place at 30, d in b's at 40
+    assert stream.getvalue().splitlines()[-1].endswith("grid ETA 0:00:40")
+    progress.on_trial_result(1, trials, trials[1], {"timesteps": 100, "eval_return": 0.0})
+    # y at 10/s: a ends at 10 s and b at 90; c takes a's place (10 + 20 = 30), d then c's (30 + 100 = 130),
+    # where one rate over all the samples (600 in 10 s) would say 3,400 / 60 = 57 s
+    assert stream.getvalue().splitlines()[-1].endswith("grid ETA 0:02:10")
 
 
 def _options_without_help(help_text: str) -> list[str]:

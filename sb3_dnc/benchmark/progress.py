@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime
+import heapq
 import logging
 import os
 import sys
@@ -11,6 +12,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any, TextIO
 
+import numpy as np
 from ray.tune import Callback, ProgressReporter
 from ray.tune.experiment import Trial
 
@@ -90,14 +92,23 @@ def last_line(path: str | None) -> str:
     return lines[-1] if lines else "empty error file"
 
 
+def trial_method(config: dict[str, Any]) -> str | None:
+    """The method of a grid trial's Tune config (its cell's; None without one): trials of a method simulate at
+    about one rate."""
+    return config.get("cell", {}).get("method")
+
+
 class GridProgress(Callback):
     """
     Print one line per evaluation a trial reports (trial, samples, return, elapsed time, ETA of the grid)
     and one per failed trial, instead of Tune's status tables.
 
-    The ETA divides the samples that the unfinished trials still have to simulate by the rate at which the
-    grid simulated samples since this command started (trials resumed from a checkpoint count from there; the rows
-    a trial reports again from its resume store are marked so and do not count).
+    The ETA schedules what is left at the rates measured in this command: each running trial's remaining samples
+    at its own rate since it started (the rows a trial reports again from its resume store were simulated before and
+    do not count), each waiting trial's at the mean rate of the measured trials of its method (of all of them where
+    its method has none yet; :func:`trial_method`), the waiting trials taking the running trials' places one by one
+    as those end. Methods that simulate at different rates (PPO several times DnC's) then give the grid's end, not
+    the fastest method's.
 
     :param total_samples: the samples a trial simulates in all, from its Tune config
     :param stream: where to print
@@ -109,9 +120,7 @@ class GridProgress(Callback):
         self.total_samples = total_samples
         self.stream = stream
         self.clock = clock
-        self.started = clock()
-        self.samples: dict[str, int] = {}  # latest samples per trial id
-        self.baseline: int | None = None  # samples already simulated when this command started
+        self.setup()
 
     def _print(self, line: str) -> None:
         print(line, file=self.stream or sys.stdout, flush=True)
@@ -119,47 +128,79 @@ class GridProgress(Callback):
     def setup(self, **info: Any) -> None:
         # Tune calls this at the start of every run, also with the copy it restored for a resume
         self.started = self.clock()
-        self.samples = {}
-        self.baseline = None
+        self.samples: dict[str, int] = {}  # latest samples per trial id
+        self.reported: dict[str, float] = {}  # time of each trial's latest report in this command
+        self.anchors: dict[str, tuple[float, int]] = {}  # (time, samples) each trial's rate counts from
+        self.counted = False  # the header printed, the restored trials' samples read
 
     def on_step_begin(self, iteration: int, trials: list[Trial], **info: Any) -> None:
-        if self.baseline is not None or not trials:
+        if self.counted or not trials:
             return
+        self.counted = True
         for trial in trials:  # restored trials start from what they had reported
             if trial.has_reported_at_least_once:
                 self.samples[trial.trial_id] = int(trial.last_result.get(SAMPLES_KEY, 0))
-        self.baseline = sum(self.samples.values())
         states = [trial.status for trial in trials]
         finished, failed = states.count(Trial.TERMINATED), states.count(Trial.ERROR)
         self._print(f"{trial_count(len(trials))}: {finished} finished, {failed} failed, "
                     f"{len(trials) - finished - failed} to run")
 
+    def on_trial_start(self, iteration: int, trials: list[Trial], trial: Trial, **info: Any) -> None:
+        self.anchors[trial.trial_id] = (self.clock(), self.samples.get(trial.trial_id, 0))
+
     def on_trial_result(self, iteration: int, trials: list[Trial], trial: Trial, result: dict, **info: Any) -> None:
-        previous = self.samples.get(trial.trial_id, 0)
         self.samples[trial.trial_id] = int(result.get(SAMPLES_KEY, 0))
         value = result.get(RETURN_KEY)
         shown = "n/a" if value is None else f"{value:.2f}"
         line = f"{trial}  samples {self.samples[trial.trial_id]:,}/{self.total_samples(trial.config):,}  return {shown}"
         if result.get(REPLAYED_KEY):  # simulated before this command: not in its rate
-            self.baseline = (self.baseline or 0) + self.samples[trial.trial_id] - previous
+            self.anchors[trial.trial_id] = (self.anchors.get(trial.trial_id, (self.clock(), 0))[0],
+                                            self.samples[trial.trial_id])
             self._print(f"{line}  (from the resume state)")
             return
+        self.reported[trial.trial_id] = self.clock()
         self._print(f"{line}  elapsed {clock_text(self.clock() - self.started)}  grid ETA {clock_text(self.eta(trials))}")
 
     def on_trial_error(self, iteration: int, trials: list[Trial], trial: Trial, **info: Any) -> None:
         self._print(f"{trial}  FAILED: {last_line(trial.error_file)}  (traceback: {trial.path}/error.txt)")
 
+    def rate(self, trial: Trial) -> float | None:
+        """Samples per second a trial has simulated in this command (None before its first report of new ones)."""
+        if trial.trial_id not in self.reported:
+            return None
+        began, samples = self.anchors.get(trial.trial_id, (self.started, 0))
+        seconds = self.reported[trial.trial_id] - began
+        simulated = self.samples[trial.trial_id] - samples
+        return simulated / seconds if simulated > 0 and seconds > 0 else None
+
     def eta(self, trials: list[Trial]) -> float | None:
         """
-        Seconds until the grid ends at the rate measured so far.
+        Seconds until the grid ends at the rates measured so far.
 
         :param trials: every trial of the grid
-        :return: the ETA, or None before any sample was simulated
+        :return: the ETA, or None before any rate was measured
         """
-        elapsed = self.clock() - self.started
-        simulated = sum(self.samples.values()) - (self.baseline or 0)
-        if simulated <= 0 or elapsed <= 0:
+        rates = {trial.trial_id: rate for trial in trials if (rate := self.rate(trial)) is not None}
+        if not rates:
             return None
-        remaining = sum(max(self.total_samples(trial.config) - self.samples.get(trial.trial_id, 0), 0)
-                        for trial in trials if trial.status not in DONE_STATES)
-        return remaining * elapsed / simulated
+        by_group: dict[Any, list[float]] = {}
+        for trial in trials:
+            if trial.trial_id in rates:
+                by_group.setdefault(trial_method(trial.config), []).append(rates[trial.trial_id])
+        every = [rate for group in by_group.values() for rate in group]
+        now = self.clock()
+        running, waiting = [], []
+        for trial in trials:
+            if trial.status in DONE_STATES:
+                continue
+            left = max(self.total_samples(trial.config) - self.samples.get(trial.trial_id, 0), 0)
+            rate = rates.get(trial.trial_id) or float(np.mean(by_group.get(trial_method(trial.config), every)))
+            seconds = left / rate
+            if trial.status == Trial.RUNNING:  # it has simulated on since its latest report
+                running.append(max(seconds - (now - self.reported.get(trial.trial_id, now)), 0.0))
+            else:
+                waiting.append(seconds)
+        ends = sorted(running) or [0.0]
+        for seconds in waiting:  # each in the place that frees first
+            heapq.heapreplace(ends, ends[0] + seconds)
+        return max(ends)
