@@ -284,7 +284,8 @@ def markdown(trials: pd.DataFrame, summary: pd.DataFrame, title: str | None = No
              f"Best penalty\n\n{table(summary, rows, tasks, 'penalty')}",
              *([f"Final average return with mean actions\n\n{table(summary, rows, tasks)}"]
                if final != "final_return" else []),
-             f"Success rate (`info['is_success']`, else `info['success']`, at episode end)\n\n{table(summary, rows, tasks, 'final_success_rate')}",
+             "Success rate (`info['is_success']`, else `info['success']`, at episode end)\n\n"
+             f"{table(summary, rows, tasks, 'final_success_rate')}",
              f"Task metric ({metric_names(tasks)})\n\n{table(summary, rows, tasks, 'final_metric')}"]
     if partition_rows(summary):
         prow = partition_rows(summary)
