@@ -47,7 +47,6 @@ REACHER_TARGET_XY = (4, 5)
 START_AND_GOAL = ("achieved_goal", "desired_goal")
 
 
-
 class GoalDistance(gym.Wrapper):
     """
     Report a goal env's distance to its goal as ``info["distance_to_goal"]``, at reset and every step: the
