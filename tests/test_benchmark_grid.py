@@ -344,6 +344,42 @@ def test_eta_schedules_waiting_trials_at_their_methods_rates():
     assert stream.getvalue().splitlines()[-1].endswith("grid ETA 0:02:10")
 
 
+def test_eta_starts_a_waiting_trial_from_its_checkpoint():
+    import io
+
+    now = [0.0]
+    stream = io.StringIO()
+    starts = {"b": 600}  # b continues from a checkpoint at 600 of its 1,000 samples (another grid's store)
+    progress = GridProgress(lambda config: config["samples"], stream=stream, clock=lambda: now[0],
+                            start_samples=lambda config: starts.get(config["id"], 0))
+    trials = [FakeTrial("a", "RUNNING"), FakeTrial("b", "PENDING")]
+    for trial in trials:
+        trial.config["id"] = trial.trial_id
+    progress.on_step_begin(0, trials)
+    progress.on_trial_start(0, trials, trials[0])
+    now[0] = 10.0
+    progress.on_trial_result(1, trials, trials[0], {"timesteps": 500, "eval_return": 0.0})
+    # a at 50/s ends at 10 s; b's 400 samples left then take 8 s in a's place (from 0 it would say 0:00:30)
+    assert stream.getvalue().splitlines()[-1].endswith("grid ETA 0:00:18")
+
+
+def test_a_trials_start_samples_come_from_its_store_or_the_one_it_continues(tmp_path):
+    from sb3_dnc.benchmark.grid import trial_start_samples
+    from sb3_dnc.benchmark.resume import TrialState, TrialStore
+    from sb3_dnc.benchmark.trial import trial_key
+
+    own, other = str(tmp_path / "own"), str(tmp_path / "other")
+    config = {"cell": {"method": "trpo", "penalty": 0.0, "n_contexts": 4, "partition": None, "evaluate": "central",
+                       "partition_name": "none"}, "task": TASK, "seed": 0, "budget": "smoke",
+              "resume_dir": own, "continue_from": other}
+    assert trial_start_samples(config) == 0
+    # the smoke budget on Pendulum-v1: 4 contexts' worth of 64 steps, 256 samples an iteration
+    TrialStore(other, trial_key(config)).save(TrialState(3), None)
+    assert trial_start_samples(config) == 3 * 256
+    TrialStore(own, trial_key(config)).save(TrialState(5), None)  # the grid's own checkpoint comes first
+    assert trial_start_samples(config) == 5 * 256
+
+
 def _options_without_help(help_text: str) -> list[str]:
     """Option lines of an argparse help text that have no help text beside or below them."""
     lines = help_text.splitlines()

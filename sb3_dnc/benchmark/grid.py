@@ -11,13 +11,14 @@ from typing import Any
 from dnc_envs.backends import DEFAULT_BACKEND
 
 from sb3_dnc.benchmark.budgets import BUDGETS, feature_spec, get_budget, with_overrides
-from sb3_dnc.benchmark.resume import check_store_spec
+from sb3_dnc.benchmark.resume import TrialStore, check_store_spec
 from sb3_dnc.benchmark.trial import (
     TrialSettings,
     check_context_features,
     check_placement,
     check_worlds,
     run_trial,
+    samples_per_iteration,
     trial_key,
     trial_resources,
 )
@@ -255,6 +256,18 @@ def trial_samples(config: dict[str, Any]) -> int:
     return TrialSettings.from_config(config).total_samples
 
 
+def trial_start_samples(config: dict[str, Any]) -> int:
+    """
+    The samples a trial of the grid begins from: its latest checkpoint's, in the grid's store or else in the store
+    it continues from (``--continue-from``), 0 without one.
+    """
+    key = trial_key(config)
+    for root in (config.get("resume_dir"), config.get("continue_from")):
+        if root and TrialStore(root, key).latest() is not None:
+            return TrialStore(root, key).state().iteration * samples_per_iteration(TrialSettings.from_config(config))
+    return 0
+
+
 def store_folder(out: str, resume: str | None = None) -> str:
     """
     The resume store of a grid (absolute): ``resume`` where given (``--resume``), else ``OUT/resume``.
@@ -316,7 +329,7 @@ def run_grid(spec: GridSpec, out: str, restart_errored: bool = False, verbose: b
             failure_config=tune.FailureConfig(max_failures=0, fail_fast=False),
             # a Tune checkpoint records only how many rows a trial reported; the model's are in the store
             checkpoint_config=tune.CheckpointConfig(num_to_keep=1),
-            callbacks=[GridProgress(trial_samples)],
+            callbacks=[GridProgress(trial_samples, start_samples=trial_start_samples)],
             progress_reporter=QuietReporter(),
             verbose=1,
         )

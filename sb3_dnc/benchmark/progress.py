@@ -110,16 +110,25 @@ class GridProgress(Callback):
     as those end. Methods that simulate at different rates (PPO several times DnC's) then give the grid's end, not
     the fastest method's.
 
+    A waiting trial that has reported nothing to Tune starts from ``start_samples`` (a checkpoint in the grid's store
+    on a fresh clone, or in the store ``--continue-from`` names), not from 0.
+
     :param total_samples: the samples a trial simulates in all, from its Tune config
     :param stream: where to print
     :param clock: the time in seconds (a monotonic clock)
+    :param start_samples: the samples a trial begins from, from its Tune config (None: 0)
     """
 
+    #: the callbacks of grids begun before it existed, restored by Tune for a resume, have none
+    start_samples: Callable[[dict[str, Any]], int] | None = None
+
     def __init__(self, total_samples: Callable[[dict[str, Any]], int], stream: TextIO | None = None,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic,
+                 start_samples: Callable[[dict[str, Any]], int] | None = None) -> None:
         self.total_samples = total_samples
         self.stream = stream
         self.clock = clock
+        self.start_samples = start_samples
         self.setup()
 
     def _print(self, line: str) -> None:
@@ -131,6 +140,7 @@ class GridProgress(Callback):
         self.samples: dict[str, int] = {}  # latest samples per trial id
         self.reported: dict[str, float] = {}  # time of each trial's latest report in this command
         self.anchors: dict[str, tuple[float, int]] = {}  # (time, samples) each trial's rate counts from
+        self.starts: dict[str, int] = {}  # samples each waiting trial begins from (read once)
         self.counted = False  # the header printed, the restored trials' samples read
 
     def on_step_begin(self, iteration: int, trials: list[Trial], **info: Any) -> None:
@@ -173,6 +183,13 @@ class GridProgress(Callback):
         simulated = self.samples[trial.trial_id] - samples
         return simulated / seconds if simulated > 0 and seconds > 0 else None
 
+    def _samples_done(self, trial: Trial) -> int:
+        if trial.trial_id in self.samples:
+            return self.samples[trial.trial_id]
+        if trial.trial_id not in self.starts:
+            self.starts[trial.trial_id] = self.start_samples(trial.config) if self.start_samples else 0
+        return self.starts[trial.trial_id]
+
     def eta(self, trials: list[Trial]) -> float | None:
         """
         Seconds until the grid ends at the rates measured so far.
@@ -193,7 +210,7 @@ class GridProgress(Callback):
         for trial in trials:
             if trial.status in DONE_STATES:
                 continue
-            left = max(self.total_samples(trial.config) - self.samples.get(trial.trial_id, 0), 0)
+            left = max(self.total_samples(trial.config) - self._samples_done(trial), 0)
             rate = rates.get(trial.trial_id) or float(np.mean(by_group.get(trial_method(trial.config), every)))
             seconds = left / rate
             if trial.status == Trial.RUNNING:  # it has simulated on since its latest report
