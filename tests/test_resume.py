@@ -213,7 +213,9 @@ def _kill_and_continue(tmp_path, temp_dir: str) -> None:
     assert rows["eval_return"].tolist()[:len(before)] == pytest.approx([row["eval_return"] for row in before])
     assert rows["timesteps"].iloc[-1] == 10 * 4 * 64
     assert rows["wall_time_s"].is_monotonic_increasing  # the clock counts on from the checkpoint
-    assert not os.path.exists(clone)  # done: the store is removed, the report written
+    assert not os.path.exists(clone)  # done: the store has left the repository, the report is written
+    final = TrialStore(str(tmp_path / "second" / "final_checkpoints"), trial_key(config())).state()
+    assert final.finished and final.iteration == 10  # ... with the trial's final checkpoint, in OUT
     assert os.path.isfile(os.path.join(tmp_path, "second", "report", "trials.csv"))
     with open(os.path.join(tmp_path, "second", "grid_spec.json")) as handle:
         assert json.load(handle)["tasks"] == [TASK]

@@ -57,7 +57,7 @@ from sb3_dnc.benchmark.grid import (
     store_folder,
 )
 from sb3_dnc.benchmark.report import SELECT_ON, plot_report, write_report
-from sb3_dnc.benchmark.resume import REPOSITORY_STORE, evaluation_table, remove_store, status_lines
+from sb3_dnc.benchmark.resume import REPOSITORY_STORE, evaluation_table, retire_store, status_lines
 from sb3_dnc.configurations import CONFIGURATIONS
 from sb3_dnc.methods import METHODS
 
@@ -265,17 +265,19 @@ def run_parser() -> argparse.ArgumentParser:
                         help="keep the trials' checkpoints in STORE (default: "
                              f"{REPOSITORY_STORE}/<the name of --out>, run from the repository root) instead of "
                              "OUT/resume, so that the same command with --resume continues the grid on another "
-                             "machine, e.g. a fresh clone (docs/benchmarks/grid.rst); the store is removed once the "
-                             "grid is done and its report written")
+                             "machine, e.g. a fresh clone (docs/benchmarks/grid.rst); once the grid is done and its "
+                             "report written, the store moves to OUT/final_checkpoints (each trial's final model)")
     parser.add_argument("--checkpoint-minutes", type=float, default=CHECKPOINT_EVERY_S / 60,
                         help="the most minutes of a trial's time between two of its checkpoints (it also writes one "
                              "at every evaluation; 0: after every iteration)")
     parser.add_argument("--continue-from", default=None, metavar="STORE",
                         help="another grid's resume store: each trial without a checkpoint of its own starts from the "
                              "same trial's latest there (model, rows, clock), e.g. to carry a grid's trials on to a "
-                             "larger --iterations (the other grid run with --keep-resume-state)")
+                             "larger --iterations (the other grid's OUT/final_checkpoints, or its store if it ran with "
+                             "--keep-resume-state)")
     parser.add_argument("--keep-resume-state", action="store_true",
-                        help="keep the store when the grid is done (to continue its trials with --continue-from)")
+                        help="keep the store where it is when the grid is done (e.g. in the repository, for a grid "
+                             "on another machine that continues its trials with --continue-from)")
     parser.add_argument("--report-to", default=None, metavar="FOLDER",
                         help="folder of the report written after the run (default: OUT/report)")
     parser.add_argument("--title", default=None, help="heading of the report written at the end")
@@ -412,8 +414,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not args.no_report:
         _print_report(write_report(args.out, args.report_to, title=args.title))
         if results.num_terminated == len(results) and results.num_errors == 0 and not args.keep_resume_state:
-            remove_store(store)
-            print(f"The grid is done: its resume state {store} is removed (the results are in the report)")
+            final = retire_store(store, args.out)
+            print(f"The grid is done: its resume state {store} is moved to {final} (each trial's final checkpoint; "
+                  "the results are in the report)")
     return 0
 
 

@@ -9,7 +9,8 @@ A store is one folder per grid (``--resume`` keeps it in the repository, :data:`
 A checkpoint is written into a folder of its own and becomes the latest when ``LATEST`` is replaced (``os.replace``,
 atomic on POSIX); only then is the previous one deleted. A process killed during a write leaves ``LATEST`` naming
 the previous checkpoint, and the next write deletes the half-written folder. A finished trial keeps its last one
-(from which a longer budget could continue it) until the grid's store is removed.
+(from which a longer budget could continue it); once the grid is done its store moves to ``OUT/final_checkpoints``
+(:func:`retire_store`), out of the repository, with every trial's final model.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ REPOSITORY_STORE = os.path.join("benchmarks", "resume")
 LATEST = "LATEST"
 STATE = "state.json"
 STORE_SPEC = "grid_spec.json"
+FINAL_CHECKPOINTS = "final_checkpoints"
 #: set in the rows a resumed trial reports again from its store (simulated before this command), False in new ones
 REPLAYED_KEY = "replayed"
 
@@ -218,9 +220,20 @@ def check_store_spec(root: str, spec: dict[str, Any]) -> None:
     _write_json(path, spec)
 
 
-def remove_store(root: str) -> None:
-    """Delete a finished grid's store (its results are in the grid's report)."""
-    shutil.rmtree(root, ignore_errors=True)
+def retire_store(root: str, out: str) -> str:
+    """
+    Move a finished grid's store out of the repository into ``OUT/final_checkpoints``: each trial's last checkpoint,
+    its final model (``benchmarks/goal_reach.py --store``, ``DnC.load``), replacing an earlier grid's there.
+
+    :param root: the store
+    :param out: the grid's ``--out``
+    :return: where the checkpoints are now
+    """
+    target = os.path.join(out, FINAL_CHECKPOINTS)
+    if os.path.abspath(root) != os.path.abspath(target):
+        shutil.rmtree(target, ignore_errors=True)
+        shutil.move(root, target)
+    return target
 
 
 def _write_json(path: str, value: Any) -> None:
